@@ -1,0 +1,312 @@
+//! Per-episode and windowed metrics (see DESIGN §2): success, PCR, PTR, score, oracle gap and
+//! the `P^i` estimator error, all computed from the agents' [`StepReport`]s so the in-process
+//! and the multi-process runtime measure the same thing.
+//!
+//! - prediction of observer `j` about agent `i` at step `t`: `argmax b^{i|j}_t`, `undecided`
+//!   below the threshold; `undecided` is never correct.
+//! - PTR of one (agent, observer) pair: `k / T`, `k` the first step from which the prediction is
+//!   correct and stays correct to the end, `T` the episode length; 1 if the last prediction is
+//!   wrong. The episode's PTR is the mean over pairs; `final_prediction_correct` the fraction of
+//!   pairs whose last prediction is correct (0 or 1 with one follower). PCR over a window is the
+//!   mean of `final_prediction_correct`.
+//! - the estimator error is `KL(b_actual || b_hat)`, with `b_actual` the mean of the observers'
+//!   actual beliefs, averaged over the episode's steps `t = 0..T`.
+//! - the oracle gap is `T / T_oracle` over successful episodes only.
+
+use serde::{Deserialize, Serialize};
+
+use crate::belief::{kl_divergence, Belief, Prediction};
+use crate::observers::ObserverWeights;
+use crate::spec::EnvSpec;
+use crate::wire::{Observation, StepReport, MAX_AGENTS};
+
+/// One row of `metrics.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeMetrics {
+    pub episode: u64,
+    /// Name of the leader's goal.
+    pub goal: String,
+    pub success: bool,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub steps: u32,
+    pub ptr: f64,
+    pub final_prediction_correct: f64,
+    pub estimator_error: f64,
+    pub oracle_steps: Option<u32>,
+    pub oracle_gap: Option<f64>,
+    /// Unshaped return of every agent, in spec order.
+    pub returns: Vec<f64>,
+    /// Shaped return `sum r_tilde` of every agent.
+    pub shaped_returns: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct PairTrack {
+    target: usize,
+    observer: usize,
+    correct_from: Option<u32>,
+    last_correct: bool,
+}
+
+/// Accumulates one episode's metrics step by step without allocating.
+#[derive(Debug, Clone)]
+pub struct EpisodeRecorder {
+    threshold: f64,
+    goal_names: Vec<String>,
+    n_agents: usize,
+    pairs: Vec<PairTrack>,
+    weights: Vec<ObserverWeights>,
+    goals: [Option<usize>; MAX_AGENTS],
+    returns: [f64; MAX_AGENTS],
+    shaped: [f64; MAX_AGENTS],
+    error_sum: f64,
+    error_n: u32,
+}
+
+impl EpisodeRecorder {
+    pub fn new(spec: &EnvSpec, threshold: f64) -> Self {
+        let n = spec.n_agents();
+        let mut pairs = Vec::new();
+        let mut weights = Vec::new();
+        for target in (0..n).filter(|&i| spec.has_private_goal(i)) {
+            for observer in (0..n).filter(|&j| j != target) {
+                pairs.push(PairTrack { target, observer, correct_from: None, last_correct: false });
+            }
+            weights.push(ObserverWeights::uniform(n - 1));
+        }
+        EpisodeRecorder {
+            threshold,
+            goal_names: spec.goal_names.clone(),
+            n_agents: n,
+            pairs,
+            weights,
+            goals: [None; MAX_AGENTS],
+            returns: [0.0; MAX_AGENTS],
+            shaped: [0.0; MAX_AGENTS],
+            error_sum: 0.0,
+            error_n: 0,
+        }
+    }
+
+    /// Start an episode; `goals[i]` is agent `i`'s private goal.
+    pub fn begin(&mut self, goals: &[Option<usize>]) {
+        self.goals = [None; MAX_AGENTS];
+        self.goals[..goals.len()].copy_from_slice(goals);
+        self.returns = [0.0; MAX_AGENTS];
+        self.shaped = [0.0; MAX_AGENTS];
+        self.error_sum = 0.0;
+        self.error_n = 0;
+        for p in &mut self.pairs {
+            p.correct_from = None;
+            p.last_correct = false;
+        }
+    }
+
+    /// Record observation `t` (unshaped rewards for `t - 1`) and the reports made at `t`.
+    /// Reports were validated by whoever received them.
+    pub fn record_step(&mut self, t: u32, obs: &[Observation], reports: &[StepReport]) {
+        for i in 0..self.n_agents {
+            self.returns[i] += obs[i].reward;
+            self.shaped[i] += reports[i].shaped_reward;
+        }
+        for p in &mut self.pairs {
+            let correct = match (self.goals[p.target], reports[p.observer].beliefs[p.target].decode()) {
+                (Some(g), Ok(Some(b))) => b.predict(self.threshold).is_correct(g),
+                _ => false,
+            };
+            if correct && p.correct_from.is_none() {
+                p.correct_from = Some(t);
+            } else if !correct {
+                p.correct_from = None;
+            }
+            p.last_correct = correct;
+        }
+        let mut w = 0;
+        let mut actual = [Belief::uniform(1); MAX_AGENTS];
+        for target in (0..self.n_agents).filter(|&i| self.goals[i].is_some()) {
+            let Ok(Some(estimate)) = reports[target].estimate.decode() else { continue };
+            let mut k = 0;
+            for j in (0..self.n_agents).filter(|&j| j != target) {
+                if let Ok(Some(b)) = reports[j].beliefs[target].decode() {
+                    actual[k] = b;
+                    k += 1;
+                }
+            }
+            if k == self.n_agents - 1 && w < self.weights.len() {
+                let mean = self.weights[w].aggregate(&actual[..k]);
+                self.error_sum += kl_divergence(&mean, &estimate);
+                self.error_n += 1;
+            }
+            w += 1;
+        }
+    }
+
+    /// Close the episode of length `steps` (the number of joint actions taken).
+    pub fn finish(&self, episode: u64, steps: u32, last: &Observation, oracle_steps: Option<u32>) -> EpisodeMetrics {
+        let mut ptr_sum = 0.0;
+        let mut correct = 0.0;
+        for p in &self.pairs {
+            ptr_sum += pair_ptr(p.correct_from.filter(|_| p.last_correct), steps);
+            if p.last_correct {
+                correct += 1.0;
+            }
+        }
+        let n_pairs = self.pairs.len().max(1) as f64;
+        let success = last.success();
+        let goal = self
+            .goals
+            .iter()
+            .flatten()
+            .next()
+            .map(|&g| self.goal_names[g].clone())
+            .unwrap_or_else(|| "-".into());
+        EpisodeMetrics {
+            episode,
+            goal,
+            success,
+            terminated: last.terminated(),
+            truncated: last.truncated(),
+            steps,
+            ptr: ptr_sum / n_pairs,
+            final_prediction_correct: correct / n_pairs,
+            estimator_error: if self.error_n > 0 { self.error_sum / self.error_n as f64 } else { 0.0 },
+            oracle_steps,
+            oracle_gap: match (success, oracle_steps) {
+                (true, Some(o)) if o > 0 => Some(steps as f64 / o as f64),
+                _ => None,
+            },
+            returns: self.returns[..self.n_agents].to_vec(),
+            shaped_returns: self.shaped[..self.n_agents].to_vec(),
+        }
+    }
+}
+
+/// PTR of one pair: `k / T` if correct from step `k` to the end, else 1.
+pub fn pair_ptr(correct_from: Option<u32>, steps: u32) -> f64 {
+    match correct_from {
+        Some(k) if steps > 0 => k as f64 / steps as f64,
+        Some(_) => 0.0,
+        None => 1.0,
+    }
+}
+
+/// PTR from a sequence of per-step predictions `t = 0..=T` (used by tests and reports).
+pub fn ptr_of_predictions(predictions: &[Prediction], goal: usize) -> f64 {
+    let steps = predictions.len().saturating_sub(1) as u32;
+    let mut from = None;
+    for (t, p) in predictions.iter().enumerate() {
+        if p.is_correct(goal) {
+            from.get_or_insert(t as u32);
+        } else {
+            from = None;
+        }
+    }
+    pair_ptr(from, steps)
+}
+
+/// Metrics over a window of episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowSummary {
+    pub episodes: usize,
+    pub first_episode: u64,
+    pub success_rate: f64,
+    /// Mean unshaped return per agent.
+    pub score: f64,
+    /// Mean shaped return per agent.
+    pub shaped_score: f64,
+    pub pcr: f64,
+    pub ptr: f64,
+    /// Mean over the window's successful episodes; `None` if there were none.
+    pub oracle_gap: Option<f64>,
+    pub estimator_error: f64,
+    pub mean_steps: f64,
+}
+
+impl WindowSummary {
+    pub fn of(rows: &[EpisodeMetrics]) -> Self {
+        let n = rows.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&EpisodeMetrics) -> f64| rows.iter().map(f).sum::<f64>() / n;
+        let per_agent = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let gaps: Vec<f64> = rows.iter().filter_map(|r| r.oracle_gap).collect();
+        WindowSummary {
+            episodes: rows.len(),
+            first_episode: rows.first().map(|r| r.episode).unwrap_or(0),
+            success_rate: mean(&|r| r.success as u8 as f64),
+            score: mean(&|r| per_agent(&r.returns)),
+            shaped_score: mean(&|r| per_agent(&r.shaped_returns)),
+            pcr: mean(&|r| r.final_prediction_correct),
+            ptr: mean(&|r| r.ptr),
+            oracle_gap: (!gaps.is_empty()).then(|| gaps.iter().sum::<f64>() / gaps.len() as f64),
+            estimator_error: mean(&|r| r.estimator_error),
+            mean_steps: mean(&|r| r.steps as f64),
+        }
+    }
+
+    /// The last `fraction` of `rows` (at least one episode).
+    pub fn of_tail(rows: &[EpisodeMetrics], fraction: f64) -> Self {
+        let k = ((rows.len() as f64 * fraction).ceil() as usize).clamp(1.min(rows.len()), rows.len());
+        Self::of(&rows[rows.len() - k..])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(correct: bool, ptr: f64) -> EpisodeMetrics {
+        EpisodeMetrics {
+            episode: 0,
+            goal: "A".into(),
+            success: correct,
+            terminated: true,
+            truncated: false,
+            steps: 10,
+            ptr,
+            final_prediction_correct: correct as u8 as f64,
+            estimator_error: 0.0,
+            oracle_steps: Some(5),
+            oracle_gap: correct.then_some(2.0),
+            returns: vec![1.0, 0.5],
+            shaped_returns: vec![1.5, 0.5],
+        }
+    }
+
+    #[test]
+    fn pcr_of_the_papers_example() {
+        let rows: Vec<_> = (0..1000).map(|i| row(i < 415, 0.5)).collect();
+        let s = WindowSummary::of(&rows);
+        assert!((s.pcr - 0.415).abs() < 1e-12);
+        assert!((s.success_rate - 0.415).abs() < 1e-12);
+        assert!((s.score - 0.75).abs() < 1e-12);
+        assert!((s.shaped_score - 1.0).abs() < 1e-12);
+        assert_eq!(s.oracle_gap, Some(2.0));
+    }
+
+    #[test]
+    fn ptr_of_the_papers_example() {
+        // correct from step 15 to the end of a 50-step episode: 15 / 50
+        let preds: Vec<_> = (0..=50)
+            .map(|t| if t >= 15 { Prediction::Goal(2) } else if t % 2 == 1 { Prediction::Goal(2) } else { Prediction::Undecided })
+            .collect();
+        assert!((ptr_of_predictions(&preds, 2) - 0.3).abs() < 1e-12);
+        assert!((pair_ptr(Some(15), 50) - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wrong_last_prediction_is_ptr_one() {
+        let mut preds = vec![Prediction::Goal(1); 10];
+        preds.push(Prediction::Goal(0));
+        assert_eq!(ptr_of_predictions(&preds, 1), 1.0);
+        preds.push(Prediction::Undecided);
+        assert_eq!(ptr_of_predictions(&preds, 0), 1.0);
+    }
+
+    #[test]
+    fn tail_window() {
+        let rows: Vec<_> = (0..20).map(|i| row(i >= 18, 0.5)).collect();
+        let s = WindowSummary::of_tail(&rows, 0.1);
+        assert_eq!(s.episodes, 2);
+        assert_eq!(s.pcr, 1.0);
+    }
+}

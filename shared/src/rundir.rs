@@ -1,0 +1,272 @@
+//! The run directory (DESIGN §5): `config.toml`, `metrics.csv`, `summary.json` and
+//! `checkpoints/`. Whole files are written to a temporary name and renamed, so a crash never
+//! leaves a half-written result; `metrics.csv` is appended episode by episode and flushed at
+//! every checkpoint, and a resume rewrites it to exactly the checkpoint's episodes.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::metrics::EpisodeMetrics;
+
+/// Version of the checkpoint encoding; bump it when a checkpointed type changes.
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+const CHECKPOINT_MAGIC: &[u8; 8] = b"MAALCKPT";
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunDirError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: not a maal checkpoint")]
+    NotACheckpoint { path: PathBuf },
+    #[error("{path}: checkpoint format version {found}, this build reads version {CHECKPOINT_FORMAT_VERSION}")]
+    Version { path: PathBuf, found: u32 },
+    #[error("{path}: corrupt checkpoint: {message}")]
+    Corrupt { path: PathBuf, message: String },
+    #[error("{path}, line {line}: {message}")]
+    Csv { path: PathBuf, line: u64, message: String },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunDirError + '_ {
+    move |source| RunDirError::Io { path: path.to_path_buf(), source }
+}
+
+/// Write `bytes` to `path` through a temporary file in the same directory and a rename.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), RunDirError> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    {
+        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
+        f.write_all(bytes).map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io_err(path))
+}
+
+/// Save a versioned bincode checkpoint atomically.
+pub fn save_checkpoint<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
+    let mut bytes = Vec::with_capacity(1 << 16);
+    bytes.extend_from_slice(CHECKPOINT_MAGIC);
+    bytes.extend_from_slice(&CHECKPOINT_FORMAT_VERSION.to_le_bytes());
+    bincode::serialize_into(&mut bytes, value)
+        .map_err(|e| RunDirError::Corrupt { path: path.into(), message: e.to_string() })?;
+    atomic_write(path, &bytes)
+}
+
+/// Load a checkpoint written by [`save_checkpoint`], checking magic and version.
+pub fn load_checkpoint<T: DeserializeOwned>(path: &Path) -> Result<T, RunDirError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    if bytes.len() < 12 || &bytes[..8] != CHECKPOINT_MAGIC {
+        return Err(RunDirError::NotACheckpoint { path: path.into() });
+    }
+    let found = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+    if found != CHECKPOINT_FORMAT_VERSION {
+        return Err(RunDirError::Version { path: path.into(), found });
+    }
+    bincode::deserialize(&bytes[12..])
+        .map_err(|e| RunDirError::Corrupt { path: path.into(), message: e.to_string() })
+}
+
+/// Paths inside a run directory.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    pub fn create(root: &Path) -> Result<Self, RunDirError> {
+        std::fs::create_dir_all(root.join("checkpoints")).map_err(io_err(root))?;
+        Ok(RunDir { root: root.to_path_buf() })
+    }
+
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.toml")
+    }
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.csv")
+    }
+    pub fn summary(&self) -> PathBuf {
+        self.root.join("summary.json")
+    }
+    /// The environment side's checkpoint (episode counter, env generator, ...).
+    pub fn env_checkpoint(&self) -> PathBuf {
+        self.root.join("checkpoints").join("env.bin")
+    }
+    /// Agent `id`'s checkpoint (learner, recognizer, estimator, generator).
+    pub fn agent_checkpoint(&self, id: usize) -> PathBuf {
+        self.root.join("checkpoints").join(format!("agent-{id}.bin"))
+    }
+}
+
+/// Column names of `metrics.csv` for the given agent names.
+pub fn metrics_header(agents: &[String]) -> Vec<String> {
+    let mut h: Vec<String> = [
+        "episode",
+        "goal",
+        "success",
+        "terminated",
+        "truncated",
+        "steps",
+        "ptr",
+        "final_prediction_correct",
+        "estimator_error",
+        "oracle_steps",
+        "oracle_gap",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    h.extend(agents.iter().map(|a| format!("return_{a}")));
+    h.extend(agents.iter().map(|a| format!("shaped_return_{a}")));
+    h
+}
+
+fn metrics_record(m: &EpisodeMetrics) -> Vec<String> {
+    let b = |v: bool| if v { "1" } else { "0" }.to_string();
+    let mut r = vec![
+        m.episode.to_string(),
+        m.goal.clone(),
+        b(m.success),
+        b(m.terminated),
+        b(m.truncated),
+        m.steps.to_string(),
+        m.ptr.to_string(),
+        m.final_prediction_correct.to_string(),
+        m.estimator_error.to_string(),
+        m.oracle_steps.map(|v| v.to_string()).unwrap_or_default(),
+        m.oracle_gap.map(|v| v.to_string()).unwrap_or_default(),
+    ];
+    r.extend(m.returns.iter().map(|v| v.to_string()));
+    r.extend(m.shaped_returns.iter().map(|v| v.to_string()));
+    r
+}
+
+/// Appends rows to `metrics.csv`.
+pub struct MetricsWriter {
+    path: PathBuf,
+    out: csv::Writer<BufWriter<File>>,
+}
+
+impl MetricsWriter {
+    /// Start `metrics.csv` afresh with `rows` already in it (empty for a new run, the
+    /// checkpoint's episodes on resume), written atomically.
+    pub fn start(path: &Path, agents: &[String], rows: &[EpisodeMetrics]) -> Result<Self, RunDirError> {
+        let csv_err = |e: csv::Error| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() };
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(metrics_header(agents)).map_err(csv_err)?;
+        for m in rows {
+            w.write_record(metrics_record(m)).map_err(csv_err)?;
+        }
+        let bytes = w.into_inner().map_err(|e| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() })?;
+        atomic_write(path, &bytes)?;
+        let f = std::fs::OpenOptions::new().append(true).open(path).map_err(io_err(path))?;
+        let out = csv::WriterBuilder::new().has_headers(false).from_writer(BufWriter::with_capacity(1 << 16, f));
+        Ok(MetricsWriter { path: path.into(), out })
+    }
+
+    pub fn append(&mut self, m: &EpisodeMetrics) -> Result<(), RunDirError> {
+        self.out
+            .write_record(metrics_record(m))
+            .map_err(|e| RunDirError::Csv { path: self.path.clone(), line: m.episode + 2, message: e.to_string() })
+    }
+
+    pub fn flush(&mut self) -> Result<(), RunDirError> {
+        self.out.flush().map_err(io_err(&self.path))
+    }
+}
+
+/// Read `metrics.csv` back (for resume and reports).
+pub fn read_metrics(path: &Path) -> Result<Vec<EpisodeMetrics>, RunDirError> {
+    let mut rd = csv::Reader::from_path(path)
+        .map_err(|e| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() })?;
+    let headers = rd.headers().map_err(|e| RunDirError::Csv { path: path.into(), line: 1, message: e.to_string() })?.clone();
+    let n_returns = headers.iter().filter(|h| h.starts_with("return_")).count();
+    let mut rows = Vec::new();
+    for (i, rec) in rd.records().enumerate() {
+        let line = i as u64 + 2;
+        let err = |message: String| RunDirError::Csv { path: path.into(), line, message };
+        let rec = rec.map_err(|e| err(e.to_string()))?;
+        if rec.len() != 11 + 2 * n_returns {
+            return Err(err(format!("expected {} fields, found {}", 11 + 2 * n_returns, rec.len())));
+        }
+        let f = |k: usize| -> Result<f64, RunDirError> {
+            rec[k].parse::<f64>().map_err(|_| err(format!("column {} is not a number: {:?}", &headers[k], &rec[k])))
+        };
+        let opt = |k: usize| -> Result<Option<f64>, RunDirError> {
+            if rec[k].is_empty() { Ok(None) } else { f(k).map(Some) }
+        };
+        rows.push(EpisodeMetrics {
+            episode: f(0)? as u64,
+            goal: rec[1].to_string(),
+            success: f(2)? != 0.0,
+            terminated: f(3)? != 0.0,
+            truncated: f(4)? != 0.0,
+            steps: f(5)? as u32,
+            ptr: f(6)?,
+            final_prediction_correct: f(7)?,
+            estimator_error: f(8)?,
+            oracle_steps: opt(9)?.map(|v| v as u32),
+            oracle_gap: opt(10)?,
+            returns: (0..n_returns).map(|k| f(11 + k)).collect::<Result<_, _>>()?,
+            shaped_returns: (0..n_returns).map(|k| f(11 + n_returns + k)).collect::<Result<_, _>>()?,
+        });
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoint_round_trip_and_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.bin");
+        save_checkpoint(&p, &(1u32, vec![2.5f64])).unwrap();
+        let back: (u32, Vec<f64>) = load_checkpoint(&p).unwrap();
+        assert_eq!(back, (1, vec![2.5]));
+        assert!(!dir.path().join("x.bin.tmp").exists());
+        std::fs::write(&p, b"garbage").unwrap();
+        assert!(matches!(load_checkpoint::<u32>(&p), Err(RunDirError::NotACheckpoint { .. })));
+        let mut bytes = CHECKPOINT_MAGIC.to_vec();
+        bytes.extend_from_slice(&99u32.to_le_bytes());
+        std::fs::write(&p, bytes).unwrap();
+        assert!(matches!(load_checkpoint::<u32>(&p), Err(RunDirError::Version { found: 99, .. })));
+    }
+
+    #[test]
+    fn metrics_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("metrics.csv");
+        let m = EpisodeMetrics {
+            episode: 3,
+            goal: "B".into(),
+            success: true,
+            terminated: true,
+            truncated: false,
+            steps: 12,
+            ptr: 0.25,
+            final_prediction_correct: 1.0,
+            estimator_error: 0.125,
+            oracle_steps: Some(10),
+            oracle_gap: Some(1.2),
+            returns: vec![0.9, 0.8],
+            shaped_returns: vec![0.95, 0.8],
+        };
+        let names = vec!["leader".to_string(), "follower".to_string()];
+        let mut w = MetricsWriter::start(&p, &names, &[m.clone()]).unwrap();
+        let mut m2 = m.clone();
+        m2.episode = 4;
+        m2.oracle_gap = None;
+        w.append(&m2).unwrap();
+        w.flush().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.starts_with("episode,goal,success,terminated,truncated,steps,ptr,final_prediction_correct,estimator_error,oracle_steps,oracle_gap,return_leader,return_follower,shaped_return_leader,shaped_return_follower\n"), "{text}");
+        assert_eq!(read_metrics(&p).unwrap(), vec![m, m2]);
+    }
+}
