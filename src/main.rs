@@ -1,1 +1,91 @@
-fn main(){}
+//! `maal`: train MAAL agents, show mazes and trajectories, benchmark.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Result};
+use clap::{Parser, Subcommand};
+
+use maal::cli::{check_fresh_out, config_of_run, default_out, TrainArgs};
+use maal_env_server::session::SessionOptions;
+
+#[derive(Parser)]
+#[command(name = "maal", version, about = "Multiagent Active Legibility on the Lead-Follow Maze")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train agents in this process and write a run directory
+    Train {
+        #[command(flatten)]
+        args: TrainArgs,
+        /// Run directory (default runs/<method>_beta<b>_<pi>_seed<s>)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue the stopped run in DIR from its last checkpoint (uses DIR/config.toml)
+        #[arg(long, value_name = "DIR", conflicts_with = "out")]
+        resume: Option<PathBuf>,
+        /// Replace an existing run in --out
+        #[arg(long)]
+        force: bool,
+        /// No progress bar
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
+    Show {
+        #[arg(long)]
+        maze: Option<PathBuf>,
+        #[arg(long)]
+        run: Option<PathBuf>,
+    },
+    /// In-process training throughput against baselines run in the same command
+    Bench {
+        #[arg(long, default_value_t = 250_000)]
+        episodes: u64,
+    },
+}
+
+fn run() -> Result<()> {
+    match Cli::parse().command {
+        Command::Train { args, out, resume, force, quiet } => {
+            let (config, out, resume) = match resume {
+                Some(dir) => {
+                    if args.sets_config() {
+                        bail!(
+                            "--resume continues the run with its own {}; drop the other run flags",
+                            dir.join("config.toml").display()
+                        );
+                    }
+                    (config_of_run(&dir)?, dir, true)
+                }
+                None => {
+                    let config = args.resolve()?;
+                    let out = out.unwrap_or_else(|| default_out(&config));
+                    check_fresh_out(&out, force)?;
+                    (config, out, false)
+                }
+            };
+            let summary =
+                maal::runner::train_in_process(&config, &out, &SessionOptions { quiet, resume, stop_after: None })?;
+            println!("{}", summary.to_text());
+            println!("run directory: {}", out.display());
+        }
+        Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
+        Command::Bench { episodes } => print!("{}", maal::bench::run(episodes)?),
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

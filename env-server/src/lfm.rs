@@ -11,7 +11,9 @@
 use maal_shared::config::MazeRules;
 use maal_shared::seeding::Rng;
 use maal_shared::spec::{ActionSpace, AgentSpec, EnvSpec, GoalModel, Role};
-use maal_shared::wire::{ActionData, MessageHeader, Observation, FLAG_SUCCESS, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS, NO_GOAL};
+use maal_shared::wire::{
+    ActionData, MessageHeader, Observation, FLAG_SUCCESS, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS, NO_GOAL,
+};
 use rand::Rng as _;
 
 use crate::env::{EnvError, Environment};
@@ -87,22 +89,30 @@ impl LeadFollowMaze {
     }
 }
 
-impl Environment for LeadFollowMaze {
-    fn spec(&self) -> &EnvSpec {
-        &self.spec
-    }
-
-    fn reset(&mut self, episode: u64, rng: &mut Rng, obs: &mut [Observation]) {
+impl LeadFollowMaze {
+    /// Start an episode with a chosen goal instead of a drawn one (for displays and tests).
+    pub fn reset_with_goal(&mut self, episode: u64, goal: usize, obs: &mut [Observation]) {
         self.episode = episode;
         self.t = 0;
         self.done = false;
-        self.goal = rng.random_range(0..self.maze.n_exits());
+        self.goal = goal;
         self.cells = [0; MAX_AGENTS];
         self.cells[LEADER] = self.maze.leader_start;
         for (k, &c) in self.maze.follower_starts.iter().enumerate() {
             self.cells[1 + k] = c;
         }
         self.write_obs(obs, &[ActionData::NONE; MAX_AGENTS], &[0.0; MAX_AGENTS], 0);
+    }
+}
+
+impl Environment for LeadFollowMaze {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, episode: u64, rng: &mut Rng, obs: &mut [Observation]) {
+        let goal = rng.random_range(0..self.maze.n_exits());
+        self.reset_with_goal(episode, goal, obs);
     }
 
     fn step(&mut self, actions: &[ActionData], obs: &mut [Observation]) -> Result<(), EnvError> {

@@ -8,3 +8,4 @@
 pub mod env;
 pub mod lfm;
 pub mod maze;
+pub mod session;

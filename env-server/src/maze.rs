@@ -102,7 +102,11 @@ impl Maze {
                 return Err(err(*line, 0, "blank line inside the map".into()));
             }
             if row.len() != cols {
-                return Err(err(*line, row.len().min(cols) + 1, format!("ragged row: {} columns, the first row has {cols}", row.len())));
+                return Err(err(
+                    *line,
+                    row.len().min(cols) + 1,
+                    format!("ragged row: {} columns, the first row has {cols}", row.len()),
+                ));
             }
         }
         let rows = grid.len();
@@ -124,7 +128,11 @@ impl Maze {
                     }
                     'L' => {
                         if leader.is_some() {
-                            return Err(err(*line, c + 1, "a second leader start 'L': the maze has exactly one leader".into()));
+                            return Err(err(
+                                *line,
+                                c + 1,
+                                "a second leader start 'L': the maze has exactly one leader".into(),
+                            ));
                         }
                         leader = Some((r, c));
                     }
@@ -190,7 +198,8 @@ impl Maze {
         maze.dist = (0..maze.exit_cells.len()).map(|g| maze.bfs(g)).collect();
 
         let line_of = |r: usize| grid[r].0;
-        let starts = std::iter::once(("leader start L", leader)).chain(followers.iter().map(|&p| ("follower start F", p)));
+        let starts =
+            std::iter::once(("leader start L", leader)).chain(followers.iter().map(|&p| ("follower start F", p)));
         for (what, (r, c)) in starts {
             for (g, e) in exits.iter().enumerate() {
                 if maze.dist[g][cell((r, c)) as usize] == UNREACHABLE {
@@ -283,9 +292,7 @@ impl Maze {
     /// The map as text, with `marks` drawn over it (later marks win).
     pub fn render(&self, marks: &[(u32, char)]) -> String {
         let mut out = String::with_capacity((self.cols + 1) * self.rows);
-        let mut chars: Vec<char> = (0..self.rows * self.cols)
-            .map(|i| if self.walls[i] { '#' } else { '.' })
-            .collect();
+        let mut chars: Vec<char> = (0..self.rows * self.cols).map(|i| if self.walls[i] { '#' } else { '.' }).collect();
         for (g, &c) in self.exit_cells.iter().enumerate() {
             let (r, col) = self.position(c);
             chars[r * self.cols + col] = self.exit_letters[g];

@@ -130,10 +130,13 @@ impl Belief {
         best
     }
 
-    /// The observer's prediction: the argmax, or `undecided` when its mass is below `threshold`.
+    /// The observer's prediction: the argmax, or `undecided` when its mass is below `threshold`
+    /// or when two goals share the largest mass (so a uniform belief over two goals, 0.5 each,
+    /// is `undecided` too).
     pub fn predict(&self, threshold: f64) -> Prediction {
         let g = self.argmax();
-        if self.p[g] < threshold {
+        let tied = (0..self.n).any(|k| k != g && self.p[k] == self.p[g]);
+        if self.p[g] < threshold || tied {
             Prediction::Undecided
         } else {
             Prediction::Goal(g)
@@ -147,7 +150,7 @@ pub fn kl_divergence(p: &Belief, q: &Belief) -> f64 {
     p.probs()
         .iter()
         .zip(q.probs())
-        .filter(|(&pi, _)| pi > 0.0)
+        .filter(|(&pi, &qi)| pi > 0.0 && pi != qi)
         .map(|(&pi, &qi)| pi * (pi / qi.max(LIKELIHOOD_FLOOR)).ln())
         .sum()
 }
@@ -161,6 +164,8 @@ mod tests {
         let b = Belief::uniform(4);
         assert_eq!(b.probs(), &[0.25; 4]);
         assert_eq!(b.predict(0.5), Prediction::Undecided);
+        assert_eq!(Belief::uniform(2).predict(0.5), Prediction::Undecided);
+        assert_eq!(Belief::from_probs(&[0.5, 0.25, 0.25]).unwrap().predict(0.5), Prediction::Goal(0));
         assert!(!Prediction::Undecided.is_correct(0));
     }
 
@@ -195,10 +200,7 @@ mod tests {
     #[test]
     fn rejects_bad_vectors() {
         assert!(matches!(Belief::from_probs(&[0.5, 0.6]), Err(BeliefError::NotNormalised(_))));
-        assert!(matches!(
-            Belief::from_probs(&[f64::NAN, 1.0]),
-            Err(BeliefError::BadEntry { index: 0, .. })
-        ));
+        assert!(matches!(Belief::from_probs(&[f64::NAN, 1.0]), Err(BeliefError::BadEntry { index: 0, .. })));
         assert!(matches!(Belief::from_probs(&[]), Err(BeliefError::BadGoalCount(0))));
     }
 

@@ -95,16 +95,21 @@ pub struct LearnerConfig {
     pub epsilon_end: f64,
     /// Fraction of the run's episodes over which epsilon decays linearly.
     pub epsilon_decay_fraction: f64,
+    /// Initial value of every Q entry. Optimistic (the success reward) by default: with a move
+    /// cost and a reward only when the whole team arrives, a zero-initialised table learns to
+    /// stand still before random exploration ever finds the team's success.
+    pub initial_q: f64,
 }
 
 impl Default for LearnerConfig {
     fn default() -> Self {
         LearnerConfig {
             alpha: 0.1,
-            gamma: 0.99,
+            gamma: 0.95,
             epsilon_start: 1.0,
             epsilon_end: 0.01,
             epsilon_decay_fraction: 0.5,
+            initial_q: 1.0,
         }
     }
 }
@@ -200,10 +205,14 @@ pub enum ConfigError {
 impl TrainConfig {
     /// Read a TOML file; unknown keys and bad values are errors naming the file and line.
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.into(), source })?;
-        let cfg: TrainConfig = toml::from_str(&text)
-            .map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
+        let mut cfg: TrainConfig =
+            toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
+        // beta defaults to 0 for the methods without the legibility reward
+        let table: toml::Table = toml::from_str(&text).unwrap_or_default();
+        if !cfg.method.is_maal() && !table.contains_key("beta") {
+            cfg.beta = 0.0;
+        }
         cfg.validate().map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
         Ok(cfg)
     }
@@ -232,15 +241,26 @@ impl TrainConfig {
         if !(l.alpha > 0.0 && l.alpha <= 1.0) {
             return bad(format!("learner.alpha must be in (0, 1], got {}", l.alpha));
         }
+        if !l.initial_q.is_finite() {
+            return bad(format!("learner.initial_q must be a number, got {}", l.initial_q));
+        }
         if !(0.0..=1.0).contains(&l.gamma) {
             return bad(format!("learner.gamma must be in [0, 1], got {}", l.gamma));
         }
-        for (k, v) in [("learner.epsilon_start", l.epsilon_start), ("learner.epsilon_end", l.epsilon_end), ("learner.epsilon_decay_fraction", l.epsilon_decay_fraction)] {
+        for (k, v) in [
+            ("learner.epsilon_start", l.epsilon_start),
+            ("learner.epsilon_end", l.epsilon_end),
+            ("learner.epsilon_decay_fraction", l.epsilon_decay_fraction),
+        ] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("{k} must be in [0, 1], got {v}"));
             }
         }
-        for (k, v) in [("recognizer_prior", self.recognizer_prior), ("observer_model_temperature", self.observer_model_temperature), ("action_inference_temperature", self.action_inference_temperature)] {
+        for (k, v) in [
+            ("recognizer_prior", self.recognizer_prior),
+            ("observer_model_temperature", self.observer_model_temperature),
+            ("action_inference_temperature", self.action_inference_temperature),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{k} must be positive, got {v}"));
             }
@@ -301,6 +321,8 @@ mod tests {
         std::fs::write(&p, "method = \"ql\"\nbeta = 0.1\n").unwrap();
         let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
         assert!(e.contains("beta = 0"), "{e}");
+        std::fs::write(&p, "method = \"iql\"\n").unwrap();
+        assert_eq!(TrainConfig::from_toml_file(&p).unwrap().beta, 0.0);
         std::fs::write(&p, "beta = -1.0\n").unwrap();
         assert!(TrainConfig::from_toml_file(&p).unwrap_err().to_string().contains("non-negative"));
         std::fs::write(&p, "method = \"qlx\"\n").unwrap();

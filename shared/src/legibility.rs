@@ -55,11 +55,8 @@ mod tests {
 
     #[test]
     fn gains_telescope_over_an_episode() {
-        let bs = [
-            Belief::uniform(2),
-            Belief::from_probs(&[0.6, 0.4]).unwrap(),
-            Belief::from_probs(&[0.9, 0.1]).unwrap(),
-        ];
+        let bs =
+            [Belief::uniform(2), Belief::from_probs(&[0.6, 0.4]).unwrap(), Belief::from_probs(&[0.9, 0.1]).unwrap()];
         let total: f64 = bs.windows(2).map(|w| legibility_gain(Some(&w[0]), &w[1], 0)).sum();
         assert!((total - (0.9f64 / 0.5).ln()).abs() < 1e-12);
     }

@@ -125,7 +125,9 @@ impl EpisodeRecorder {
         let mut w = 0;
         let mut actual = [Belief::uniform(1); MAX_AGENTS];
         for target in (0..self.n_agents).filter(|&i| self.goals[i].is_some()) {
-            let Ok(Some(estimate)) = reports[target].estimate.decode() else { continue };
+            let Ok(Some(estimate)) = reports[target].estimate.decode() else {
+                continue;
+            };
             let mut k = 0;
             for j in (0..self.n_agents).filter(|&j| j != target) {
                 if let Ok(Some(b)) = reports[j].beliefs[target].decode() {
@@ -154,13 +156,8 @@ impl EpisodeRecorder {
         }
         let n_pairs = self.pairs.len().max(1) as f64;
         let success = last.success();
-        let goal = self
-            .goals
-            .iter()
-            .flatten()
-            .next()
-            .map(|&g| self.goal_names[g].clone())
-            .unwrap_or_else(|| "-".into());
+        let goal =
+            self.goals.iter().flatten().next().map(|&g| self.goal_names[g].clone()).unwrap_or_else(|| "-".into());
         EpisodeMetrics {
             episode,
             goal,
@@ -287,7 +284,15 @@ mod tests {
     fn ptr_of_the_papers_example() {
         // correct from step 15 to the end of a 50-step episode: 15 / 50
         let preds: Vec<_> = (0..=50)
-            .map(|t| if t >= 15 { Prediction::Goal(2) } else if t % 2 == 1 { Prediction::Goal(2) } else { Prediction::Undecided })
+            .map(|t| {
+                if t >= 15 {
+                    Prediction::Goal(2)
+                } else if t % 2 == 1 {
+                    Prediction::Goal(2)
+                } else {
+                    Prediction::Undecided
+                }
+            })
             .collect();
         assert!((ptr_of_predictions(&preds, 2) - 0.3).abs() < 1e-12);
         assert!((pair_ptr(Some(15), 50) - 0.3).abs() < 1e-12);

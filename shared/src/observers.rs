@@ -94,9 +94,6 @@ mod tests {
     fn bad_weights() {
         assert_eq!(ObserverWeights::new(&[0.0, 0.0], 2), Err(WeightError::ZeroSum));
         assert!(matches!(ObserverWeights::new(&[1.0], 2), Err(WeightError::WrongCount { .. })));
-        assert!(matches!(
-            ObserverWeights::new(&[1.0, -1.0], 2),
-            Err(WeightError::BadWeight { index: 1, .. })
-        ));
+        assert!(matches!(ObserverWeights::new(&[1.0, -1.0], 2), Err(WeightError::BadWeight { index: 1, .. })));
     }
 }

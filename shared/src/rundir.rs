@@ -36,10 +36,7 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunDirError + '_ {
 
 /// Write `bytes` to `path` through a temporary file in the same directory and a rename.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), RunDirError> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
     {
         let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
         f.write_all(bytes).map_err(io_err(&tmp))?;
@@ -68,8 +65,7 @@ pub fn load_checkpoint<T: DeserializeOwned>(path: &Path) -> Result<T, RunDirErro
     if found != CHECKPOINT_FORMAT_VERSION {
         return Err(RunDirError::Version { path: path.into(), found });
     }
-    bincode::deserialize(&bytes[12..])
-        .map_err(|e| RunDirError::Corrupt { path: path.into(), message: e.to_string() })
+    bincode::deserialize(&bytes[12..]).map_err(|e| RunDirError::Corrupt { path: path.into(), message: e.to_string() })
 }
 
 /// Paths inside a run directory.
@@ -93,13 +89,61 @@ impl RunDir {
     pub fn summary(&self) -> PathBuf {
         self.root.join("summary.json")
     }
-    /// The environment side's checkpoint (episode counter, env generator, ...).
-    pub fn env_checkpoint(&self) -> PathBuf {
-        self.root.join("checkpoints").join("env.bin")
+    /// The folder of the checkpoint taken after `episodes` episodes. A checkpoint is complete
+    /// once its `env.bin` exists: the env side writes it last, after every agent's file.
+    pub fn checkpoint_dir(&self, episodes: u64) -> PathBuf {
+        self.root.join("checkpoints").join(format!("ep-{episodes:010}"))
     }
-    /// Agent `id`'s checkpoint (learner, recognizer, estimator, generator).
-    pub fn agent_checkpoint(&self, id: usize) -> PathBuf {
-        self.root.join("checkpoints").join(format!("agent-{id}.bin"))
+    /// The environment side's checkpoint (episode counter, env generator, ...).
+    pub fn env_checkpoint(&self, episodes: u64) -> PathBuf {
+        self.checkpoint_dir(episodes).join("env.bin")
+    }
+    /// Agent `id`'s checkpoint (learner, recognizer, generator).
+    pub fn agent_checkpoint(&self, episodes: u64, id: usize) -> PathBuf {
+        self.checkpoint_dir(episodes).join(format!("agent-{id}.bin"))
+    }
+
+    /// Make the folder for the checkpoint after `episodes` episodes.
+    pub fn prepare_checkpoint(&self, episodes: u64) -> Result<(), RunDirError> {
+        let d = self.checkpoint_dir(episodes);
+        std::fs::create_dir_all(&d).map_err(io_err(&d))
+    }
+
+    /// The latest complete checkpoint (its episode count), if any.
+    pub fn latest_checkpoint(&self) -> Result<Option<u64>, RunDirError> {
+        let dir = self.root.join("checkpoints");
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            return Ok(None);
+        };
+        let mut best = None;
+        for e in entries {
+            let e = e.map_err(io_err(&dir))?;
+            let name = e.file_name();
+            let Some(n) = name.to_str().and_then(|s| s.strip_prefix("ep-")).and_then(|s| s.parse::<u64>().ok()) else {
+                continue;
+            };
+            if e.path().join("env.bin").exists() && best.is_none_or(|b| n > b) {
+                best = Some(n);
+            }
+        }
+        Ok(best)
+    }
+
+    /// Remove every checkpoint older than `keep` (called after `keep` is complete).
+    pub fn prune_checkpoints(&self, keep: u64) -> Result<(), RunDirError> {
+        let dir = self.root.join("checkpoints");
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            return Ok(());
+        };
+        for e in entries.flatten() {
+            let name = e.file_name();
+            if let Some(n) = name.to_str().and_then(|s| s.strip_prefix("ep-")).and_then(|s| s.parse::<u64>().ok()) {
+                if n < keep {
+                    std::fs::remove_dir_all(e.path()).map_err(io_err(&e.path()))?;
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -162,7 +206,8 @@ impl MetricsWriter {
         for m in rows {
             w.write_record(metrics_record(m)).map_err(csv_err)?;
         }
-        let bytes = w.into_inner().map_err(|e| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() })?;
+        let bytes =
+            w.into_inner().map_err(|e| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() })?;
         atomic_write(path, &bytes)?;
         let f = std::fs::OpenOptions::new().append(true).open(path).map_err(io_err(path))?;
         let out = csv::WriterBuilder::new().has_headers(false).from_writer(BufWriter::with_capacity(1 << 16, f));
@@ -170,9 +215,11 @@ impl MetricsWriter {
     }
 
     pub fn append(&mut self, m: &EpisodeMetrics) -> Result<(), RunDirError> {
-        self.out
-            .write_record(metrics_record(m))
-            .map_err(|e| RunDirError::Csv { path: self.path.clone(), line: m.episode + 2, message: e.to_string() })
+        self.out.write_record(metrics_record(m)).map_err(|e| RunDirError::Csv {
+            path: self.path.clone(),
+            line: m.episode + 2,
+            message: e.to_string(),
+        })
     }
 
     pub fn flush(&mut self) -> Result<(), RunDirError> {
@@ -182,9 +229,13 @@ impl MetricsWriter {
 
 /// Read `metrics.csv` back (for resume and reports).
 pub fn read_metrics(path: &Path) -> Result<Vec<EpisodeMetrics>, RunDirError> {
-    let mut rd = csv::Reader::from_path(path)
-        .map_err(|e| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() })?;
-    let headers = rd.headers().map_err(|e| RunDirError::Csv { path: path.into(), line: 1, message: e.to_string() })?.clone();
+    let mut rd = csv::Reader::from_path(path).map_err(|e| RunDirError::Csv {
+        path: path.into(),
+        line: 0,
+        message: e.to_string(),
+    })?;
+    let headers =
+        rd.headers().map_err(|e| RunDirError::Csv { path: path.into(), line: 1, message: e.to_string() })?.clone();
     let n_returns = headers.iter().filter(|h| h.starts_with("return_")).count();
     let mut rows = Vec::new();
     for (i, rec) in rd.records().enumerate() {
@@ -198,7 +249,11 @@ pub fn read_metrics(path: &Path) -> Result<Vec<EpisodeMetrics>, RunDirError> {
             rec[k].parse::<f64>().map_err(|_| err(format!("column {} is not a number: {:?}", &headers[k], &rec[k])))
         };
         let opt = |k: usize| -> Result<Option<f64>, RunDirError> {
-            if rec[k].is_empty() { Ok(None) } else { f(k).map(Some) }
+            if rec[k].is_empty() {
+                Ok(None)
+            } else {
+                f(k).map(Some)
+            }
         };
         rows.push(EpisodeMetrics {
             episode: f(0)? as u64,

@@ -46,8 +46,7 @@ pub struct ActionData {
 }
 
 impl ActionData {
-    pub const NONE: ActionData =
-        ActionData { discrete: NO_ACTION, dim: 0, continuous: [0.0; MAX_ACTION_DIM] };
+    pub const NONE: ActionData = ActionData { discrete: NO_ACTION, dim: 0, continuous: [0.0; MAX_ACTION_DIM] };
 
     pub fn discrete(a: usize) -> Self {
         ActionData { discrete: a as u32, ..Self::NONE }

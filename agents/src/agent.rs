@@ -1,0 +1,509 @@
+//! The MAAL agent as a plain state machine: `observe`, (answer queries), `act`, `report`.
+//!
+//! One step `t` of the lockstep, as every runtime drives it:
+//! 1. [`MaalAgent::observe`] takes observation `t` (the others' actions at `t - 1`) and updates
+//!    plan recognition `I^i` (beliefs about the others' goals) and, in decentralized modes, the
+//!    estimate `b^{i|j}` of how each observer sees this agent;
+//! 2. in centralized mode the runtime asks the observers for their actual beliefs
+//!    ([`MaalAgent::belief_about`]) and hands them over ([`MaalAgent::receive_observer_beliefs`]);
+//! 3. [`MaalAgent::act`] forms `b_hat^i_t` (Eq. p), the legibility gain and the shaped reward
+//!    `r_tilde = r + beta * KLG` (Eq. reward_shaping), learns from the transition that ends at
+//!    `t`, and picks the action for `t` (none once the episode is over);
+//! 4. [`MaalAgent::report`] says what it believed and estimated, for the metrics.
+//!
+//! The agent knows nothing of transport; the in-process runner and the agent process drive this
+//! same type. Tabular policy inputs (DESIGN §1): the leader sees (its cell, its goal); a follower
+//! sees (its cell, the leader's cell, its predicted goal or `undecided`), and under `iql` only
+//! (its cell, the leader's cell).
+
+use serde::{Deserialize, Serialize};
+
+use maal_shared::belief::{Belief, Prediction};
+use maal_shared::config::{PiMode, TrainConfig};
+use maal_shared::legibility::{legibility_gain, shaped_reward};
+use maal_shared::observers::ObserverWeights;
+use maal_shared::seeding::{agent_rng, Rng};
+use maal_shared::spec::{EnvSpec, GoalModel};
+use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport, WireBelief, MAX_AGENTS, NO_GOAL};
+
+use crate::estimators::{action_inference_update, observer_model_update};
+use crate::q_learning::QLearning;
+use crate::recognizer::Recognizer;
+use crate::sarsa::Sarsa;
+use crate::tabular::QTable;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AgentError {
+    #[error("agent {agent}: observation addressed to agent {addressee}")]
+    WrongAddressee { agent: usize, addressee: usize },
+    #[error("agent {agent}: expected observation for episode {expected_episode} step {expected_step}, got episode {episode} step {step}")]
+    OutOfOrder { agent: usize, expected_episode: u64, expected_step: u32, episode: u64, step: u32 },
+    #[error("agent {agent}: observation of agent {other} has action {action}, outside 0..{n_actions}")]
+    BadAction { agent: usize, other: usize, action: u32, n_actions: usize },
+    #[error("agent {agent}: centralized mode needs the observers' beliefs before acting at step {step}")]
+    MissingObserverBeliefs { agent: usize, step: u32 },
+    #[error("agent {agent}: expected {expected} observer beliefs, got {got}")]
+    WrongObserverCount { agent: usize, expected: usize, got: usize },
+    #[error("agent {agent}: act called before an observation")]
+    NoObservation { agent: usize },
+    #[error("agent {agent}: {message}")]
+    Unsupported { agent: usize, message: String },
+    #[error("agent {agent}: observer weights: {message}")]
+    Weights { agent: usize, message: String },
+}
+
+/// The learner of a tabular agent.
+#[derive(Debug, Clone, Copy)]
+enum Learner {
+    Q(QLearning),
+    Sarsa(Sarsa),
+}
+
+/// What survives episodes (and goes into checkpoints).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentState {
+    pub id: usize,
+    /// The next episode this agent expects.
+    pub next_episode: u64,
+    pub q: QTable,
+    /// `recognizers[j]`: the model of agent `j`'s goal-conditioned policy (agents with goals).
+    pub recognizers: Vec<Option<Recognizer>>,
+    pub rng: Rng,
+}
+
+/// Per-episode working state, rebuilt at every step 0.
+#[derive(Debug, Clone)]
+struct Episode {
+    episode: u64,
+    /// The step of the last observation taken.
+    step: u32,
+    observed: bool,
+    acted: bool,
+    obs: Observation,
+    goal: Option<usize>,
+    /// `beliefs[j]`: `b^j_t`, this agent's belief about agent `j`'s goal.
+    beliefs: [Option<Belief>; MAX_AGENTS],
+    /// Decentralized `b^{i|j}` estimates, by observer.
+    estimates: [Belief; MAX_AGENTS],
+    /// Centralized `b^{i|j}` as received for the current step.
+    received: Option<Belief>,
+    estimate: Option<Belief>,
+    prev_estimate: Option<Belief>,
+    /// (state, action) taken at `t - 1`.
+    prev: Option<(usize, usize)>,
+    report: StepReport,
+}
+
+/// Largest dense Q-table (states); beyond it an agent refuses to start rather than exhaust memory.
+pub const MAX_DENSE_STATES: usize = 1 << 24;
+
+pub struct MaalAgent {
+    state: AgentState,
+    spec: EnvSpec,
+    config: TrainConfig,
+    learner: Learner,
+    weights: Option<ObserverWeights>,
+    observers: Vec<usize>,
+    /// The agent whose cell and goal a follower's tabular state includes.
+    leader: Option<usize>,
+    goal_model: Option<Box<dyn GoalModel + Send>>,
+    evaluation: bool,
+    ep: Episode,
+}
+
+impl MaalAgent {
+    /// A fresh agent `id` for the domain `spec` under `config`. `goal_model` is required by the
+    /// `action-inference` estimator (the domain's goal-directed model of the observers).
+    pub fn new(
+        id: usize,
+        spec: &EnvSpec,
+        config: &TrainConfig,
+        goal_model: Option<Box<dyn GoalModel + Send>>,
+    ) -> Result<Self, AgentError> {
+        let n = spec.n_agents();
+        let (n_cells, n_goals, n_actions) = (spec.n_cells, spec.n_goals(), spec.n_actions());
+        if n_cells == 0 || n_actions == 0 {
+            return Err(AgentError::Unsupported {
+                agent: id,
+                message: "tabular learners need discrete cells and actions".into(),
+            });
+        }
+        let leader = (0..n).find(|&j| spec.has_private_goal(j));
+        let has_goal = spec.has_private_goal(id);
+        let joint = n_cells
+            .checked_pow(n as u32)
+            .filter(|&j| j.saturating_mul(n_goals + 1) <= MAX_DENSE_STATES)
+            .ok_or_else(|| AgentError::Unsupported {
+                agent: id,
+                message: format!(
+                    "{n} agents on {n_cells} cells: the joint state table would exceed {MAX_DENSE_STATES} states"
+                ),
+            })?;
+        let states = if has_goal {
+            joint * n_goals
+        } else if config.method.uses_recognition() {
+            joint * (n_goals + 1)
+        } else {
+            joint
+        };
+        let recognizers = (0..n)
+            .map(|j| {
+                (j != id && spec.has_private_goal(j))
+                    .then(|| Recognizer::new(n_cells, n_goals, n_actions, config.recognizer_prior))
+            })
+            .collect();
+        let observers: Vec<usize> = (0..n).filter(|&j| j != id).collect();
+        let weights = if has_goal {
+            Some(if config.observer_weights.is_empty() {
+                ObserverWeights::uniform(observers.len())
+            } else {
+                ObserverWeights::new(&config.observer_weights, observers.len())
+                    .map_err(|e| AgentError::Weights { agent: id, message: e.to_string() })?
+            })
+        } else {
+            None
+        };
+        if has_goal && config.pi == PiMode::ActionInference && goal_model.is_none() {
+            return Err(AgentError::Unsupported {
+                agent: id,
+                message: "action-inference needs the domain's goal model".into(),
+            });
+        }
+        let learner = if config.method.is_sarsa() {
+            Learner::Sarsa(Sarsa::from(&config.learner))
+        } else {
+            Learner::Q(QLearning::from(&config.learner))
+        };
+        Ok(MaalAgent {
+            state: AgentState {
+                id,
+                next_episode: 0,
+                q: QTable::filled(states, n_actions, config.learner.initial_q),
+                recognizers,
+                rng: agent_rng(config.seed, id),
+            },
+            spec: spec.clone(),
+            config: config.clone(),
+            learner,
+            weights,
+            observers,
+            leader,
+            goal_model,
+            evaluation: false,
+            ep: Episode {
+                episode: 0,
+                step: 0,
+                observed: false,
+                acted: false,
+                obs: Observation::empty(id, n),
+                goal: None,
+                beliefs: [None; MAX_AGENTS],
+                estimates: [Belief::uniform(n_goals); MAX_AGENTS],
+                received: None,
+                estimate: None,
+                prev_estimate: None,
+                prev: None,
+                report: StepReport::empty(id),
+            },
+        })
+    }
+
+    /// Rebuild an agent from its checkpointed state.
+    pub fn restore(
+        spec: &EnvSpec,
+        config: &TrainConfig,
+        goal_model: Option<Box<dyn GoalModel + Send>>,
+        state: AgentState,
+    ) -> Result<Self, AgentError> {
+        let mut a = MaalAgent::new(state.id, spec, config, goal_model)?;
+        if a.state.q.states() != state.q.states() || a.state.q.actions() != state.q.actions() {
+            return Err(AgentError::Unsupported {
+                agent: state.id,
+                message: "checkpoint does not match this maze and method".into(),
+            });
+        }
+        a.state = state;
+        Ok(a)
+    }
+
+    pub fn state(&self) -> &AgentState {
+        &self.state
+    }
+
+    pub fn id(&self) -> usize {
+        self.state.id
+    }
+
+    /// Greedy actions, no learning, no recognizer updates (for `maal show`).
+    pub fn set_evaluation(&mut self, on: bool) {
+        self.evaluation = on;
+    }
+
+    fn has_goal(&self) -> bool {
+        self.spec.has_private_goal(self.state.id)
+    }
+
+    /// Whether `act` needs the observers' actual beliefs first (centralized `P^i`).
+    pub fn wants_observer_beliefs(&self) -> bool {
+        self.has_goal() && self.config.pi == PiMode::Centralized
+    }
+
+    /// The agents whose beliefs about this agent make up `P^i`, in the order
+    /// [`Self::receive_observer_beliefs`] expects them.
+    pub fn observers(&self) -> &[usize] {
+        &self.observers
+    }
+
+    /// This agent's current belief `b^j_t` about agent `j`'s goal (the answer to a query).
+    pub fn belief_about(&self, j: usize) -> Option<&Belief> {
+        self.ep.beliefs.get(j).and_then(|b| b.as_ref())
+    }
+
+    /// The (episode, step) of the last observation taken.
+    pub fn position(&self) -> (u64, u32) {
+        (self.ep.episode, self.ep.step)
+    }
+
+    /// Take observation `t`.
+    pub fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
+        let id = self.state.id;
+        let h = obs.header;
+        if h.agent as usize != id {
+            return Err(AgentError::WrongAddressee { agent: id, addressee: h.agent as usize });
+        }
+        let (expected_episode, expected_step) = if !self.ep.observed || self.ep.obs.done() {
+            (self.state.next_episode, 0)
+        } else {
+            (self.ep.episode, self.ep.step + 1)
+        };
+        if h.episode != expected_episode || h.step != expected_step || (h.step > 0 && !self.ep.acted) {
+            return Err(AgentError::OutOfOrder {
+                agent: id,
+                expected_episode,
+                expected_step,
+                episode: h.episode,
+                step: h.step,
+            });
+        }
+        let n = self.spec.n_agents();
+        let n_actions = self.spec.n_actions();
+        if h.step == 0 {
+            self.start_episode(obs);
+        } else {
+            for j in 0..n {
+                let a = obs.last_actions[j].discrete;
+                if a as usize >= n_actions {
+                    return Err(AgentError::BadAction { agent: id, other: j, action: a, n_actions });
+                }
+            }
+            self.update_beliefs(obs);
+        }
+        if obs.done() {
+            for (j, rec) in self.state.recognizers.iter_mut().enumerate() {
+                if let Some(rec) = rec {
+                    match obs.revealed_goals[j] {
+                        g if g != NO_GOAL && !self.evaluation => rec.reveal(g as usize),
+                        _ => rec.discard_episode(),
+                    }
+                }
+            }
+        }
+        self.ep.obs = *obs;
+        self.ep.step = h.step;
+        self.ep.observed = true;
+        self.ep.acted = false;
+        self.ep.received = None;
+        Ok(())
+    }
+
+    fn start_episode(&mut self, obs: &Observation) {
+        let n = self.spec.n_agents();
+        let ng = self.spec.n_goals();
+        self.ep.episode = obs.header.episode;
+        self.ep.goal = obs.own_goal();
+        for j in 0..n {
+            self.ep.beliefs[j] = self.state.recognizers[j].as_ref().map(|_| Belief::uniform(ng));
+            self.ep.estimates[j] = Belief::uniform(ng);
+        }
+        self.ep.estimate = None;
+        self.ep.prev_estimate = None;
+        self.ep.prev = None;
+        for rec in self.state.recognizers.iter_mut().flatten() {
+            rec.discard_episode();
+        }
+    }
+
+    /// Plan recognition on the others' actions at `t - 1`, and the decentralized estimates.
+    fn update_beliefs(&mut self, obs: &Observation) {
+        let prev_cells = self.ep.obs.cells;
+        for (j, rec) in self.state.recognizers.iter_mut().enumerate() {
+            if let (Some(rec), Some(b)) = (rec.as_mut(), self.ep.beliefs[j].as_mut()) {
+                rec.observe(b, prev_cells[j], obs.last_actions[j].discrete as usize);
+            }
+        }
+        let Some(_) = self.ep.goal else { return };
+        let id = self.state.id;
+        let n_actions = self.spec.n_actions();
+        let n_goals = self.spec.n_goals();
+        match self.config.pi {
+            PiMode::Centralized => {}
+            PiMode::ObserverModel => {
+                // every observer sees the same actions: one estimate, kept in slot 0
+                let cell = prev_cells[id] as usize;
+                let q = &self.state.q;
+                observer_model_update(
+                    &mut self.ep.estimates[0],
+                    n_actions,
+                    self.config.observer_model_temperature,
+                    obs.last_actions[id].discrete as usize,
+                    |g| q.row(cell * n_goals + g),
+                );
+            }
+            PiMode::ActionInference => {
+                let model = self.goal_model.as_deref().expect("checked in new");
+                for &j in &self.observers {
+                    action_inference_update(
+                        &mut self.ep.estimates[j],
+                        model,
+                        n_actions,
+                        self.config.action_inference_temperature,
+                        prev_cells[j],
+                        obs.last_actions[j].discrete as usize,
+                    );
+                }
+            }
+        }
+    }
+
+    /// Centralized `P^i`: the observers' actual beliefs about this agent at the current step,
+    /// in the order of [`Self::observers`].
+    pub fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError> {
+        let id = self.state.id;
+        let w = self.weights.as_ref().ok_or(AgentError::Unsupported {
+            agent: id,
+            message: "only an agent with a private goal has observers".into(),
+        })?;
+        if beliefs.len() != self.observers.len() {
+            return Err(AgentError::WrongObserverCount {
+                agent: id,
+                expected: self.observers.len(),
+                got: beliefs.len(),
+            });
+        }
+        self.ep.received = Some(w.aggregate(beliefs));
+        Ok(())
+    }
+
+    /// `b_hat^i_t` for the current step (Eq. p).
+    fn current_estimate(&self) -> Result<Option<Belief>, AgentError> {
+        let Some(w) = &self.weights else {
+            return Ok(None);
+        };
+        if self.ep.goal.is_none() {
+            return Ok(None);
+        }
+        Ok(Some(match self.config.pi {
+            PiMode::Centralized => self
+                .ep
+                .received
+                .ok_or(AgentError::MissingObserverBeliefs { agent: self.state.id, step: self.ep.step })?,
+            PiMode::ObserverModel => self.ep.estimates[0],
+            PiMode::ActionInference => {
+                let per: [Belief; MAX_AGENTS] =
+                    std::array::from_fn(|k| self.ep.estimates[self.observers.get(k).copied().unwrap_or(0)]);
+                w.aggregate(&per[..self.observers.len()])
+            }
+        }))
+    }
+
+    /// The tabular state of the current observation: the joint positions of all agents, then
+    /// the agent's own goal (leader) or its predicted goal (follower; not under `iql`).
+    fn encode_state(&self) -> usize {
+        let o = &self.ep.obs;
+        let n_cells = self.spec.n_cells;
+        let joint = o.cells[..self.spec.n_agents()].iter().rev().fold(0usize, |acc, &c| acc * n_cells + c as usize);
+        let ng = self.spec.n_goals();
+        if let Some(g) = self.ep.goal {
+            return joint * ng + g;
+        }
+        if !self.config.method.uses_recognition() {
+            return joint;
+        }
+        let pred =
+            match self.leader.and_then(|l| self.ep.beliefs[l]).map(|b| b.predict(self.config.undecided_threshold)) {
+                Some(Prediction::Goal(g)) => g,
+                _ => ng,
+            };
+        joint * (ng + 1) + pred
+    }
+
+    /// Learn from the transition ending at observation `t` and choose the action for `t`
+    /// (`None` when the episode is over).
+    pub fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
+        let id = self.state.id;
+        if !self.ep.observed || self.ep.acted {
+            return Err(AgentError::NoObservation { agent: id });
+        }
+        let estimate = self.current_estimate()?;
+        let klg = match (self.ep.goal, &estimate) {
+            (Some(g), Some(b)) => legibility_gain(self.ep.prev_estimate.as_ref(), b, g),
+            _ => 0.0,
+        };
+        let obs = self.ep.obs;
+        let r_tilde = if obs.header.step == 0 { 0.0 } else { shaped_reward(obs.reward, self.config.beta, klg) };
+        let s = self.encode_state();
+        let epsilon = if self.evaluation { 0.0 } else { self.config.epsilon(obs.header.episode) };
+        let done = obs.done();
+        let action = if done && !(obs.truncated() && matches!(self.learner, Learner::Sarsa(_))) {
+            None
+        } else {
+            Some(self.state.q.epsilon_greedy(s, epsilon, &mut self.state.rng))
+        };
+        if let (Some((s0, a0)), false) = (self.ep.prev, self.evaluation) {
+            let q = &mut self.state.q;
+            match self.learner {
+                Learner::Q(l) => l.update(q, s0, a0, r_tilde, (!obs.terminated()).then_some(s)),
+                Learner::Sarsa(l) => l.update(
+                    q,
+                    s0,
+                    a0,
+                    r_tilde,
+                    if obs.terminated() { None } else { Some((s, action.expect("chosen above"))) },
+                ),
+            }
+        }
+        self.ep.prev = action.map(|a| (s, a));
+        self.ep.prev_estimate = estimate;
+        self.ep.estimate = estimate;
+        self.ep.acted = true;
+
+        let r = &mut self.ep.report;
+        r.header = MessageHeader { episode: obs.header.episode, step: obs.header.step, agent: id as u32 };
+        r.shaped_reward = r_tilde;
+        r.legibility_gain = klg;
+        for j in 0..self.spec.n_agents() {
+            r.beliefs[j] = WireBelief::from(self.ep.beliefs[j].as_ref());
+        }
+        r.estimate = WireBelief::from(estimate.as_ref());
+        if done {
+            self.state.next_episode = obs.header.episode + 1;
+            return Ok(None);
+        }
+        Ok(action.map(ActionData::discrete))
+    }
+
+    /// What the agent believed and estimated at the step it last acted on.
+    pub fn report(&self) -> &StepReport {
+        &self.ep.report
+    }
+
+    /// The Q-values of the current observation's state (for displays and debugging).
+    pub fn q_values(&self) -> &[f64] {
+        self.state.q.row(self.encode_state())
+    }
+
+    /// The greedy action in the current observation without randomness (for displays).
+    pub fn greedy_action(&self) -> usize {
+        self.state.q.greedy_deterministic(self.encode_state())
+    }
+}

@@ -1,0 +1,256 @@
+//! The env-server's side of a training run: the lockstep loop of DESIGN §3, metrics, the run
+//! directory and checkpoints. Agents are reached only through an [`AgentLink`], so the same loop
+//! runs with the agents in this process (the in-process runner) or in their own processes.
+//!
+//! One episode: reset; then for t = 0, 1, ...: hand observation `t` to every agent and collect
+//! exactly one action and one report per agent (the link validates who sent what), record the
+//! metrics of step `t`, and step the environment, until the episode terminates or is truncated
+//! (the agents still take the last observation, to learn and to see the revealed goal).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use maal_shared::config::TrainConfig;
+use maal_shared::metrics::{EpisodeRecorder, WindowSummary};
+use maal_shared::rundir::{load_checkpoint, read_metrics, save_checkpoint, MetricsWriter, RunDir, RunDirError};
+use maal_shared::seeding::{env_rng, Rng};
+use maal_shared::spec::EnvSpec;
+use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
+
+use crate::env::{EnvError, Environment};
+
+/// A failure of the agents' side, with the agent it concerns where known.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct LinkError {
+    /// The agent at fault, if one is.
+    pub agent: Option<usize>,
+    pub message: String,
+}
+
+impl LinkError {
+    pub fn agent(agent: usize, message: impl Into<String>) -> Self {
+        LinkError { agent: Some(agent), message: message.into() }
+    }
+}
+
+/// How the env-server reaches its agents.
+pub trait AgentLink {
+    /// Deliver observation `t` to every agent and collect, per agent, its report for step `t`
+    /// and (unless the episode is over) its action for step `t`.
+    fn exchange(
+        &mut self,
+        obs: &[Observation],
+        actions: &mut [ActionData],
+        reports: &mut [StepReport],
+    ) -> Result<(), LinkError>;
+
+    /// Have every agent write its checkpoint for `episodes` completed episodes into `dir`.
+    fn checkpoint(&mut self, dir: &RunDir, episodes: u64) -> Result<(), LinkError>;
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    RunDir(#[from] RunDirError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    #[error("report from agent {agent} ({name}): {message}")]
+    BadReport { agent: usize, name: String, message: String },
+    #[error("cannot resume {dir}: {message}")]
+    Resume { dir: PathBuf, message: String },
+}
+
+/// The env side's checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EnvCheckpoint {
+    pub next_episode: u64,
+    pub rng: Rng,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub method: String,
+    pub beta: f64,
+    pub pi: String,
+    pub seed: u64,
+    pub episodes: u64,
+    pub agents: Vec<String>,
+    /// Metrics over the last `summary_window` fraction of episodes.
+    pub last_window: WindowSummary,
+    /// Metrics over all episodes.
+    pub all_episodes: WindowSummary,
+    /// Wall time of this invocation (a resumed run counts only the resumed part).
+    pub wall_time_s: f64,
+    pub episodes_this_invocation: u64,
+    pub episodes_per_s: f64,
+    pub env_steps_per_s: f64,
+    pub resumed_from: Option<u64>,
+}
+
+impl RunSummary {
+    /// A summary a person can read at the end of a run.
+    pub fn to_text(&self) -> String {
+        let w = &self.last_window;
+        let gap = w.oracle_gap.map_or("n/a (no success)".into(), |g| format!("{g:.3}"));
+        format!(
+            "method {} (beta {}, P^i {}), seed {}, {} episodes\n\
+             last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n\
+             wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s",
+            self.method, self.beta, self.pi, self.seed, self.episodes,
+            w.episodes, w.success_rate, w.score, w.pcr, w.ptr, gap, w.estimator_error, w.mean_steps,
+            self.wall_time_s, self.episodes_this_invocation, self.episodes_per_s, self.env_steps_per_s
+        )
+    }
+}
+
+/// Options of a run that are not part of its config (they do not change its results).
+#[derive(Debug, Clone, Default)]
+pub struct SessionOptions {
+    pub quiet: bool,
+    /// Continue from the run directory's latest checkpoint.
+    pub resume: bool,
+    /// Stop after this many episodes in all (for tests of interrupted runs).
+    pub stop_after: Option<u64>,
+}
+
+fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> Result<(), SessionError> {
+    let bad = |message: String| SessionError::BadReport { agent: i, name: spec.agents[i].name.clone(), message };
+    let h = r.header;
+    if h.agent as usize != i || h.episode != obs.header.episode || h.step != obs.header.step {
+        return Err(bad(format!(
+            "header (episode {}, step {}, agent {}) does not match (episode {}, step {}, agent {i})",
+            h.episode, h.step, h.agent, obs.header.episode, obs.header.step
+        )));
+    }
+    for (j, b) in r.beliefs.iter().enumerate().take(spec.n_agents()) {
+        b.decode().map_err(|e| bad(format!("belief about agent {j}: {e}")))?;
+    }
+    r.estimate.decode().map_err(|e| bad(format!("estimate: {e}")))?;
+    if !r.shaped_reward.is_finite() {
+        return Err(bad(format!("shaped reward {} is not finite", r.shaped_reward)));
+    }
+    Ok(())
+}
+
+/// Run (or resume) training to `config.episodes` episodes, writing the run directory.
+pub fn run_session(
+    config: &TrainConfig,
+    env: &mut dyn Environment,
+    link: &mut dyn AgentLink,
+    dir: &RunDir,
+    opts: &SessionOptions,
+) -> Result<RunSummary, SessionError> {
+    let spec = env.spec().clone();
+    let n = spec.n_agents();
+    let names = spec.agent_names();
+    let (start, mut rng, mut rows, resumed_from) = if opts.resume {
+        let resume_err = |message: String| SessionError::Resume { dir: dir.root.clone(), message };
+        let Some(done) = dir.latest_checkpoint()? else {
+            return Err(resume_err("no complete checkpoint in checkpoints/".into()));
+        };
+        let ck: EnvCheckpoint = load_checkpoint(&dir.env_checkpoint(done))?;
+        let mut rows = read_metrics(&dir.metrics())?;
+        if (rows.len() as u64) < ck.next_episode {
+            return Err(resume_err(format!(
+                "metrics.csv has {} episodes, the checkpoint {}",
+                rows.len(),
+                ck.next_episode
+            )));
+        }
+        rows.truncate(ck.next_episode as usize);
+        (ck.next_episode, ck.rng, rows, Some(ck.next_episode))
+    } else {
+        maal_shared::rundir::atomic_write(&dir.config(), config.to_toml().as_bytes())?;
+        (0, env_rng(config.seed), Vec::new(), None)
+    };
+    rows.reserve(config.episodes.saturating_sub(start) as usize);
+    let mut writer = MetricsWriter::start(&dir.metrics(), &names, &rows)?;
+    let end = opts.stop_after.map_or(config.episodes, |s| s.min(config.episodes));
+
+    let bar = if opts.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(config.episodes);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:40}] {pos}/{len} episodes, {per_sec}, eta {eta} {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        b.set_position(start);
+        b
+    };
+
+    let mut recorder = EpisodeRecorder::new(&spec, config.undecided_threshold);
+    let mut obs = [Observation::empty(0, n); MAX_AGENTS];
+    let mut actions = [ActionData::NONE; MAX_AGENTS];
+    let mut reports = [StepReport::empty(0); MAX_AGENTS];
+    let mut recent_success = 0u32;
+    let mut steps_total = 0u64;
+    let t0 = Instant::now();
+    for e in start..end {
+        env.reset(e, &mut rng, &mut obs[..n]);
+        recorder.begin(&env.goals());
+        let mut t = 0u32;
+        loop {
+            link.exchange(&obs[..n], &mut actions[..n], &mut reports[..n])?;
+            for i in 0..n {
+                check_report(&spec, &obs[i], i, &reports[i])?;
+            }
+            recorder.record_step(t, &obs[..n], &reports[..n]);
+            if obs[0].done() {
+                break;
+            }
+            env.step(&actions[..n], &mut obs[..n])?;
+            t += 1;
+        }
+        steps_total += t as u64;
+        let m = recorder.finish(e, t, &obs[0], env.oracle_steps());
+        recent_success += m.success as u32;
+        writer.append(&m)?;
+        rows.push(m);
+        let done = e + 1;
+        if done % 1000 == 0 {
+            bar.set_message(format!("success {:.2}", recent_success as f64 / 1000.0));
+            recent_success = 0;
+        }
+        bar.inc(1);
+        if done % config.checkpoint_every == 0 || done == config.episodes {
+            writer.flush()?;
+            dir.prepare_checkpoint(done)?;
+            link.checkpoint(dir, done)?;
+            save_checkpoint(&dir.env_checkpoint(done), &EnvCheckpoint { next_episode: done, rng: rng.clone() })?;
+            dir.prune_checkpoints(done)?;
+        }
+    }
+    writer.flush()?;
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    let ran = end - start;
+    let summary = RunSummary {
+        method: config.method.name().into(),
+        beta: config.beta,
+        pi: config.pi.name().into(),
+        seed: config.seed,
+        episodes: rows.len() as u64,
+        agents: names,
+        last_window: WindowSummary::of_tail(&rows, config.summary_window),
+        all_episodes: WindowSummary::of(&rows),
+        wall_time_s: wall,
+        episodes_this_invocation: ran,
+        episodes_per_s: ran as f64 / wall.max(1e-9),
+        env_steps_per_s: steps_total as f64 / wall.max(1e-9),
+        resumed_from,
+    };
+    let json = serde_json::to_vec_pretty(&summary).expect("a summary serialises");
+    maal_shared::rundir::atomic_write(&dir.summary(), &json)?;
+    Ok(summary)
+}

@@ -1,0 +1,137 @@
+//! Command-line arguments shared by `maal train` and (later) the launcher: defaults, then the
+//! `--config` file, then the flags, resolved into one [`TrainConfig`].
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use maal_shared::config::{Method, PiMode, TrainConfig};
+
+fn parse_method(s: &str) -> Result<Method, String> {
+    Method::parse(s)
+        .ok_or_else(|| format!("unknown method {s:?}; choose one of {}", Method::ALL.map(|m| m.name()).join(", ")))
+}
+
+fn parse_pi(s: &str) -> Result<PiMode, String> {
+    PiMode::parse(s)
+        .ok_or_else(|| format!("unknown P^i mode {s:?}; choose one of {}", PiMode::ALL.map(|m| m.name()).join(", ")))
+}
+
+/// The flags that define a training run.
+#[derive(Debug, Clone, Args, Default)]
+pub struct TrainArgs {
+    /// Maze file (default: the paper's Lead-Follow Maze, embedded)
+    #[arg(long)]
+    pub maze: Option<PathBuf>,
+    /// iql, ql, ql-maal or sarsa-maal
+    #[arg(long, value_parser = parse_method)]
+    pub method: Option<Method>,
+    /// Legibility weight beta (default 0.01 for the MAAL methods, 0 otherwise)
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// How the leader obtains P^i: centralized, observer-model or action-inference
+    #[arg(long, value_parser = parse_pi)]
+    pub pi: Option<PiMode>,
+    /// Number of training episodes (default 250000)
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Run seed (default 0)
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Place this many followers on the maze's follower start
+    #[arg(long)]
+    pub followers: Option<usize>,
+    /// Checkpoint every N episodes (default 50000; always at the end)
+    #[arg(long)]
+    pub checkpoint_every: Option<u64>,
+    /// TOML file with any TrainConfig fields; flags override it
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+impl TrainArgs {
+    /// Whether any flag that changes the run's config was given.
+    pub fn sets_config(&self) -> bool {
+        self.maze.is_some()
+            || self.method.is_some()
+            || self.beta.is_some()
+            || self.pi.is_some()
+            || self.episodes.is_some()
+            || self.seed.is_some()
+            || self.followers.is_some()
+            || self.checkpoint_every.is_some()
+            || self.config.is_some()
+    }
+
+    /// Defaults, then the config file, then the flags.
+    pub fn resolve(&self) -> Result<TrainConfig> {
+        let mut c = match &self.config {
+            Some(p) => TrainConfig::from_toml_file(p)?,
+            None => TrainConfig::default(),
+        };
+        if let Some(m) = self.method {
+            c.method = m;
+            if !m.is_maal() && self.beta.is_none() {
+                c.beta = 0.0;
+            }
+        }
+        if let Some(b) = self.beta {
+            c.beta = b;
+        }
+        if let Some(p) = self.pi {
+            c.pi = p;
+        }
+        if let Some(e) = self.episodes {
+            c.episodes = e;
+        }
+        if let Some(s) = self.seed {
+            c.seed = s;
+        }
+        if let Some(k) = self.followers {
+            c.followers = Some(k);
+        }
+        if let Some(k) = self.checkpoint_every {
+            c.checkpoint_every = k;
+        }
+        if let Some(m) = &self.maze {
+            c.maze = Some(m.clone());
+        }
+        c.validate().map_err(|e| {
+            anyhow::anyhow!(
+                "{e} (check the flags{})",
+                self.config.as_ref().map_or(String::new(), |p| format!(" and {}", p.display()))
+            )
+        })?;
+        Ok(c)
+    }
+}
+
+/// The default run directory for a config: `runs/<method>_beta<b>_<pi>_seed<s>`.
+pub fn default_out(c: &TrainConfig) -> PathBuf {
+    PathBuf::from("runs").join(format!("{}_beta{}_{}_seed{}", c.method.name(), c.beta, c.pi.name(), c.seed))
+}
+
+/// Refuse to write over a finished or started run unless asked to.
+pub fn check_fresh_out(out: &Path, force: bool) -> Result<()> {
+    if out.join("metrics.csv").exists() {
+        if !force {
+            bail!(
+                "{} already holds a run; continue it with --resume {}, or pass --force to start over",
+                out.display(),
+                out.display()
+            );
+        }
+        std::fs::remove_dir_all(out).with_context(|| format!("removing {}", out.display()))?;
+    }
+    Ok(())
+}
+
+/// The config of a run directory being resumed.
+pub fn config_of_run(dir: &Path) -> Result<TrainConfig> {
+    let p = dir.join("config.toml");
+    if !p.exists() {
+        bail!("{} is not a run directory: {} is missing", dir.display(), p.display());
+    }
+    Ok(TrainConfig::from_toml_file(&p)?)
+}

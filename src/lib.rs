@@ -1,0 +1,11 @@
+//! # maal
+//!
+//! The user's front door to Multiagent Active Legibility: `maal train` (in one process),
+//! `maal show` (the maze and greedy trajectories), `maal bench`. The mathematics live in
+//! `maal-shared`, the domains in `maal-env-server`, the learners in `maal-agents`; this crate
+//! wires them together and parses arguments.
+
+pub mod bench;
+pub mod cli;
+pub mod runner;
+pub mod show;

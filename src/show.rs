@@ -1,0 +1,176 @@
+//! `maal show`: the maze in the terminal, and with a run, the greedy trajectory of the trained
+//! agents for each goal drawn on it.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use maal_env_server::env::Environment;
+use maal_env_server::lfm::{maze_spec, LeadFollowMaze};
+use maal_env_server::maze::Maze;
+use maal_shared::belief::Prediction;
+use maal_shared::config::TrainConfig;
+use maal_shared::rundir::RunDir;
+use maal_shared::wire::{ActionData, Observation, MAX_AGENTS};
+
+use crate::runner::{build_agent, load_maze};
+
+/// One greedy episode of trained agents with a chosen goal.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    pub goal: usize,
+    /// Cells of every agent at t = 0..=T.
+    pub cells: Vec<Vec<u32>>,
+    /// The (first) follower's prediction of the leader's goal at t = 0..=T.
+    pub predictions: Vec<Prediction>,
+    pub success: bool,
+}
+
+/// Roll out the greedy policy of the run in `dir` for every goal.
+pub fn greedy_trajectories(dir: &Path) -> Result<(Maze, Vec<Trajectory>)> {
+    let config = crate::cli::config_of_run(dir)?;
+    let rd = RunDir { root: dir.to_path_buf() };
+    let done = rd.latest_checkpoint()?.with_context(|| format!("{}: no complete checkpoint to show", dir.display()))?;
+    let maze = load_maze(&config)?;
+    let spec = maze_spec(&maze, &config.rules);
+    let mut out = Vec::new();
+    for goal in 0..maze.n_exits() {
+        let mut agents = (0..spec.n_agents())
+            .map(|i| build_agent(i, &spec, &maze, &config, Some((&rd, done))))
+            .collect::<Result<Vec<_>>>()?;
+        agents.iter_mut().for_each(|a| a.set_evaluation(true));
+        out.push(rollout(&config, &maze, &mut agents, goal)?);
+    }
+    Ok((maze, out))
+}
+
+fn rollout(
+    config: &TrainConfig,
+    maze: &Maze,
+    agents: &mut [maal_agents::agent::MaalAgent],
+    goal: usize,
+) -> Result<Trajectory> {
+    let n = agents.len();
+    let mut env = LeadFollowMaze::new(maze.clone(), config.rules);
+    let mut obs = [Observation::empty(0, n); MAX_AGENTS];
+    let episode = agents[0].state().next_episode;
+    env.reset_with_goal(episode, goal, &mut obs[..n]);
+    let mut t = Trajectory { goal, cells: Vec::new(), predictions: Vec::new(), success: false };
+    let mut actions = [ActionData::NONE; MAX_AGENTS];
+    loop {
+        t.cells.push(obs[0].cells[..n].to_vec());
+        for (i, a) in agents.iter_mut().enumerate() {
+            a.observe(&obs[i])?;
+        }
+        t.predictions.push(
+            agents
+                .get(1)
+                .and_then(|f| f.belief_about(0))
+                .map_or(Prediction::Undecided, |b| b.predict(config.undecided_threshold)),
+        );
+        if obs[0].done() {
+            t.success = obs[0].success();
+            break;
+        }
+        for i in 0..n {
+            if agents[i].wants_observer_beliefs() {
+                let beliefs: Vec<_> = agents[i]
+                    .observers()
+                    .to_vec()
+                    .iter()
+                    .map(|&j| *agents[j].belief_about(i).expect("observers track the leader"))
+                    .collect();
+                agents[i].receive_observer_beliefs(&beliefs)?;
+            }
+        }
+        for (i, a) in agents.iter_mut().enumerate() {
+            actions[i] = a.act()?.unwrap_or(ActionData::NONE);
+        }
+        env.step(&actions[..n], &mut obs[..n])?;
+    }
+    Ok(t)
+}
+
+/// The map with the leader's route (`*`), the follower's (`+`), shared cells (`@`).
+pub fn draw(maze: &Maze, t: &Trajectory) -> String {
+    let mut marks = Vec::new();
+    let n = t.cells.first().map_or(0, |c| c.len());
+    let mut leader = std::collections::HashSet::new();
+    let mut follower = std::collections::HashSet::new();
+    for c in &t.cells {
+        leader.insert(c[0]);
+        for &f in &c[1..n] {
+            follower.insert(f);
+        }
+    }
+    for &c in &leader {
+        marks.push((c, if follower.contains(&c) { '@' } else { '*' }));
+    }
+    for &c in &follower {
+        if !leader.contains(&c) {
+            marks.push((c, '+'));
+        }
+    }
+    marks.push((maze.leader_start, 'L'));
+    for &f in &maze.follower_starts {
+        marks.push((f, 'F'));
+    }
+    for (g, &c) in maze.exit_cells.iter().enumerate() {
+        marks.push((c, maze.exit_letters[g]));
+    }
+    marks.sort_by_key(|m| m.0);
+    maze.render(&marks)
+}
+
+/// The text `maal show` prints.
+pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String> {
+    let mut s = String::new();
+    match run {
+        None => {
+            let maze = match maze_file {
+                Some(p) => Maze::from_file(p)?,
+                None => Maze::default_maze(),
+            };
+            let marks: Vec<_> = std::iter::once((maze.leader_start, 'L'))
+                .chain(maze.follower_starts.iter().map(|&f| (f, 'F')))
+                .collect();
+            writeln!(
+                s,
+                "{}x{} maze, exits {}, {} follower(s)",
+                maze.rows,
+                maze.cols,
+                maze.exit_letters.iter().collect::<String>(),
+                maze.follower_starts.len()
+            )?;
+            s.push_str(&maze.render(&marks));
+            for (g, &e) in maze.exit_letters.iter().enumerate() {
+                writeln!(
+                    s,
+                    "exit {e}: leader {} steps, oracle team {} steps",
+                    maze.distance(g, maze.leader_start),
+                    maze.oracle_steps(g)
+                )?;
+            }
+        }
+        Some(dir) => {
+            let (maze, trajs) = greedy_trajectories(dir)?;
+            for t in &trajs {
+                let letter = maze.exit_letters[t.goal];
+                let steps = t.cells.len() - 1;
+                let first_correct = t.predictions.iter().rposition(|p| !p.is_correct(t.goal)).map_or(0, |k| k + 1);
+                writeln!(
+                    s,
+                    "goal {letter}: {} in {steps} steps (oracle {}); follower predicts {letter} from step {}",
+                    if t.success { "success" } else { "no success" },
+                    maze.oracle_steps(t.goal),
+                    if first_correct > steps { "never".to_string() } else { first_correct.to_string() }
+                )?;
+                s.push_str(&draw(&maze, t));
+                s.push('\n');
+            }
+            s.push_str("* leader, + follower, @ both\n");
+        }
+    }
+    Ok(s)
+}

@@ -1,0 +1,200 @@
+//! In-process training end to end: learning on a maze whose optimum is known, determinism,
+//! resume equality, and the CLI's errors on bad input.
+
+use std::path::Path;
+use std::process::Command;
+
+use maal::runner::train_in_process;
+use maal_env_server::session::SessionOptions;
+use maal_shared::config::{Method, PiMode, TrainConfig};
+
+fn tiny(method: Method, beta: f64, pi: PiMode, episodes: u64) -> TrainConfig {
+    TrainConfig {
+        method,
+        beta,
+        pi,
+        episodes,
+        seed: 3,
+        maze: Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny.maze")),
+        checkpoint_every: 500,
+        ..Default::default()
+    }
+}
+
+fn quiet() -> SessionOptions {
+    SessionOptions { quiet: true, ..Default::default() }
+}
+
+/// Tiny maze `#AFLB#`. The follower cannot know the goal at t = 0, and stepping left onto A
+/// fails when the goal is B, so no team finishes both goals in 2 steps (the oracle time).
+/// The optimum takes 2.5 steps on average: either the follower waits one step for the leader's
+/// first move (A in 2, B in 3), or it steps right at once, which is safe (B in 2, A in 3).
+#[test]
+fn learners_reach_the_known_optimum_on_the_tiny_maze() {
+    for (method, beta) in [(Method::QlMaal, 0.01), (Method::SarsaMaal, 0.01), (Method::Ql, 0.0), (Method::Iql, 0.0)] {
+        let dir = tempfile::tempdir().unwrap();
+        let c = tiny(method, beta, PiMode::ObserverModel, 20_000);
+        let s = train_in_process(&c, dir.path(), &quiet()).unwrap();
+        // the last 10% of episodes (epsilon 0.01) behave optimally up to exploration noise
+        let w = &s.last_window;
+        assert!(w.success_rate > 0.97, "{method:?}: {w:?}");
+        // independent learners settle on a convention: the 2.5-step optimum, or the follower
+        // waiting for the leader's first move whatever the goal (3 steps, plus exploration noise)
+        let bound = 3.1;
+        assert!(w.mean_steps < bound, "{method:?}: mean team time {} (optimum 2.5)", w.mean_steps);
+        assert!(w.pcr > 0.99, "{method:?}: the follower recognises the goal by the end: {w:?}");
+        let (_, trajs) = maal::show::greedy_trajectories(dir.path()).unwrap();
+        assert!(trajs.iter().all(|t| t.success), "{method:?}: greedy rollouts succeed for both goals");
+    }
+}
+
+#[test]
+fn same_seed_same_metrics_other_seed_other_metrics() {
+    let run = |seed: u64, pi: PiMode| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = TrainConfig { episodes: 1500, checkpoint_every: 1000, seed, pi, ..Default::default() };
+        c.learner.epsilon_decay_fraction = 0.3;
+        train_in_process(&c, dir.path(), &quiet()).unwrap();
+        std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap()
+    };
+    for pi in PiMode::ALL {
+        let a = run(5, pi);
+        assert_eq!(a.lines().count(), 1501);
+        assert_eq!(a, run(5, pi), "{pi:?}");
+        assert_ne!(a, run(6, pi), "{pi:?}");
+    }
+}
+
+#[test]
+fn resumed_run_equals_uninterrupted_run() {
+    for pi in [PiMode::Centralized, PiMode::ActionInference] {
+        let c = TrainConfig {
+            episodes: 2000,
+            checkpoint_every: 500,
+            seed: 11,
+            pi,
+            method: Method::SarsaMaal,
+            ..Default::default()
+        };
+        let whole = tempfile::tempdir().unwrap();
+        let full = train_in_process(&c, whole.path(), &quiet()).unwrap();
+        let part = tempfile::tempdir().unwrap();
+        // interrupted 130 episodes after the checkpoint at 1000: those rows must be redone
+        train_in_process(
+            &c,
+            part.path(),
+            &SessionOptions { quiet: true, stop_after: Some(1130), ..Default::default() },
+        )
+        .unwrap();
+        let cut = std::fs::read_to_string(part.path().join("metrics.csv")).unwrap();
+        assert_eq!(cut.lines().count(), 1131);
+        let resumed =
+            train_in_process(&c, part.path(), &SessionOptions { quiet: true, resume: true, ..Default::default() })
+                .unwrap();
+        assert_eq!(resumed.resumed_from, Some(1000));
+        let a = std::fs::read_to_string(whole.path().join("metrics.csv")).unwrap();
+        let b = std::fs::read_to_string(part.path().join("metrics.csv")).unwrap();
+        assert_eq!(a, b, "{pi:?}");
+        assert_eq!(full.last_window, resumed.last_window);
+        // only the latest checkpoint is kept
+        let kept: Vec<_> = std::fs::read_dir(part.path().join("checkpoints")).unwrap().collect();
+        assert_eq!(kept.len(), 1);
+    }
+}
+
+#[test]
+fn run_directory_holds_config_summary_and_named_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = TrainConfig { episodes: 300, followers: Some(2), pi: PiMode::Centralized, ..Default::default() };
+    train_in_process(&c, dir.path(), &quiet()).unwrap();
+    let back = TrainConfig::from_toml_file(&dir.path().join("config.toml")).unwrap();
+    assert_eq!(back, c);
+    let csv = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "episode",
+        "goal",
+        "success",
+        "steps",
+        "ptr",
+        "final_prediction_correct",
+        "return_leader",
+        "return_follower1",
+        "return_follower2",
+        "shaped_return_leader",
+    ] {
+        assert!(header.split(',').any(|h| h == col), "{col} missing from {header}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 300);
+    assert!(summary["last_window"]["pcr"].as_f64().is_some());
+    // centralized P^i reads the actual beliefs: the estimator error is zero
+    assert!(
+        csv.lines().skip(1).all(|l| l.split(',').nth(8) == Some("0")),
+        "estimator_error must be 0 in centralized mode"
+    );
+}
+
+fn maal(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_maal")).args(args).output().unwrap();
+    (out.status.success(), format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr)))
+}
+
+#[test]
+fn cli_reports_bad_input_clearly() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.maze");
+    std::fs::write(&bad, "#A#B#\n#L.F#\n#..#\n").unwrap();
+    let (ok, msg) = maal(&[
+        "train",
+        "--maze",
+        bad.to_str().unwrap(),
+        "--episodes",
+        "10",
+        "--quiet",
+        "--out",
+        dir.path().join("r").to_str().unwrap(),
+    ]);
+    assert!(!ok && msg.contains("bad.maze:3:5: ragged row"), "{msg}");
+    let (ok, msg) = maal(&["train", "--method", "dqn"]);
+    assert!(!ok && msg.contains("unknown method") && msg.contains("ql-maal"), "{msg}");
+    let (ok, msg) = maal(&["train", "--method", "ql", "--beta", "0.1"]);
+    assert!(!ok && msg.contains("beta = 0"), "{msg}");
+    let (ok, msg) = maal(&["train", "--resume", dir.path().to_str().unwrap()]);
+    assert!(!ok && msg.contains("config.toml is missing"), "{msg}");
+    let (ok, msg) = maal(&["show", "--maze", bad.to_str().unwrap()]);
+    assert!(!ok && msg.contains("ragged row"), "{msg}");
+}
+
+#[test]
+fn cli_train_then_show_then_refuse_to_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let maze = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny.maze");
+    let (ok, msg) = maal(&[
+        "train",
+        "--maze",
+        maze.to_str().unwrap(),
+        "--episodes",
+        "8000",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{msg}");
+    assert!(msg.contains("PCR") && msg.contains("episodes/s"), "{msg}");
+    let (ok, msg) = maal(&["show", "--run", out.to_str().unwrap()]);
+    assert!(ok && msg.contains("goal A: success in") && msg.contains("goal B: success in"), "{msg}");
+    let (ok, msg) = maal(&[
+        "train",
+        "--maze",
+        maze.to_str().unwrap(),
+        "--episodes",
+        "20",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && msg.contains("--resume"), "{msg}");
+}
