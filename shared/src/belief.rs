@@ -130,17 +130,27 @@ impl Belief {
         best
     }
 
-    /// The observer's prediction: the argmax, or `undecided` when its mass is below `threshold`
-    /// or when two goals share the largest mass (so a uniform belief over two goals, 0.5 each,
-    /// is `undecided` too).
-    pub fn predict(&self, threshold: f64) -> Prediction {
-        let g = self.argmax();
-        let tied = (0..self.n).any(|k| k != g && self.p[k] == self.p[g]);
-        if self.p[g] < threshold || tied {
+    /// [`Belief::predict`] on a raw probability slice.
+    pub fn predict_slice(p: &[f64], threshold: f64) -> Prediction {
+        let mut g = 0;
+        for k in 1..p.len() {
+            if p[k] > p[g] {
+                g = k;
+            }
+        }
+        let tied = (0..p.len()).any(|k| k != g && p[k] == p[g]);
+        if p[g] < threshold || tied {
             Prediction::Undecided
         } else {
             Prediction::Goal(g)
         }
+    }
+
+    /// The observer's prediction: the argmax, or `undecided` when its mass is below `threshold`
+    /// or when two goals share the largest mass (so a uniform belief over two goals, 0.5 each,
+    /// is `undecided` too).
+    pub fn predict(&self, threshold: f64) -> Prediction {
+        Self::predict_slice(self.probs(), threshold)
     }
 }
 

@@ -104,15 +104,15 @@ impl EpisodeRecorder {
     }
 
     /// Record observation `t` (unshaped rewards for `t - 1`) and the reports made at `t`.
-    /// Reports were validated by whoever received them.
+    /// Reports must have been validated (`WireBelief::decode`) by whoever received them.
     pub fn record_step(&mut self, t: u32, obs: &[Observation], reports: &[StepReport]) {
         for i in 0..self.n_agents {
             self.returns[i] += obs[i].reward;
             self.shaped[i] += reports[i].shaped_reward;
         }
         for p in &mut self.pairs {
-            let correct = match (self.goals[p.target], reports[p.observer].beliefs[p.target].decode()) {
-                (Some(g), Ok(Some(b))) => b.predict(self.threshold).is_correct(g),
+            let correct = match (self.goals[p.target], reports[p.observer].beliefs[p.target].probs_unchecked()) {
+                (Some(g), Some(b)) => Belief::predict_slice(b, self.threshold).is_correct(g),
                 _ => false,
             };
             if correct && p.correct_from.is_none() {

@@ -148,6 +148,14 @@ impl WireBelief {
     }
 }
 
+impl WireBelief {
+    /// The probabilities, without validation (for a belief already checked with `decode`).
+    #[inline]
+    pub fn probs_unchecked(&self) -> Option<&[f64]> {
+        (self.valid != 0).then(|| &self.probs[..(self.n_goals as usize).min(MAX_GOALS)])
+    }
+}
+
 impl From<&Belief> for WireBelief {
     fn from(b: &Belief) -> Self {
         let mut probs = [0.0; MAX_GOALS];
