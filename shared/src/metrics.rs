@@ -308,6 +308,55 @@ mod tests {
     }
 
     #[test]
+    fn recorder_from_reports_by_hand() {
+        use crate::spec::{ActionSpace, AgentSpec, Role};
+        use crate::wire::{WireBelief, FLAG_SUCCESS, FLAG_TERMINATED};
+        let spec = EnvSpec {
+            agents: vec![
+                AgentSpec { name: "leader".into(), role: Role::Leader },
+                AgentSpec { name: "follower".into(), role: Role::Follower },
+            ],
+            goal_names: vec!["A".into(), "B".into()],
+            action_space: ActionSpace::Discrete { n: 5 },
+            n_cells: 4,
+            n_features: 0,
+            max_steps: 50,
+        };
+        let mut rec = EpisodeRecorder::new(&spec, 0.5);
+        rec.begin(&[Some(1), None]);
+        // follower's belief about the leader at t = 0..=4: undecided, B, A, B, B -> PTR 3/4
+        let follower_beliefs = [[0.5, 0.5], [0.3, 0.7], [0.6, 0.4], [0.2, 0.8], [0.1, 0.9]];
+        // the leader's estimate is the actual belief except at t = 1
+        for (t, fb) in follower_beliefs.iter().enumerate() {
+            let actual = Belief::from_probs(fb).unwrap();
+            let estimate = if t == 1 { Belief::uniform(2) } else { actual };
+            let mut obs = [Observation::empty(0, 2), Observation::empty(1, 2)];
+            obs[0].reward = if t > 0 { -0.01 } else { 0.0 };
+            obs[1].reward = 0.5 * t as f64;
+            let mut reports = [StepReport::empty(0), StepReport::empty(1)];
+            reports[0].estimate = WireBelief::from(&estimate);
+            reports[0].shaped_reward = 1.0;
+            reports[1].beliefs[0] = WireBelief::from(&actual);
+            if t == 4 {
+                obs[0].flags = FLAG_TERMINATED | FLAG_SUCCESS;
+            }
+            rec.record_step(t as u32, &obs, &reports);
+            if t == 4 {
+                let m = rec.finish(7, 4, &obs[0], Some(2));
+                assert_eq!(m.goal, "B");
+                assert!((m.ptr - 0.75).abs() < 1e-12, "{}", m.ptr);
+                assert_eq!(m.final_prediction_correct, 1.0);
+                assert!((m.returns[0] + 0.04).abs() < 1e-12);
+                assert!((m.returns[1] - 5.0).abs() < 1e-12);
+                assert_eq!(m.shaped_returns[0], 5.0);
+                assert_eq!(m.oracle_gap, Some(2.0));
+                let err = kl_divergence(&Belief::from_probs(&[0.3, 0.7]).unwrap(), &Belief::uniform(2)) / 5.0;
+                assert!((m.estimator_error - err).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
     fn tail_window() {
         let rows: Vec<_> = (0..20).map(|i| row(i >= 18, 0.5)).collect();
         let s = WindowSummary::of_tail(&rows, 0.1);
