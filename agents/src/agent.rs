@@ -24,7 +24,10 @@ use maal_shared::legibility::{legibility_gain, shaped_reward};
 use maal_shared::observers::ObserverWeights;
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, GoalModel};
-use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport, WireBelief, MAX_AGENTS, NO_GOAL};
+use maal_shared::wire::{
+    ActionData, MessageHeader, Observation, StepReport, WireBelief, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS,
+    NO_GOAL,
+};
 
 use crate::estimators::{action_inference_update, observer_model_update};
 use crate::q_learning::QLearning;
@@ -92,6 +95,24 @@ struct Episode {
     /// (state, action) taken at `t - 1`.
     prev: Option<(usize, usize)>,
     report: StepReport,
+}
+
+/// The fields of the current observation that `act` needs after it borrowed the agent mutably.
+struct ObsStatus {
+    header: MessageHeader,
+    flags: u32,
+}
+
+impl ObsStatus {
+    fn terminated(&self) -> bool {
+        self.flags & FLAG_TERMINATED != 0
+    }
+    fn truncated(&self) -> bool {
+        self.flags & FLAG_TRUNCATED != 0
+    }
+    fn done(&self) -> bool {
+        self.terminated() || self.truncated()
+    }
 }
 
 /// Largest dense Q-table (states); beyond it an agent refuses to start rather than exhaust memory.
@@ -449,8 +470,9 @@ impl MaalAgent {
             (Some(g), Some(b)) => legibility_gain(self.ep.prev_estimate.as_ref(), b, g),
             _ => 0.0,
         };
-        let obs = self.ep.obs;
-        let r_tilde = if obs.header.step == 0 { 0.0 } else { shaped_reward(obs.reward, self.config.beta, klg) };
+        let (header, reward, flags) = (self.ep.obs.header, self.ep.obs.reward, self.ep.obs.flags);
+        let obs = ObsStatus { header, flags };
+        let r_tilde = if header.step == 0 { 0.0 } else { shaped_reward(reward, self.config.beta, klg) };
         let s = self.encode_state();
         let epsilon = if self.evaluation { 0.0 } else { self.config.epsilon(obs.header.episode) };
         let done = obs.done();

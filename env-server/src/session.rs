@@ -130,9 +130,9 @@ fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> 
         )));
     }
     for (j, b) in r.beliefs.iter().enumerate().take(spec.n_agents()) {
-        b.decode().map_err(|e| bad(format!("belief about agent {j}: {e}")))?;
+        b.validate().map_err(|e| bad(format!("belief about agent {j}: {e}")))?;
     }
-    r.estimate.decode().map_err(|e| bad(format!("estimate: {e}")))?;
+    r.estimate.validate().map_err(|e| bad(format!("estimate: {e}")))?;
     if !r.shaped_reward.is_finite() {
         return Err(bad(format!("shaped reward {} is not finite", r.shaped_reward)));
     }

@@ -58,20 +58,27 @@ impl Belief {
         Belief { n, p }
     }
 
-    /// Build a belief from probabilities, checking that they form a distribution (within 1e-6).
-    pub fn from_probs(probs: &[f64]) -> Result<Self, BeliefError> {
+    /// Check that `probs` form a distribution (within 1e-6) without building a belief.
+    pub fn validate(probs: &[f64]) -> Result<(), BeliefError> {
         if probs.is_empty() || probs.len() > MAX_GOALS {
             return Err(BeliefError::BadGoalCount(probs.len()));
         }
+        let mut sum = 0.0;
         for (index, &value) in probs.iter().enumerate() {
             if !value.is_finite() || value < 0.0 {
                 return Err(BeliefError::BadEntry { index, value });
             }
+            sum += value;
         }
-        let sum: f64 = probs.iter().sum();
         if (sum - 1.0).abs() > 1e-6 {
             return Err(BeliefError::NotNormalised(sum));
         }
+        Ok(())
+    }
+
+    /// Build a belief from probabilities, checking that they form a distribution (within 1e-6).
+    pub fn from_probs(probs: &[f64]) -> Result<Self, BeliefError> {
+        Self::validate(probs)?;
         let mut p = [0.0; MAX_GOALS];
         p[..probs.len()].copy_from_slice(probs);
         Ok(Belief { n: probs.len(), p })

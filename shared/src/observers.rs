@@ -52,6 +52,9 @@ impl ObserverWeights {
     /// Eq. p: the weighted mixture of the observers' beliefs about agent `i`.
     pub fn aggregate(&self, beliefs: &[Belief]) -> Belief {
         assert_eq!(beliefs.len(), self.0.len(), "one belief per observer");
+        if beliefs.len() == 1 {
+            return beliefs[0];
+        }
         let n = beliefs[0].len();
         let mut p = [0.0; MAX_GOALS];
         for (b, w) in beliefs.iter().zip(&self.0) {

@@ -149,6 +149,17 @@ impl WireBelief {
 }
 
 impl WireBelief {
+    /// Check the belief without copying it (absent is fine).
+    pub fn validate(&self) -> Result<(), BeliefError> {
+        if self.valid == 0 {
+            return Ok(());
+        }
+        if self.n_goals == 0 || self.n_goals as usize > MAX_GOALS {
+            return Err(BeliefError::BadGoalCount(self.n_goals as usize));
+        }
+        Belief::validate(&self.probs[..self.n_goals as usize])
+    }
+
     /// The probabilities, without validation (for a belief already checked with `decode`).
     #[inline]
     pub fn probs_unchecked(&self) -> Option<&[f64]> {
