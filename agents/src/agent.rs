@@ -26,14 +26,14 @@ use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, GoalModel};
 use maal_shared::wire::{
     ActionData, MessageHeader, Observation, StepReport, WireBelief, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS,
-    NO_GOAL,
+    MAX_GOALS, NO_GOAL,
 };
 
-use crate::estimators::{action_inference_update, observer_model_update};
+use crate::estimators::action_inference_update;
 use crate::q_learning::QLearning;
 use crate::recognizer::Recognizer;
 use crate::sarsa::Sarsa;
-use crate::tabular::QTable;
+use crate::tabular::{softmax, QTable};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AgentError {
@@ -130,6 +130,10 @@ pub struct MaalAgent {
     goal_model: Option<Box<dyn GoalModel + Send>>,
     evaluation: bool,
     ep: Episode,
+    /// `softmax(Q(s, .) / tau)` per state for the `observer-model` estimator, recomputed only
+    /// after `Q(s, .)` changes (exactly the same numbers as computing it every step).
+    policy_cache: Vec<f64>,
+    policy_valid: Vec<bool>,
 }
 
 impl MaalAgent {
@@ -211,6 +215,8 @@ impl MaalAgent {
             leader,
             goal_model,
             evaluation: false,
+            policy_cache: Vec::new(),
+            policy_valid: Vec::new(),
             ep: Episode {
                 episode: 0,
                 step: 0,
@@ -370,15 +376,13 @@ impl MaalAgent {
             PiMode::Centralized => {}
             PiMode::ObserverModel => {
                 // every observer sees the same actions: one estimate, kept in slot 0
-                let cell = prev_cells[id] as usize;
-                let q = &self.state.q;
-                observer_model_update(
-                    &mut self.ep.estimates[0],
-                    n_actions,
-                    self.config.observer_model_temperature,
-                    obs.last_actions[id].discrete as usize,
-                    |g| q.row(cell * n_goals + g),
-                );
+                let action = obs.last_actions[id].discrete as usize;
+                let joint = self.joint_index(&prev_cells);
+                let mut lik = [0.0; MAX_GOALS];
+                for (g, l) in lik.iter_mut().enumerate().take(n_goals) {
+                    *l = self.observer_policy(joint * n_goals + g)[action];
+                }
+                self.ep.estimates[0].update(|g| lik[g]);
             }
             PiMode::ActionInference => {
                 let model = self.goal_model.as_deref().expect("checked in new");
@@ -394,6 +398,24 @@ impl MaalAgent {
                 }
             }
         }
+    }
+
+    /// The leader's softmax policy in tabular state `s` (the observer-model's `pi_hat`).
+    fn observer_policy(&mut self, s: usize) -> &[f64] {
+        let a = self.spec.n_actions();
+        if self.policy_valid.is_empty() {
+            self.policy_valid = vec![false; self.state.q.states()];
+            self.policy_cache = vec![0.0; self.state.q.states() * a];
+        }
+        if !self.policy_valid[s] {
+            softmax(
+                self.state.q.row(s),
+                self.config.observer_model_temperature,
+                &mut self.policy_cache[s * a..(s + 1) * a],
+            );
+            self.policy_valid[s] = true;
+        }
+        &self.policy_cache[s * a..(s + 1) * a]
     }
 
     /// Centralized `P^i`: the observers' actual beliefs about this agent at the current step,
@@ -437,12 +459,16 @@ impl MaalAgent {
         }))
     }
 
+    /// Mixed-radix index of the joint positions of all agents.
+    fn joint_index(&self, cells: &[u32; MAX_AGENTS]) -> usize {
+        let n_cells = self.spec.n_cells;
+        cells[..self.spec.n_agents()].iter().rev().fold(0usize, |acc, &c| acc * n_cells + c as usize)
+    }
+
     /// The tabular state of the current observation: the joint positions of all agents, then
     /// the agent's own goal (leader) or its predicted goal (follower; not under `iql`).
     fn encode_state(&self) -> usize {
-        let o = &self.ep.obs;
-        let n_cells = self.spec.n_cells;
-        let joint = o.cells[..self.spec.n_agents()].iter().rev().fold(0usize, |acc, &c| acc * n_cells + c as usize);
+        let joint = self.joint_index(&self.ep.obs.cells);
         let ng = self.spec.n_goals();
         if let Some(g) = self.ep.goal {
             return joint * ng + g;
@@ -482,6 +508,9 @@ impl MaalAgent {
             Some(self.state.q.epsilon_greedy(s, epsilon, &mut self.state.rng))
         };
         if let (Some((s0, a0)), false) = (self.ep.prev, self.evaluation) {
+            if let Some(v) = self.policy_valid.get_mut(s0) {
+                *v = false;
+            }
             let q = &mut self.state.q;
             match self.learner {
                 Learner::Q(l) => l.update(q, s0, a0, r_tilde, (!obs.terminated()).then_some(s)),

@@ -3,7 +3,8 @@
 //!
 //! - `observer-model`: `i` runs the Bayesian update an observer would run (Eq. update_belief) on
 //!   its own actions, with its own current softmax policy `softmax(Q_i(s, g, .) / tau)` as the
-//!   observer's `pi_hat`. Every observer sees the same actions, so one estimate serves all.
+//!   observer's `pi_hat`. Every observer sees the same actions, so one estimate serves all. It
+//!   needs the agent's Q-table, so it lives in `agent.rs` (with a per-state policy cache).
 //! - `action-inference`: `i` infers what `j` believes from `j`'s moves. It models `j` as
 //!   goal-directed and Boltzmann-rational toward the goal `j` believes in,
 //!   `P(a^j | s^j, g) = softmax(V(s^j, a^j, g) / tau)` with `V` the domain's goal model (minus the
@@ -32,27 +33,6 @@ fn boltzmann_likelihoods(
         softmax(&values[..n_actions], temperature, &mut probs[..n_actions]);
         *l = probs[action];
     }
-}
-
-/// `observer-model`: update `estimate` with agent `i`'s own action, using `q_row(g)` as its
-/// action values in the state it acted from under goal `g`.
-pub fn observer_model_update<'q>(
-    estimate: &mut Belief,
-    n_actions: usize,
-    temperature: f64,
-    action: usize,
-    q_row: impl Fn(usize) -> &'q [f64],
-) {
-    let mut lik = [0.0; MAX_GOALS];
-    boltzmann_likelihoods(
-        estimate.len(),
-        n_actions,
-        temperature,
-        action,
-        |g, out| out.copy_from_slice(q_row(g)),
-        &mut lik,
-    );
-    estimate.update(|g| lik[g]);
 }
 
 /// `action-inference`: update `estimate` of what observer `j` believes with `j`'s action from
@@ -102,15 +82,5 @@ mod tests {
         action_inference_update(&mut b, &Corridor, 2, 1.0, 5, 1);
         let p1 = 1.0 / (1.0 + (-2f64).exp());
         assert!((b.prob(1) - p1).abs() < 1e-12, "{}", b.prob(1));
-    }
-
-    #[test]
-    fn observer_model_by_hand() {
-        let rows = [[0.0, 1.0], [1.0, 0.0]];
-        let mut b = Belief::uniform(2);
-        observer_model_update(&mut b, 2, 1.0, 1, |g| &rows[g]);
-        let p = 1.0 / (1.0 + (-1f64).exp()); // softmax(0,1)[1]
-        let want = p / (p + (1.0 - p));
-        assert!((b.prob(0) - want).abs() < 1e-12);
     }
 }
