@@ -558,3 +558,82 @@ impl MaalAgent {
         self.state.q.greedy_deterministic(self.encode_state())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maal_shared::spec::{ActionSpace, AgentSpec, Role};
+
+    fn spec() -> EnvSpec {
+        EnvSpec {
+            agents: vec![
+                AgentSpec { name: "leader".into(), role: Role::Leader },
+                AgentSpec { name: "follower".into(), role: Role::Follower },
+            ],
+            goal_names: vec!["A".into(), "B".into()],
+            action_space: ActionSpace::Discrete { n: 2 },
+            n_cells: 3,
+            n_features: 0,
+            max_steps: 10,
+        }
+    }
+
+    fn obs(step: u32, cells: [u32; 2], actions: [usize; 2]) -> Observation {
+        let mut o = Observation::empty(0, 2);
+        o.header = MessageHeader { episode: 0, step, agent: 0 };
+        o.goal = 1;
+        o.cells[..2].copy_from_slice(&cells);
+        if step > 0 {
+            o.last_actions[0] = ActionData::discrete(actions[0]);
+            o.last_actions[1] = ActionData::discrete(actions[1]);
+        }
+        o
+    }
+
+    /// The observer-model estimate uses the leader's Q rows of the *joint* state it acted from.
+    #[test]
+    fn observer_model_estimate_by_hand() {
+        let spec = spec();
+        let config =
+            TrainConfig { pi: PiMode::ObserverModel, observer_model_temperature: 1.0, beta: 0.5, ..Default::default() };
+        let mut state = MaalAgent::new(0, &spec, &config, None).unwrap().state().clone();
+        // joint state: leader cell 2, follower cell 1 -> 2 + 3 * 1 = 5; states are joint * 2 + goal
+        state.q = QTable::filled(state.q.states(), 2, 0.0);
+        state.q.set(5 * 2, 1, 1.0); // goal A: action 1 has value 1
+        state.q.set(5 * 2 + 1, 0, 2f64.ln()); // goal B: action 0 has value ln 2
+        let mut agent = MaalAgent::restore(&spec, &config, None, state).unwrap();
+        agent.observe(&obs(0, [2, 1], [0, 0])).unwrap();
+        agent.act().unwrap();
+        assert_eq!(agent.report().legibility_gain, 0.0);
+        // the leader took action 0 from joint state 5
+        agent.observe(&obs(1, [1, 1], [0, 0])).unwrap();
+        agent.act().unwrap();
+        // pi_hat(0 | A) = 1 / (1 + e), pi_hat(0 | B) = 2 / 3; posterior of B from (1/2, 1/2)
+        let (pa, pb) = (1.0 / (1.0 + 1f64.exp()), 2.0 / 3.0);
+        let b = pb / (pa + pb);
+        let est = agent.report().estimate.decode().unwrap().unwrap();
+        assert!((est.prob(1) - b).abs() < 1e-12, "{} vs {b}", est.prob(1));
+        // KLG = ln b(B) - ln 0.5; the shaped reward adds beta * KLG to the reward 0
+        let klg = (b / 0.5f64).ln();
+        assert!((agent.report().legibility_gain - klg).abs() < 1e-12);
+        assert!((agent.report().shaped_reward - 0.5 * klg).abs() < 1e-12);
+    }
+
+    #[test]
+    fn out_of_order_observations_are_rejected() {
+        let spec = spec();
+        let mut agent = MaalAgent::new(0, &spec, &TrainConfig::default(), None).unwrap();
+        let e = agent.observe(&obs(1, [2, 1], [0, 0])).unwrap_err();
+        assert!(matches!(e, AgentError::OutOfOrder { expected_step: 0, step: 1, .. }), "{e}");
+        let mut wrong = obs(0, [2, 1], [0, 0]);
+        wrong.header.agent = 1;
+        assert!(matches!(agent.observe(&wrong), Err(AgentError::WrongAddressee { addressee: 1, .. })));
+        agent.observe(&obs(0, [2, 1], [0, 0])).unwrap();
+        // a second observation before acting is out of order
+        assert!(agent.observe(&obs(1, [2, 1], [0, 0])).is_err());
+        agent.act().unwrap();
+        let mut bad = obs(1, [2, 1], [0, 0]);
+        bad.last_actions[1] = ActionData::discrete(7);
+        assert!(matches!(agent.observe(&bad), Err(AgentError::BadAction { other: 1, action: 7, .. })));
+    }
+}
