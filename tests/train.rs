@@ -88,6 +88,14 @@ fn resumed_run_equals_uninterrupted_run() {
         .unwrap();
         let cut = std::fs::read_to_string(part.path().join("metrics.csv")).unwrap();
         assert_eq!(cut.lines().count(), 1131);
+        // a kill can leave half a row behind; resuming must not trip over it
+        use std::io::Write as _;
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(part.path().join("metrics.csv"))
+            .unwrap()
+            .write_all(b"1130,C,0")
+            .unwrap();
         let resumed =
             train_in_process(&c, part.path(), &SessionOptions { quiet: true, resume: true, ..Default::default() })
                 .unwrap();

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use maal_shared::config::TrainConfig;
 use maal_shared::metrics::{EpisodeRecorder, WindowSummary};
-use maal_shared::rundir::{load_checkpoint, read_metrics, save_checkpoint, MetricsWriter, RunDir, RunDirError};
+use maal_shared::rundir::{load_checkpoint, read_metrics_prefix, save_checkpoint, MetricsWriter, RunDir, RunDirError};
 use maal_shared::seeding::{env_rng, Rng};
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
@@ -156,7 +156,7 @@ pub fn run_session(
             return Err(resume_err("no complete checkpoint in checkpoints/".into()));
         };
         let ck: EnvCheckpoint = load_checkpoint(&dir.env_checkpoint(done))?;
-        let mut rows = read_metrics(&dir.metrics())?;
+        let mut rows = read_metrics_prefix(&dir.metrics(), ck.next_episode as usize)?;
         if (rows.len() as u64) < ck.next_episode {
             return Err(resume_err(format!(
                 "metrics.csv has {} episodes, the checkpoint {}",

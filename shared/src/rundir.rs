@@ -227,8 +227,14 @@ impl MetricsWriter {
     }
 }
 
-/// Read `metrics.csv` back (for resume and reports).
+/// Read `metrics.csv` back (for reports).
 pub fn read_metrics(path: &Path) -> Result<Vec<EpisodeMetrics>, RunDirError> {
+    read_metrics_prefix(path, usize::MAX)
+}
+
+/// Read the first `n` rows of `metrics.csv` (for resume: rows after the checkpoint, possibly a
+/// half-written last line of a killed run, are not read).
+pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>, RunDirError> {
     let mut rd = csv::Reader::from_path(path).map_err(|e| RunDirError::Csv {
         path: path.into(),
         line: 0,
@@ -238,7 +244,7 @@ pub fn read_metrics(path: &Path) -> Result<Vec<EpisodeMetrics>, RunDirError> {
         rd.headers().map_err(|e| RunDirError::Csv { path: path.into(), line: 1, message: e.to_string() })?.clone();
     let n_returns = headers.iter().filter(|h| h.starts_with("return_")).count();
     let mut rows = Vec::new();
-    for (i, rec) in rd.records().enumerate() {
+    for (i, rec) in rd.records().enumerate().take(n) {
         let line = i as u64 + 2;
         let err = |message: String| RunDirError::Csv { path: path.into(), line, message };
         let rec = rec.map_err(|e| err(e.to_string()))?;
@@ -322,6 +328,10 @@ mod tests {
         w.flush().unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with("episode,goal,success,terminated,truncated,steps,ptr,final_prediction_correct,estimator_error,oracle_steps,oracle_gap,return_leader,return_follower,shaped_return_leader,shaped_return_follower\n"), "{text}");
-        assert_eq!(read_metrics(&p).unwrap(), vec![m, m2]);
+        assert_eq!(read_metrics(&p).unwrap(), vec![m.clone(), m2]);
+        // a killed run may leave half a line after the last checkpoint: the prefix still reads
+        std::fs::OpenOptions::new().append(true).open(&p).unwrap().write_all(b"5,B,1,1").unwrap();
+        assert!(read_metrics(&p).is_err());
+        assert_eq!(read_metrics_prefix(&p, 1).unwrap(), vec![m]);
     }
 }
