@@ -20,4 +20,5 @@ pub mod observers;
 pub mod rundir;
 pub mod seeding;
 pub mod spec;
+pub mod transport;
 pub mod wire;

@@ -6,6 +6,8 @@
 //! use `features` and `ActionData::continuous`; grid domains use `cells` and
 //! `ActionData::discrete`.
 
+use iceoryx2::prelude::ZeroCopySend;
+
 use crate::belief::{Belief, BeliefError};
 
 /// Largest number of agents in one run.
@@ -25,10 +27,13 @@ pub const NO_ACTION: u32 = u32::MAX;
 pub const FLAG_TERMINATED: u32 = 1;
 pub const FLAG_TRUNCATED: u32 = 2;
 pub const FLAG_SUCCESS: u32 = 4;
+/// The run is over: the agent process exits (the observation carries nothing else).
+pub const FLAG_SHUTDOWN: u32 = 8;
 
 /// Identifies a message in the lockstep: the receiver rejects anything that does not match.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("maal::MessageHeader")]
 pub struct MessageHeader {
     pub episode: u64,
     pub step: u32,
@@ -38,7 +43,8 @@ pub struct MessageHeader {
 
 /// One agent's action: discrete index, continuous vector, or both unused (`NO_ACTION`, `dim = 0`).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("maal::ActionData")]
 pub struct ActionData {
     pub discrete: u32,
     pub dim: u32,
@@ -66,7 +72,8 @@ impl ActionData {
 /// Observation `t` for one agent: what it may see, the others' actions at `t - 1`, its reward
 /// for `t - 1`, and the episode's status. `goal` is the addressee's own private goal only.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("maal::Observation")]
 pub struct Observation {
     pub header: MessageHeader,
     pub n_agents: u32,
@@ -126,7 +133,8 @@ impl Observation {
 
 /// A belief vector on the wire. Validated on receipt: NaN or a sum other than 1 is rejected.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("maal::WireBelief")]
 pub struct WireBelief {
     pub n_goals: u32,
     pub valid: u32,
@@ -185,7 +193,8 @@ impl From<Option<&Belief>> for WireBelief {
 /// its estimate `b_hat^i_t` of how the others see it (`P^i`), and its shaped reward for `t - 1`.
 /// The env-server computes every metric from these reports, in-process and across processes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("maal::StepReport")]
 pub struct StepReport {
     pub header: MessageHeader,
     /// Shaped reward `r_tilde` the learner used for its action at `t - 1`.
@@ -209,4 +218,33 @@ impl StepReport {
             estimate: WireBelief::ABSENT,
         }
     }
+}
+
+/// An agent's action for step `header.step` (the action service).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("maal::ActionMsg")]
+pub struct ActionMsg {
+    pub header: MessageHeader,
+    pub action: ActionData,
+}
+
+/// "What is your belief about agent `about` at (episode, step)?" `header.agent` is the asker.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("maal::BeliefQuery")]
+pub struct BeliefQuery {
+    pub header: MessageHeader,
+    pub about: u32,
+}
+
+/// The answer: the observer's actual belief at exactly that step. `header.agent` is the
+/// observer; `belief` is absent if it has none (an invalid question).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("maal::BeliefAnswer")]
+pub struct BeliefAnswer {
+    pub header: MessageHeader,
+    pub about: u32,
+    pub belief: WireBelief,
 }

@@ -1,0 +1,361 @@
+//! The iceoryx2 transport: every service name, every limit, and the waiting strategy, in one
+//! place that every process calls, so whichever process creates a service creates it with the
+//! same settings (the creator's settings win in iceoryx2; an opener only checks them).
+//!
+//! Services of run `R` (all under `maal/R/`):
+//! - `obs/<k>`: observations for agent `k` (publisher: env-server; subscriber: agent `k` only);
+//! - `actions`: one action per agent and step (publishers: the agents; subscriber: env-server);
+//! - `beliefs`: every agent's [`StepReport`] per step (its beliefs, `P^i` estimate, shaped reward);
+//! - `query/<k>`: request-response, "agent k, what is your belief about agent i at step t"
+//!   (centralized `P^i` only);
+//! - `wake/<process>`: event services for the `event` waiting strategy.
+//!
+//! Each run also gets its own iceoryx2 file prefix, so its shared-memory files can be found and
+//! removed when the run ends, and parallel runs never share a file.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use iceoryx2::node::{NodeView, NodeWaitFailure};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
+
+use crate::wire::{ActionMsg, BeliefAnswer, BeliefQuery, Observation, StepReport};
+
+/// The iceoryx2 service flavour (inter-process, single-threaded ports).
+pub type Ipc = ipc::Service;
+pub type PubSub<T> = publish_subscribe::PortFactory<Ipc, T, ()>;
+pub type QueryService = request_response::PortFactory<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
+
+/// Node name of the env-server process.
+pub const ENV_NODE: &str = "env-server";
+
+/// Node name of agent `k`'s process.
+pub fn agent_node(k: usize) -> String {
+    format!("agent-{k}")
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("run id {0:?}: use 1 to 40 characters from A-Z, a-z, 0-9, '-' and '_'")]
+    BadRunId(String),
+    #[error("iceoryx2: {what}: {detail}")]
+    Ipc { what: String, detail: String },
+}
+
+fn ipc_err<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> TransportError {
+    let what = what.into();
+    move |e| TransportError::Ipc { what, detail: format!("{e:?}") }
+}
+
+/// Check a run id before it becomes part of service and file names.
+pub fn validate_run_id(run_id: &str) -> Result<(), TransportError> {
+    let ok = !run_id.is_empty() && run_id.len() <= 40 && run_id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if ok {
+        Ok(())
+    } else {
+        Err(TransportError::BadRunId(run_id.into()))
+    }
+}
+
+/// `maal/<run-id>/<service>`: the only place a service name is spelled.
+pub fn service_name(run_id: &str, service: &str) -> String {
+    format!("maal/{run_id}/{service}")
+}
+
+/// The run's iceoryx2 file prefix (`mx<hash>_`): short, valid as a file name, unique per run id.
+pub fn run_prefix(run_id: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in run_id.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+    }
+    format!("mx{h:016x}_")
+}
+
+/// The iceoryx2 configuration of a run (its own file prefix).
+pub fn run_config(run_id: &str) -> Result<Config, TransportError> {
+    let mut cfg = Config::global_config().clone();
+    cfg.global.prefix = FileName::new(run_prefix(run_id).as_bytes()).map_err(ipc_err("file prefix"))?;
+    Ok(cfg)
+}
+
+/// How a process waits when there is nothing to receive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitStrategy {
+    /// Poll, and `sched_yield` when empty (about 3 us a lockstep step on 2 cores).
+    Yield,
+    /// Block on the process's iceoryx2 event service; senders notify it (about 20 us a step).
+    Event,
+}
+
+impl WaitStrategy {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "yield" => Some(WaitStrategy::Yield),
+            "event" => Some(WaitStrategy::Event),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitStrategy::Yield => "yield",
+            WaitStrategy::Event => "event",
+        }
+    }
+}
+
+/// One process's connection to a run.
+pub struct RunTransport {
+    pub run_id: String,
+    pub cfg: Config,
+    pub node: Node<Ipc>,
+    n_agents: usize,
+}
+
+impl RunTransport {
+    /// Join run `run_id` (with `n_agents` agents) as the process named `node_name`.
+    pub fn new(run_id: &str, n_agents: usize, node_name: &str) -> Result<Self, TransportError> {
+        validate_run_id(run_id)?;
+        set_log_level_from_env_or(LogLevel::Fatal);
+        let cfg = run_config(run_id)?;
+        let name: NodeName = node_name.try_into().map_err(ipc_err("node name"))?;
+        let node = NodeBuilder::new().name(&name).config(&cfg).create::<Ipc>().map_err(ipc_err("create node"))?;
+        Ok(RunTransport { run_id: run_id.into(), cfg, node, n_agents })
+    }
+
+    fn name(&self, service: &str) -> Result<ServiceName, TransportError> {
+        ServiceName::new(&service_name(&self.run_id, service)).map_err(ipc_err(format!("service name {service}")))
+    }
+
+    // Room for every agent, the env-server and a few extra ports (tests attach rogue or
+    // eavesdropping ports to prove what is and is not accepted).
+    fn max_nodes(&self) -> usize {
+        self.n_agents + 6
+    }
+
+    /// `obs/<k>`.
+    pub fn observations(&self, k: usize) -> Result<PubSub<Observation>, TransportError> {
+        self.node
+            .service_builder(&self.name(&format!("obs/{k}"))?)
+            .publish_subscribe::<Observation>()
+            .max_publishers(4)
+            .max_subscribers(4)
+            .max_nodes(self.max_nodes())
+            .subscriber_max_buffer_size(8)
+            .open_or_create()
+            .map_err(ipc_err(format!("open obs/{k}")))
+    }
+
+    fn many_to_one<T: std::fmt::Debug + ZeroCopySend>(&self, service: &str) -> Result<PubSub<T>, TransportError> {
+        self.node
+            .service_builder(&self.name(service)?)
+            .publish_subscribe::<T>()
+            .max_publishers(self.n_agents + 4)
+            .max_subscribers(4)
+            .max_nodes(self.max_nodes())
+            .subscriber_max_buffer_size(4 * self.n_agents + 8)
+            .open_or_create()
+            .map_err(ipc_err(format!("open {service}")))
+    }
+
+    /// `actions`.
+    pub fn actions(&self) -> Result<PubSub<ActionMsg>, TransportError> {
+        self.many_to_one("actions")
+    }
+
+    /// `beliefs`: the agents' step reports.
+    pub fn reports(&self) -> Result<PubSub<StepReport>, TransportError> {
+        self.many_to_one("beliefs")
+    }
+
+    /// `query/<k>`: questions to agent `k` about its beliefs.
+    pub fn queries(&self, k: usize) -> Result<QueryService, TransportError> {
+        self.node
+            .service_builder(&self.name(&format!("query/{k}"))?)
+            .request_response::<BeliefQuery, BeliefAnswer>()
+            .max_clients(self.n_agents + 2)
+            .max_servers(1)
+            .max_active_requests_per_client(4)
+            .max_response_buffer_size(4)
+            .max_nodes(self.max_nodes())
+            .open_or_create()
+            .map_err(ipc_err(format!("open query/{k}")))
+    }
+
+    fn wake(&self, process: &str) -> Result<event::PortFactory<Ipc>, TransportError> {
+        self.node
+            .service_builder(&self.name(&format!("wake/{process}"))?)
+            .event()
+            .max_notifiers(self.n_agents + 4)
+            .max_listeners(4)
+            .max_nodes(self.max_nodes())
+            .open_or_create()
+            .map_err(ipc_err(format!("open wake/{process}")))
+    }
+
+    /// A waiter for this process (`process` is its node name).
+    pub fn waiter(&self, strategy: WaitStrategy, process: &str) -> Result<Waiter, TransportError> {
+        let listener = match strategy {
+            WaitStrategy::Yield => None,
+            WaitStrategy::Event => Some(self.wake(process)?.listener_builder().create().map_err(ipc_err("create listener"))?),
+        };
+        Ok(Waiter { listener })
+    }
+
+    /// Something that wakes the process `process` in `event` mode (a no-op in `yield` mode).
+    pub fn waker(&self, strategy: WaitStrategy, process: &str) -> Result<Waker, TransportError> {
+        let notifier = match strategy {
+            WaitStrategy::Yield => None,
+            WaitStrategy::Event => Some(self.wake(process)?.notifier_builder().create().map_err(ipc_err("create notifier"))?),
+        };
+        Ok(Waker { notifier })
+    }
+
+    /// Names of the run's processes that died (killed, crashed) since the last call; their
+    /// stale resources are removed.
+    pub fn reap_dead_nodes(&self) -> Vec<String> {
+        let mut dead = Vec::new();
+        let _ = Node::<Ipc>::list(&self.cfg, |state| {
+            if let NodeState::Dead(view) = state {
+                let name = view.details().as_ref().map(|d| d.name().as_str().to_string()).unwrap_or_else(|| "<unnamed>".into());
+                let _ = view.try_remove_stale_resources();
+                dead.push(name);
+            }
+            CallbackProgression::Continue
+        });
+        dead
+    }
+
+    /// Names of the run's live processes.
+    pub fn alive_nodes(&self) -> Vec<String> {
+        let mut alive = Vec::new();
+        let _ = Node::<Ipc>::list(&self.cfg, |state| {
+            if let NodeState::Alive(view) = state {
+                if let Some(d) = view.details().as_ref() {
+                    alive.push(d.name().as_str().to_string());
+                }
+            }
+            CallbackProgression::Continue
+        });
+        alive
+    }
+
+    /// Whether SIGINT or SIGTERM arrived (iceoryx2 captures them once a process has waited on its
+    /// node; the first call installs that handler).
+    pub fn termination_requested(&self) -> bool {
+        matches!(self.node.wait(Duration::ZERO), Err(NodeWaitFailure::TerminationRequest) | Err(NodeWaitFailure::Interrupt))
+    }
+}
+
+/// Waits for the next message.
+pub struct Waiter {
+    listener: Option<Listener<Ipc>>,
+}
+
+impl Waiter {
+    /// Nothing to receive: give the core away (yield) or sleep until notified (event; at most
+    /// 10 ms, so liveness checks still run).
+    pub fn idle(&self) {
+        match &self.listener {
+            None => std::thread::yield_now(),
+            Some(l) => {
+                let _ = l.timed_wait(|_| {}, Duration::from_millis(10));
+            }
+        }
+    }
+}
+
+/// Wakes one process after a message was sent to it (`event` mode).
+pub struct Waker {
+    notifier: Option<Notifier<Ipc>>,
+}
+
+impl Waker {
+    pub fn wake(&self) {
+        if let Some(n) = &self.notifier {
+            let _ = n.notify();
+        }
+    }
+}
+
+/// Every file of the run's iceoryx2 prefix still on disk (shared memory and bookkeeping).
+pub fn run_files(run_id: &str) -> Vec<PathBuf> {
+    let prefix = run_prefix(run_id);
+    let mut out = Vec::new();
+    let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for e in entries.flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().to_string();
+            if p.is_dir() {
+                stack.push(p.clone());
+            }
+            if name.starts_with(&prefix) {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+/// After every process of the run has ended: remove what dead processes left behind, the
+/// per-prefix management segment iceoryx2 never removes, and any file of the run's prefix.
+pub fn remove_run_files(run_id: &str) {
+    if let Ok(cfg) = run_config(run_id) {
+        let _ = Node::<Ipc>::list(&cfg, |state| {
+            if let NodeState::Dead(view) = state {
+                let _ = view.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+        // SAFETY: called only once no process of this run (this prefix) is alive.
+        unsafe {
+            let _ = iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&cfg);
+        }
+    }
+    for p in run_files(run_id) {
+        if p.is_dir() {
+            let _ = std::fs::remove_dir_all(&p);
+        } else {
+            let _ = std::fs::remove_file(&p);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_and_prefixes() {
+        assert_eq!(service_name("r1", "obs/0"), "maal/r1/obs/0");
+        assert!(validate_run_id("run-1_a").is_ok());
+        assert!(validate_run_id("a/b").is_err());
+        assert!(validate_run_id("").is_err());
+        assert_ne!(run_prefix("a"), run_prefix("b"));
+        assert_eq!(run_prefix("a").len(), 19);
+    }
+
+    #[test]
+    fn publish_subscribe_round_trip_and_cleanup() {
+        let run = format!("unit-{}", std::process::id());
+        {
+            let t = RunTransport::new(&run, 2, "test").unwrap();
+            let svc = t.observations(1).unwrap();
+            let sub = svc.subscriber_builder().create().unwrap();
+            let publ = svc.publisher_builder().create().unwrap();
+            let mut o = Observation::empty(1, 2);
+            o.header.step = 7;
+            publ.send_copy(o).unwrap();
+            let got = sub.receive().unwrap().expect("a sample");
+            assert_eq!(got.header.step, 7);
+            assert!(!run_files(&run).is_empty());
+        }
+        remove_run_files(&run);
+        assert!(run_files(&run).is_empty(), "{:?}", run_files(&run));
+    }
+}
