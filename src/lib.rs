@@ -7,5 +7,6 @@
 
 pub mod bench;
 pub mod cli;
+pub mod launch;
 pub mod runner;
 pub mod show;

@@ -7,7 +7,10 @@ use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 
 use maal::cli::{check_fresh_out, config_of_run, default_out, TrainArgs};
+use maal::launch::{fresh_run_id, launch, sibling_bin_dir, LaunchPlan};
 use maal_env_server::session::SessionOptions;
+use maal_shared::config::TrainConfig;
+use maal_shared::transport::WaitStrategy;
 
 #[derive(Parser)]
 #[command(name = "maal", version, about = "Multiagent Active Legibility on the Lead-Follow Maze")]
@@ -35,6 +38,29 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run env-server plus one process per agent over iceoryx2 (what ./launch.sh does)
+    Launch {
+        #[command(flatten)]
+        args: TrainArgs,
+        /// Run directory (default runs/<method>_beta<b>_<pi>_seed<s>)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue the stopped run in DIR from its last checkpoint (uses DIR/config.toml)
+        #[arg(long, value_name = "DIR", conflicts_with = "out")]
+        resume: Option<PathBuf>,
+        /// Replace an existing run in --out
+        #[arg(long)]
+        force: bool,
+        /// No progress bar
+        #[arg(long)]
+        quiet: bool,
+        /// How processes wait for messages: yield (poll, sched_yield when empty) or event
+        #[arg(long, default_value = "yield", value_parser = |s: &str| WaitStrategy::parse(s).ok_or(format!("unknown wait strategy {s:?}: use yield or event")))]
+        wait: WaitStrategy,
+        /// Run id (the iceoryx2 namespace maal/<run-id>/...); default: a fresh one
+        #[arg(long)]
+        run_id: Option<String>,
+    },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
     Show {
         #[arg(long)]
@@ -49,26 +75,45 @@ enum Command {
     },
 }
 
+/// The config, run directory and resume flag of `train` and `launch`.
+fn resolve_run(
+    args: &TrainArgs,
+    out: Option<PathBuf>,
+    resume: Option<PathBuf>,
+    force: bool,
+) -> Result<(TrainConfig, PathBuf, bool)> {
+    Ok(match resume {
+        Some(dir) => {
+            if args.sets_config() {
+                bail!(
+                    "--resume continues the run with its own {}; drop the other run flags",
+                    dir.join("config.toml").display()
+                );
+            }
+            (config_of_run(&dir)?, dir, true)
+        }
+        None => {
+            let config = args.resolve()?;
+            let out = out.unwrap_or_else(|| default_out(&config));
+            check_fresh_out(&out, force)?;
+            (config, out, false)
+        }
+    })
+}
+
 fn run() -> Result<()> {
     match Cli::parse().command {
+        Command::Launch { args, out, resume, force, quiet, wait, run_id } => {
+            let (config, out, resume) = resolve_run(&args, out, resume, force)?;
+            let run_id = run_id.unwrap_or_else(fresh_run_id);
+            let plan =
+                LaunchPlan { config, out: out.clone(), resume, run_id, wait, quiet, bin_dir: sibling_bin_dir()? };
+            let summary = launch(&plan)?;
+            println!("{}", summary.to_text());
+            println!("run {} in {} processes; run directory: {}", plan.run_id, summary.agents.len() + 1, out.display());
+        }
         Command::Train { args, out, resume, force, quiet } => {
-            let (config, out, resume) = match resume {
-                Some(dir) => {
-                    if args.sets_config() {
-                        bail!(
-                            "--resume continues the run with its own {}; drop the other run flags",
-                            dir.join("config.toml").display()
-                        );
-                    }
-                    (config_of_run(&dir)?, dir, true)
-                }
-                None => {
-                    let config = args.resolve()?;
-                    let out = out.unwrap_or_else(|| default_out(&config));
-                    check_fresh_out(&out, force)?;
-                    (config, out, false)
-                }
-            };
+            let (config, out, resume) = resolve_run(&args, out, resume, force)?;
             let summary =
                 maal::runner::train_in_process(&config, &out, &SessionOptions { quiet, resume, stop_after: None })?;
             println!("{}", summary.to_text());

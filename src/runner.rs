@@ -4,55 +4,18 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 
-use maal_agents::agent::{AgentState, MaalAgent};
+use maal_agents::agent::MaalAgent;
 use maal_env_server::lfm::{maze_spec, LeadFollowMaze};
-use maal_env_server::maze::Maze;
 use maal_env_server::session::{run_session, AgentLink, LinkError, RunSummary, SessionOptions};
 use maal_shared::belief::Belief;
 use maal_shared::config::TrainConfig;
-use maal_shared::rundir::{load_checkpoint, save_checkpoint, RunDir};
-use maal_shared::spec::EnvSpec;
+use maal_shared::rundir::{save_checkpoint, RunDir};
 use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
 
-/// The maze a config names (its file, or the embedded default), with its follower count.
-pub fn load_maze(config: &TrainConfig) -> Result<Maze> {
-    let maze = match &config.maze {
-        Some(p) => Maze::from_file(p)?,
-        None => Maze::default_maze(),
-    };
-    Ok(match config.followers {
-        Some(k) => maze.with_followers(k),
-        None => maze,
-    })
-}
-
-/// Agent `id` of a run, fresh or from the checkpoint taken after `from` episodes in `dir`.
-pub fn build_agent(
-    id: usize,
-    spec: &EnvSpec,
-    maze: &Maze,
-    config: &TrainConfig,
-    from: Option<(&RunDir, u64)>,
-) -> Result<MaalAgent> {
-    let model = Some(Box::new(maze.clone()) as Box<dyn maal_shared::spec::GoalModel + Send>);
-    Ok(match from {
-        None => MaalAgent::new(id, spec, config, model)?,
-        Some((dir, episodes)) => {
-            let path = dir.agent_checkpoint(episodes, id);
-            let state: AgentState = load_checkpoint(&path)?;
-            if state.next_episode != episodes {
-                bail!(
-                    "{}: agent checkpoint is at episode {}, the run's at {episodes}",
-                    path.display(),
-                    state.next_episode
-                );
-            }
-            MaalAgent::restore(spec, config, model, state).with_context(|| path.display().to_string())?
-        }
-    })
-}
+pub use maal_agents::agent::build_agent;
+pub use maal_env_server::lfm::load_maze;
 
 /// Every agent in this process.
 pub struct InProcessLink {
@@ -115,8 +78,9 @@ pub fn train_in_process(config: &TrainConfig, out: &Path, opts: &SessionOptions)
     } else {
         None
     };
-    let agents =
-        (0..spec.n_agents()).map(|i| build_agent(i, &spec, &maze, config, from)).collect::<Result<Vec<_>>>()?;
+    let agents = (0..spec.n_agents())
+        .map(|i| build_agent(i, &spec, Box::new(maze.clone()), config, from))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut env = LeadFollowMaze::new(maze, config.rules);
     let mut link = InProcessLink { agents };
     Ok(run_session(config, &mut env, &mut link, &dir, opts)?)

@@ -37,8 +37,8 @@ pub fn greedy_trajectories(dir: &Path) -> Result<(Maze, Vec<Trajectory>)> {
     let mut out = Vec::new();
     for goal in 0..maze.n_exits() {
         let mut agents = (0..spec.n_agents())
-            .map(|i| build_agent(i, &spec, &maze, &config, Some((&rd, done))))
-            .collect::<Result<Vec<_>>>()?;
+            .map(|i| build_agent(i, &spec, Box::new(maze.clone()), &config, Some((&rd, done))))
+            .collect::<Result<Vec<_>, _>>()?;
         agents.iter_mut().for_each(|a| a.set_evaluation(true));
         out.push(rollout(&config, &maze, &mut agents, goal)?);
     }

@@ -270,6 +270,11 @@ impl MaalAgent {
         self.spec.has_private_goal(self.state.id)
     }
 
+    /// Whether this agent carries a private goal (the leader).
+    pub fn has_private_goal(&self) -> bool {
+        self.has_goal()
+    }
+
     /// Whether `act` needs the observers' actual beliefs first (centralized `P^i`).
     pub fn wants_observer_beliefs(&self) -> bool {
         self.has_goal() && self.config.pi == PiMode::Centralized
@@ -286,9 +291,13 @@ impl MaalAgent {
         self.ep.beliefs.get(j).and_then(|b| b.as_ref())
     }
 
-    /// The (episode, step) of the last observation taken.
-    pub fn position(&self) -> (u64, u32) {
-        (self.ep.episode, self.ep.step)
+    /// The (episode, step) of the last observation taken, if any.
+    pub fn position(&self) -> Option<(u64, u32)> {
+        self.ep.observed.then_some((self.ep.episode, self.ep.step))
+    }
+
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
     }
 
     /// Take observation `t`.
@@ -557,6 +566,42 @@ impl MaalAgent {
     pub fn greedy_action(&self) -> usize {
         self.state.q.greedy_deterministic(self.encode_state())
     }
+}
+
+/// Why an agent could not be built or restored.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+    #[error(transparent)]
+    Checkpoint(#[from] maal_shared::rundir::RunDirError),
+    #[error("{path}: agent checkpoint is at episode {found}, the run's at {expected}")]
+    Mismatch { path: String, found: u64, expected: u64 },
+}
+
+/// Agent `id` of a run, fresh or from the checkpoint taken after `from.1` episodes in `from.0`.
+pub fn build_agent(
+    id: usize,
+    spec: &EnvSpec,
+    model: Box<dyn GoalModel + Send>,
+    config: &TrainConfig,
+    from: Option<(&maal_shared::rundir::RunDir, u64)>,
+) -> Result<MaalAgent, BuildError> {
+    Ok(match from {
+        None => MaalAgent::new(id, spec, config, Some(model))?,
+        Some((dir, episodes)) => {
+            let path = dir.agent_checkpoint(episodes, id);
+            let state: AgentState = maal_shared::rundir::load_checkpoint(&path)?;
+            if state.next_episode != episodes {
+                return Err(BuildError::Mismatch {
+                    path: path.display().to_string(),
+                    found: state.next_episode,
+                    expected: episodes,
+                });
+            }
+            MaalAgent::restore(spec, config, Some(model), state)?
+        }
+    })
 }
 
 #[cfg(test)]

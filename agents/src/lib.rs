@@ -8,6 +8,7 @@
 
 pub mod agent;
 pub mod estimators;
+pub mod process;
 pub mod q_learning;
 pub mod recognizer;
 pub mod sarsa;

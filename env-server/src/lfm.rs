@@ -33,6 +33,18 @@ pub fn agent_specs(followers: usize) -> Vec<AgentSpec> {
     v
 }
 
+/// The maze a config names (its file, or the embedded default), with its follower count.
+pub fn load_maze(config: &maal_shared::config::TrainConfig) -> Result<Maze, crate::maze::MazeError> {
+    let maze = match &config.maze {
+        Some(p) => Maze::from_file(p)?,
+        None => Maze::default_maze(),
+    };
+    Ok(match config.followers {
+        Some(k) => maze.with_followers(k),
+        None => maze,
+    })
+}
+
 /// The maze's spec, for processes that know the maze but do not run it.
 pub fn maze_spec(maze: &Maze, rules: &MazeRules) -> EnvSpec {
     EnvSpec {

@@ -6,6 +6,7 @@
 //! agents are reached only through the messages of `maal_shared::wire`.
 
 pub mod env;
+pub mod ipc_link;
 pub mod lfm;
 pub mod maze;
 pub mod session;

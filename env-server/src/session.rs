@@ -223,7 +223,7 @@ pub fn run_session(
             recent_success = 0;
         }
         bar.inc(1);
-        if done % config.checkpoint_every == 0 || done == config.episodes {
+        if config.is_checkpoint(done) {
             writer.flush()?;
             dir.prepare_checkpoint(done)?;
             link.checkpoint(dir, done)?;

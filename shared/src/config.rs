@@ -285,6 +285,13 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// Whether a checkpoint is taken once `done` episodes are complete (every
+    /// `checkpoint_every` episodes, and at the end). The env-server and every agent process
+    /// decide it alike, so their checkpoint files always belong together.
+    pub fn is_checkpoint(&self, done: u64) -> bool {
+        done.is_multiple_of(self.checkpoint_every) || done == self.episodes
+    }
+
     /// Epsilon at `episode` (linear decay, then constant).
     pub fn epsilon(&self, episode: u64) -> f64 {
         let l = &self.learner;

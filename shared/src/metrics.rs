@@ -283,17 +283,8 @@ mod tests {
     #[test]
     fn ptr_of_the_papers_example() {
         // correct from step 15 to the end of a 50-step episode: 15 / 50
-        let preds: Vec<_> = (0..=50)
-            .map(|t| {
-                if t >= 15 {
-                    Prediction::Goal(2)
-                } else if t % 2 == 1 {
-                    Prediction::Goal(2)
-                } else {
-                    Prediction::Undecided
-                }
-            })
-            .collect();
+        let preds: Vec<_> =
+            (0..=50).map(|t| if t >= 15 || t % 2 == 1 { Prediction::Goal(2) } else { Prediction::Undecided }).collect();
         assert!((ptr_of_predictions(&preds, 2) - 0.3).abs() < 1e-12);
         assert!((pair_ptr(Some(15), 50) - 0.3).abs() < 1e-12);
     }

@@ -320,7 +320,7 @@ mod tests {
             shaped_returns: vec![0.95, 0.8],
         };
         let names = vec!["leader".to_string(), "follower".to_string()];
-        let mut w = MetricsWriter::start(&p, &names, &[m.clone()]).unwrap();
+        let mut w = MetricsWriter::start(&p, &names, std::slice::from_ref(&m)).unwrap();
         let mut m2 = m.clone();
         m2.episode = 4;
         m2.oracle_gap = None;

@@ -52,7 +52,9 @@ fn ipc_err<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> Tra
 
 /// Check a run id before it becomes part of service and file names.
 pub fn validate_run_id(run_id: &str) -> Result<(), TransportError> {
-    let ok = !run_id.is_empty() && run_id.len() <= 40 && run_id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    let ok = !run_id.is_empty()
+        && run_id.len() <= 40
+        && run_id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
     if ok {
         Ok(())
     } else {
@@ -76,6 +78,7 @@ pub fn run_prefix(run_id: &str) -> String {
 
 /// The iceoryx2 configuration of a run (its own file prefix).
 pub fn run_config(run_id: &str) -> Result<Config, TransportError> {
+    set_log_level_from_env_or(LogLevel::Fatal);
     let mut cfg = Config::global_config().clone();
     cfg.global.prefix = FileName::new(run_prefix(run_id).as_bytes()).map_err(ipc_err("file prefix"))?;
     Ok(cfg)
@@ -200,7 +203,9 @@ impl RunTransport {
     pub fn waiter(&self, strategy: WaitStrategy, process: &str) -> Result<Waiter, TransportError> {
         let listener = match strategy {
             WaitStrategy::Yield => None,
-            WaitStrategy::Event => Some(self.wake(process)?.listener_builder().create().map_err(ipc_err("create listener"))?),
+            WaitStrategy::Event => {
+                Some(self.wake(process)?.listener_builder().create().map_err(ipc_err("create listener"))?)
+            }
         };
         Ok(Waiter { listener })
     }
@@ -209,7 +214,9 @@ impl RunTransport {
     pub fn waker(&self, strategy: WaitStrategy, process: &str) -> Result<Waker, TransportError> {
         let notifier = match strategy {
             WaitStrategy::Yield => None,
-            WaitStrategy::Event => Some(self.wake(process)?.notifier_builder().create().map_err(ipc_err("create notifier"))?),
+            WaitStrategy::Event => {
+                Some(self.wake(process)?.notifier_builder().create().map_err(ipc_err("create notifier"))?)
+            }
         };
         Ok(Waker { notifier })
     }
@@ -220,7 +227,11 @@ impl RunTransport {
         let mut dead = Vec::new();
         let _ = Node::<Ipc>::list(&self.cfg, |state| {
             if let NodeState::Dead(view) = state {
-                let name = view.details().as_ref().map(|d| d.name().as_str().to_string()).unwrap_or_else(|| "<unnamed>".into());
+                let name = view
+                    .details()
+                    .as_ref()
+                    .map(|d| d.name().as_str().to_string())
+                    .unwrap_or_else(|| "<unnamed>".into());
                 let _ = view.try_remove_stale_resources();
                 dead.push(name);
             }
@@ -246,7 +257,10 @@ impl RunTransport {
     /// Whether SIGINT or SIGTERM arrived (iceoryx2 captures them once a process has waited on its
     /// node; the first call installs that handler).
     pub fn termination_requested(&self) -> bool {
-        matches!(self.node.wait(Duration::ZERO), Err(NodeWaitFailure::TerminationRequest) | Err(NodeWaitFailure::Interrupt))
+        matches!(
+            self.node.wait(Duration::ZERO),
+            Err(NodeWaitFailure::TerminationRequest) | Err(NodeWaitFailure::Interrupt)
+        )
     }
 }
 

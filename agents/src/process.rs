@@ -1,0 +1,318 @@
+//! The agent process's event loop: one [`MaalAgent`] on the far side of iceoryx2.
+//!
+//! One loop, no blocking call: it answers belief queries from other agents, takes its own
+//! observations (only from its own `obs/<id>` service), and in centralized mode asks every
+//! observer for its belief about this agent at the current step while it keeps answering the
+//! others' questions (so a ring of questions cannot deadlock). A question about a step the agent
+//! has not observed yet waits until it has; the answer is always the belief at exactly that step.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::pending_response::PendingResponse;
+use iceoryx2::port::client::Client;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
+use iceoryx2::port::subscriber::Subscriber;
+use serde::{Deserialize, Serialize};
+
+use maal_shared::belief::Belief;
+use maal_shared::rundir::{atomic_write, save_checkpoint, RunDir};
+use maal_shared::transport::{
+    agent_node, Ipc, PubSub, QueryService, RunTransport, WaitStrategy, Waiter, Waker, ENV_NODE,
+};
+use maal_shared::wire::{
+    ActionMsg, BeliefAnswer, BeliefQuery, MessageHeader, Observation, StepReport, WireBelief, FLAG_SHUTDOWN,
+    MAX_AGENTS, NO_GOAL,
+};
+
+use crate::agent::MaalAgent;
+
+const LIVENESS_EVERY: Duration = Duration::from_millis(200);
+
+#[derive(Debug, thiserror::Error)]
+#[error("agent {agent}: {message}")]
+pub struct ProcessError {
+    pub agent: usize,
+    pub message: String,
+}
+
+/// What the process did, written to `ipc-agent-<id>.json` in the run directory at exit.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ProcessStats {
+    pub observations: u64,
+    pub queries_sent: u64,
+    pub queries_answered: u64,
+    /// Observations that carried a goal other than this agent's own (must stay 0).
+    pub foreign_goals_seen: u64,
+}
+
+type Query = ActiveRequest<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
+type QueryClient = Client<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
+type Pending = PendingResponse<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
+
+pub struct AgentProcess {
+    id: usize,
+    agent: MaalAgent,
+    dir: RunDir,
+    transport: RunTransport,
+    _services: (PubSub<Observation>, PubSub<ActionMsg>, PubSub<StepReport>, QueryService),
+    _peer_services: Vec<QueryService>,
+    obs: Subscriber<Ipc, Observation, ()>,
+    actions: Publisher<Ipc, ActionMsg, ()>,
+    reports: Publisher<Ipc, StepReport, ()>,
+    server: Server<Ipc, BeliefQuery, (), BeliefAnswer, ()>,
+    clients: Vec<(usize, QueryClient)>,
+    deferred: Vec<Query>,
+    env_waker: Waker,
+    peer_wakers: Vec<Waker>,
+    waiter: Waiter,
+    stats: ProcessStats,
+    connect_timeout: Duration,
+}
+
+fn perr(agent: usize) -> impl Fn(String) -> ProcessError {
+    move |message| ProcessError { agent, message }
+}
+
+impl AgentProcess {
+    /// Open this agent's ports. The observation subscriber comes last: the env-server takes it
+    /// as the sign that the agent is ready.
+    pub fn connect(
+        run_id: &str,
+        agent: MaalAgent,
+        dir: RunDir,
+        n_agents: usize,
+        wait: WaitStrategy,
+        connect_timeout: Duration,
+    ) -> Result<Self, ProcessError> {
+        let id = agent.id();
+        let e = perr(id);
+        let transport = RunTransport::new(run_id, n_agents, &agent_node(id)).map_err(|x| e(x.to_string()))?;
+        let own_query = transport.queries(id).map_err(|x| e(x.to_string()))?;
+        let server = own_query.server_builder().create().map_err(|x| e(format!("query server: {x:?}")))?;
+        let actions_svc = transport.actions().map_err(|x| e(x.to_string()))?;
+        let reports_svc = transport.reports().map_err(|x| e(x.to_string()))?;
+        let actions = actions_svc.publisher_builder().create().map_err(|x| e(format!("actions publisher: {x:?}")))?;
+        let reports = reports_svc.publisher_builder().create().map_err(|x| e(format!("beliefs publisher: {x:?}")))?;
+        let mut peer_services = Vec::new();
+        let mut clients = Vec::new();
+        if agent.wants_observer_beliefs() {
+            for &j in agent.observers() {
+                let svc = transport.queries(j).map_err(|x| e(x.to_string()))?;
+                clients.push((j, svc.client_builder().create().map_err(|x| e(format!("query client: {x:?}")))?));
+                peer_services.push(svc);
+            }
+        }
+        let env_waker = transport.waker(wait, ENV_NODE).map_err(|x| e(x.to_string()))?;
+        let peer_wakers = (0..n_agents)
+            .map(|k| transport.waker(wait, &agent_node(k)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|x| e(x.to_string()))?;
+        let waiter = transport.waiter(wait, &agent_node(id)).map_err(|x| e(x.to_string()))?;
+        let obs_svc = transport.observations(id).map_err(|x| e(x.to_string()))?;
+        let obs = obs_svc.subscriber_builder().create().map_err(|x| e(format!("obs/{id} subscriber: {x:?}")))?;
+        Ok(AgentProcess {
+            id,
+            agent,
+            dir,
+            transport,
+            _services: (obs_svc, actions_svc, reports_svc, own_query),
+            _peer_services: peer_services,
+            obs,
+            actions,
+            reports,
+            server,
+            clients,
+            deferred: Vec::new(),
+            env_waker,
+            peer_wakers,
+            waiter,
+            stats: ProcessStats::default(),
+            connect_timeout,
+        })
+    }
+
+    fn err(&self, message: impl Into<String>) -> ProcessError {
+        ProcessError { agent: self.id, message: message.into() }
+    }
+
+    /// Take new questions and answer every one whose step this agent has observed.
+    fn serve_queries(&mut self) -> Result<bool, ProcessError> {
+        let mut progress = false;
+        while let Some(req) = self.server.receive().map_err(|x| self.err(format!("receiving a query: {x:?}")))? {
+            self.deferred.push(req);
+            progress = true;
+        }
+        if self.deferred.is_empty() {
+            return Ok(progress);
+        }
+        let now = self.agent.position();
+        let mut i = 0;
+        while i < self.deferred.len() {
+            let q = *self.deferred[i].payload();
+            let asked = (q.header.episode, q.header.step);
+            let answerable = now.is_some_and(|p| p >= asked);
+            if !answerable {
+                i += 1;
+                continue;
+            }
+            // the belief at exactly the asked step; a question about an earlier step is stale
+            let belief = if now == Some(asked) { self.agent.belief_about(q.about as usize) } else { None };
+            let answer = BeliefAnswer {
+                header: MessageHeader { episode: q.header.episode, step: q.header.step, agent: self.id as u32 },
+                about: q.about,
+                belief: WireBelief::from(belief),
+            };
+            let req = self.deferred.swap_remove(i);
+            req.send_copy(answer).map_err(|x| self.err(format!("answering agent {}: {x:?}", q.header.agent)))?;
+            if let Some(w) = self.peer_wakers.get(q.header.agent as usize) {
+                w.wake();
+            }
+            self.stats.queries_answered += 1;
+            progress = true;
+        }
+        Ok(progress)
+    }
+
+    /// Finish the step: learn and act, checkpoint at an episode boundary, publish.
+    fn finish_step(&mut self, obs: &Observation) -> Result<(), ProcessError> {
+        let action = self.agent.act().map_err(|x| self.err(x.to_string()))?;
+        let h = obs.header;
+        if obs.done() {
+            let done = h.episode + 1;
+            if self.agent.config().is_checkpoint(done) {
+                self.dir.prepare_checkpoint(done).map_err(|x| self.err(x.to_string()))?;
+                save_checkpoint(&self.dir.agent_checkpoint(done, self.id), self.agent.state())
+                    .map_err(|x| self.err(x.to_string()))?;
+            }
+        }
+        if let Some(a) = action {
+            let msg = ActionMsg {
+                header: MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 },
+                action: a,
+            };
+            self.actions.send_copy(msg).map_err(|x| self.err(format!("sending action: {x:?}")))?;
+        }
+        self.reports.send_copy(*self.agent.report()).map_err(|x| self.err(format!("sending beliefs: {x:?}")))?;
+        self.env_waker.wake();
+        Ok(())
+    }
+
+    /// Ask every observer for its belief about this agent at `obs`'s step, answering the
+    /// others' questions while waiting.
+    fn gather_observer_beliefs(&mut self, obs: &Observation) -> Result<bool, ProcessError> {
+        let h = obs.header;
+        let mut pending: Vec<(usize, Pending)> = Vec::with_capacity(self.clients.len());
+        for (j, c) in &self.clients {
+            let q = BeliefQuery {
+                header: MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 },
+                about: self.id as u32,
+            };
+            let p = c
+                .send_copy(q)
+                .map_err(|x| ProcessError { agent: self.id, message: format!("asking agent {j}: {x:?}") })?;
+            self.peer_wakers[*j].wake();
+            self.stats.queries_sent += 1;
+            pending.push((*j, p));
+        }
+        let mut got: [Option<Belief>; MAX_AGENTS] = [None; MAX_AGENTS];
+        let mut left = pending.len();
+        let mut last_check = Instant::now();
+        while left > 0 {
+            let mut progress = self.serve_queries()?;
+            for (k, (j, p)) in pending.iter().enumerate() {
+                if got[k].is_some() {
+                    continue;
+                }
+                if let Some(r) = p.receive().map_err(|x| self.err(format!("answer of agent {j}: {x:?}")))? {
+                    let a = *r.payload();
+                    if a.header.agent as usize != *j
+                        || a.header.episode != h.episode
+                        || a.header.step != h.step
+                        || a.about as usize != self.id
+                    {
+                        return Err(self.err(format!("agent {j} answered (episode {}, step {}, about {}) to a question about (episode {}, step {}, about {})", a.header.episode, a.header.step, a.about, h.episode, h.step, self.id)));
+                    }
+                    let b = a.belief.decode().map_err(|x| self.err(format!("agent {j}'s belief: {x}")))?;
+                    got[k] = Some(b.ok_or_else(|| {
+                        self.err(format!("agent {j} has no belief about agent {} at step {}", self.id, h.step))
+                    })?);
+                    left -= 1;
+                    progress = true;
+                }
+            }
+            if !progress {
+                if last_check.elapsed() > LIVENESS_EVERY {
+                    last_check = Instant::now();
+                    if !self.alive()? {
+                        return Ok(false);
+                    }
+                }
+                self.waiter.idle();
+            }
+        }
+        let beliefs: Vec<Belief> = got[..pending.len()].iter().map(|b| b.expect("all answered")).collect();
+        self.agent.receive_observer_beliefs(&beliefs).map_err(|x| self.err(x.to_string()))?;
+        Ok(true)
+    }
+
+    /// False once a termination signal arrived; an error once the env-server is gone.
+    fn alive(&self) -> Result<bool, ProcessError> {
+        if self.transport.termination_requested() {
+            return Ok(false);
+        }
+        let dead = self.transport.reap_dead_nodes();
+        if dead.iter().any(|d| d == ENV_NODE) {
+            return Err(self.err("the env-server died"));
+        }
+        Ok(true)
+    }
+
+    /// Run until the env-server says the run is over (or a signal or a fault ends it).
+    pub fn run(mut self) -> Result<ProcessStats, ProcessError> {
+        let started = Instant::now();
+        let mut last_check = Instant::now();
+        loop {
+            let mut progress = self.serve_queries()?;
+            let next =
+                self.obs.receive().map_err(|x| self.err(format!("receiving obs/{}: {x:?}", self.id)))?.map(|s| *s);
+            if let Some(o) = next {
+                progress = true;
+                if o.flags & FLAG_SHUTDOWN != 0 {
+                    break;
+                }
+                self.stats.observations += 1;
+                let leaked = o.goal != NO_GOAL || (!o.done() && o.revealed_goals.iter().any(|&g| g != NO_GOAL));
+                if leaked && !self.agent.has_private_goal() {
+                    self.stats.foreign_goals_seen += 1;
+                }
+                self.agent.observe(&o).map_err(|x| self.err(x.to_string()))?;
+                // centralized P^i: the observers' beliefs at this step, the last one included
+                if self.agent.wants_observer_beliefs() && !self.gather_observer_beliefs(&o)? {
+                    break;
+                }
+                self.finish_step(&o)?;
+            }
+            if !progress {
+                if last_check.elapsed() > LIVENESS_EVERY {
+                    last_check = Instant::now();
+                    if !self.alive()? {
+                        break;
+                    }
+                    if self.stats.observations == 0 && started.elapsed() > self.connect_timeout {
+                        return Err(self.err(format!(
+                            "no observation from the env-server within {} s",
+                            self.connect_timeout.as_secs()
+                        )));
+                    }
+                }
+                self.waiter.idle();
+            }
+        }
+        let json = serde_json::to_vec_pretty(&self.stats).expect("stats serialise");
+        atomic_write(&self.dir.root.join(format!("ipc-agent-{}.json", self.id)), &json)
+            .map_err(|x| self.err(x.to_string()))?;
+        Ok(self.stats)
+    }
+}
