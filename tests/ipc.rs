@@ -1,0 +1,428 @@
+//! Cross-process tests: they spawn the real `maal launch`, `env-server` and `agent` binaries
+//! (built by `cargo test --workspace`) and check equivalence with the in-process runner,
+//! isolation of parallel runs, information hygiene, rejection of bad messages, and faults.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use maal_shared::transport::{remove_run_files, run_files, RunTransport};
+use maal_shared::wire::{ActionData, ActionMsg, MessageHeader, StepReport, WireBelief, FLAG_SHUTDOWN, NO_GOAL};
+
+fn bin(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_BIN_EXE_maal")).parent().unwrap().join(name);
+    assert!(p.exists(), "{} is missing: run the tests with cargo test --workspace", p.display());
+    p
+}
+
+fn run_id(tag: &str) -> String {
+    format!("t{}-{tag}", std::process::id())
+}
+
+fn maal(args: &[&str]) -> Output {
+    Command::new(bin("maal")).args(args).stdin(Stdio::null()).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// `maal launch` and `maal train` with the same flags; returns (multi-process dir, in-process dir).
+fn both(tmp: &Path, tag: &str, flags: &[&str]) -> (PathBuf, PathBuf) {
+    let (mp, ip) = (tmp.join(format!("{tag}-mp")), tmp.join(format!("{tag}-ip")));
+    let id = run_id(tag);
+    let mut a = vec!["launch", "--quiet", "--run-id", &id, "--out", mp.to_str().unwrap()];
+    a.extend_from_slice(flags);
+    let o = maal(&a);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(run_files(&id).is_empty(), "iceoryx2 files of {id} left: {:?}", run_files(&id));
+    let mut b = vec!["train", "--quiet", "--out", ip.to_str().unwrap()];
+    b.extend_from_slice(flags);
+    let o = maal(&b);
+    assert!(o.status.success(), "{}", text(&o));
+    (mp, ip)
+}
+
+fn stats(dir: &Path, k: usize) -> serde_json::Value {
+    serde_json::from_str(&read(&dir.join(format!("ipc-agent-{k}.json")))).unwrap()
+}
+
+#[test]
+fn multi_process_runs_equal_in_process_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (tag, pi, k) in [
+        ("c1", "centralized", "1"),
+        ("o1", "observer-model", "1"),
+        ("c2", "centralized", "2"),
+        ("a2", "action-inference", "2"),
+    ] {
+        let (mp, ip) = both(
+            tmp.path(),
+            tag,
+            &["--episodes", "400", "--seed", "4", "--pi", pi, "--followers", k, "--checkpoint-every", "200"],
+        );
+        assert_eq!(read(&mp.join("metrics.csv")), read(&ip.join("metrics.csv")), "{tag}: metrics.csv differs");
+        for agent in 0..=k.parse::<usize>().unwrap() {
+            let ck = format!("checkpoints/ep-{:010}/agent-{agent}.bin", 400);
+            assert_eq!(
+                std::fs::read(mp.join(&ck)).unwrap(),
+                std::fs::read(ip.join(&ck)).unwrap(),
+                "{tag}: {ck} differs"
+            );
+        }
+        let leader = stats(&mp, 0);
+        let observers = k.parse::<u64>().unwrap();
+        if pi == "centralized" {
+            // one question to every observer at every step
+            assert_eq!(
+                leader["queries_sent"].as_u64().unwrap(),
+                leader["observations"].as_u64().unwrap() * observers,
+                "{tag}"
+            );
+            let answered: u64 =
+                (1..=observers as usize).map(|j| stats(&mp, j)["queries_answered"].as_u64().unwrap()).sum();
+            assert_eq!(answered, leader["queries_sent"].as_u64().unwrap(), "{tag}");
+        } else {
+            for j in 0..=observers as usize {
+                assert_eq!(stats(&mp, j)["queries_sent"], 0, "{tag}: decentralized modes send no query");
+                assert_eq!(stats(&mp, j)["queries_answered"], 0, "{tag}");
+            }
+        }
+    }
+}
+
+#[test]
+fn two_runs_at_once_do_not_see_each_other() {
+    let tmp = tempfile::tempdir().unwrap();
+    let go = |tag: &'static str, seed: &'static str| {
+        let dir = tmp.path().join(tag);
+        let id = run_id(tag);
+        std::thread::spawn(move || {
+            let o = maal(&[
+                "launch",
+                "--quiet",
+                "--run-id",
+                &id,
+                "--episodes",
+                "300",
+                "--seed",
+                seed,
+                "--pi",
+                "centralized",
+                "--out",
+                dir.to_str().unwrap(),
+            ]);
+            (o.status.success(), text(&o), dir)
+        })
+    };
+    let (a, b) = (go("iso-a", "1"), go("iso-b", "2"));
+    for (h, seed) in [(a, "1"), (b, "2")] {
+        let (ok, msg, dir) = h.join().unwrap();
+        assert!(ok, "{msg}");
+        let solo = tmp.path().join(format!("solo-{seed}"));
+        let o = maal(&[
+            "train",
+            "--quiet",
+            "--episodes",
+            "300",
+            "--seed",
+            seed,
+            "--pi",
+            "centralized",
+            "--out",
+            solo.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(read(&dir.join("metrics.csv")), read(&solo.join("metrics.csv")), "seed {seed}");
+    }
+}
+
+#[test]
+fn a_follower_never_receives_the_leaders_goal_before_the_episode_ends() {
+    let tmp = tempfile::tempdir().unwrap();
+    let id = run_id("hygiene");
+    let dir = tmp.path().join("run");
+    // eavesdrop on both observation services from this process
+    let t = RunTransport::new(&id, 2, "eavesdropper").unwrap();
+    let (s0, s1) = (t.observations(0).unwrap(), t.observations(1).unwrap());
+    let (leader_sub, follower_sub) =
+        (s0.subscriber_builder().create().unwrap(), s1.subscriber_builder().create().unwrap());
+    let mut child = Command::new(bin("maal"))
+        .args(["launch", "--quiet", "--run-id", &id, "--episodes", "200", "--out", dir.to_str().unwrap()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let (mut follower_seen, mut leader_with_goal, mut ends) = (0, 0, 0);
+    let t0 = Instant::now();
+    loop {
+        let mut idle = true;
+        while let Some(o) = follower_sub.receive().unwrap().map(|s| *s) {
+            idle = false;
+            follower_seen += 1;
+            assert_eq!(o.goal, NO_GOAL, "the follower's observation carries a goal: {o:?}");
+            if o.done() {
+                ends += 1;
+                assert_ne!(o.revealed_goals[0], NO_GOAL, "the goal is revealed at the end");
+            } else if o.flags & FLAG_SHUTDOWN == 0 {
+                assert!(o.revealed_goals.iter().all(|&g| g == NO_GOAL), "goal revealed before the end: {o:?}");
+            }
+        }
+        while let Some(o) = leader_sub.receive().unwrap().map(|s| *s) {
+            idle = false;
+            leader_with_goal += (o.goal != NO_GOAL) as u32;
+        }
+        if idle {
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "run did not finish");
+    }
+    assert!(child.wait().unwrap().success());
+    assert!(follower_seen > 100 && ends > 0, "saw {follower_seen} follower observations, {ends} episode ends");
+    assert!(leader_with_goal > 0, "the eavesdropper sees the leader's goal on the leader's own service");
+    assert_eq!(stats(&dir, 1)["foreign_goals_seen"], 0);
+    drop((leader_sub, follower_sub, s0, s1, t));
+    remove_run_files(&id);
+}
+
+/// An env-server alone, with this test process playing both agents.
+struct Rogue {
+    id: String,
+    env: Child,
+    _dir: tempfile::TempDir,
+}
+
+impl Rogue {
+    fn start(tag: &str) -> Rogue {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("config.toml"), "episodes = 5\n").unwrap();
+        let id = run_id(tag);
+        let env = Command::new(bin("env-server"))
+            .args(["--run-id", &id, "--run-dir", dir.path().to_str().unwrap(), "--quiet", "--connect-timeout", "20"])
+            .stdin(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        Rogue { id, env, _dir: dir }
+    }
+
+    /// Join as both agents, take observation 0, send `act`, and return the env-server's error.
+    fn play(mut self, act: impl FnOnce(&dyn Fn(ActionMsg), &dyn Fn(StepReport))) -> String {
+        let t = RunTransport::new(&self.id, 2, "rogue").unwrap();
+        let (a, r) = (t.actions().unwrap(), t.reports().unwrap());
+        let (ap, rp) = (a.publisher_builder().create().unwrap(), r.publisher_builder().create().unwrap());
+        let (o0, o1) = (t.observations(0).unwrap(), t.observations(1).unwrap());
+        let subs = [o0.subscriber_builder().create().unwrap(), o1.subscriber_builder().create().unwrap()];
+        let t0 = Instant::now();
+        for s in &subs {
+            while s.receive().unwrap().is_none() {
+                assert!(t0.elapsed() < Duration::from_secs(20), "no observation from the env-server");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        act(&|m| drop(ap.send_copy(m)), &|m| drop(rp.send_copy(m)));
+        let t0 = Instant::now();
+        let status = loop {
+            if let Some(s) = self.env.try_wait().unwrap() {
+                break s;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(20), "the env-server accepted the bad message");
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(self.env.stderr.as_mut().unwrap(), &mut err).unwrap();
+        assert!(!status.success(), "{err}");
+        drop((subs, o0, o1, ap, rp, a, r, t));
+        remove_run_files(&self.id);
+        err
+    }
+}
+
+fn action(agent: u32, episode: u64, step: u32, a: usize) -> ActionMsg {
+    ActionMsg { header: MessageHeader { episode, step, agent }, action: ActionData::discrete(a) }
+}
+
+fn report(agent: u32, belief: WireBelief) -> StepReport {
+    let mut r = StepReport::empty(agent as usize);
+    if agent == 1 {
+        r.beliefs[0] = belief;
+    } else {
+        r.estimate = belief;
+    }
+    r
+}
+
+#[test]
+fn bad_messages_are_rejected_naming_the_sender() {
+    let uniform = WireBelief { n_goals: 4, valid: 1, probs: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0] };
+    let cases: Vec<(&str, Box<dyn FnOnce(&dyn Fn(ActionMsg), &dyn Fn(StepReport))>, &str)> = vec![
+        (
+            "step",
+            Box::new(|a, _| a(action(0, 0, 3, 0))),
+            "action from agent 0 (leader) for episode 0 step 3, expected episode 0 step 0",
+        ),
+        ("episode", Box::new(|a, _| a(action(1, 5, 0, 0))), "action from agent 1 (follower) for episode 5 step 0"),
+        ("unknown", Box::new(|a, _| a(action(9, 0, 0, 0))), "action from unknown agent id 9"),
+        ("range", Box::new(|a, _| a(action(1, 0, 0, 7))), "agent 1 (follower) sent action Some(7), outside 0..5"),
+        (
+            "nan",
+            Box::new(move |a, r| {
+                a(action(0, 0, 0, 4));
+                a(action(1, 0, 0, 4));
+                r(report(0, uniform));
+                let mut b = uniform;
+                b.probs[0] = f64::NAN;
+                r(report(1, b));
+            }),
+            "report from agent 1 (follower): belief about agent 0: belief entry 0 is NaN",
+        ),
+        (
+            "sum",
+            Box::new(move |a, r| {
+                a(action(0, 0, 0, 4));
+                a(action(1, 0, 0, 4));
+                let mut b = uniform;
+                b.probs[0] = 0.55;
+                r(report(0, b));
+                r(report(1, uniform));
+            }),
+            "report from agent 0 (leader): estimate: belief sums to 1.3",
+        ),
+    ];
+    for (tag, act, want) in cases {
+        let err = Rogue::start(tag).play(act);
+        assert!(err.contains(want), "{tag}: expected {want:?} in {err:?}");
+    }
+}
+
+fn agent_pid(id: &str, k: usize) -> Option<i32> {
+    for e in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else { continue };
+        let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).to_string()).collect();
+        let has = |flag: &str, v: &str| args.windows(2).any(|w| w[0] == flag && w[1] == v);
+        if args.first().is_some_and(|a| a.ends_with("/agent")) && has("--run-id", id) && has("--id", &k.to_string()) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+fn processes_of(id: &str) -> usize {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            std::fs::read(e.path().join("cmdline")).is_ok_and(|c| c.split(|&b| b == 0).any(|a| a == id.as_bytes()))
+        })
+        .count()
+}
+
+fn wait_for_checkpoint(dir: &Path) {
+    let t0 = Instant::now();
+    while !std::fs::read_dir(dir.join("checkpoints"))
+        .is_ok_and(|mut d| d.any(|e| e.is_ok_and(|e| e.path().join("env.bin").exists())))
+    {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn wait_exit(child: &mut Child, limit: Duration) -> (std::process::ExitStatus, Duration, String) {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            let mut err = String::new();
+            std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+            return (s, t0.elapsed(), err);
+        }
+        assert!(t0.elapsed() < limit, "the launcher did not exit");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn launch_child(id: &str, dir: &Path) -> Child {
+    Command::new(bin("maal"))
+        .args([
+            "launch",
+            "--quiet",
+            "--run-id",
+            id,
+            "--episodes",
+            "6000",
+            "--checkpoint-every",
+            "500",
+            "--seed",
+            "9",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn a_killed_agent_is_noticed_named_cleaned_up_and_the_run_resumes_equal() {
+    let tmp = tempfile::tempdir().unwrap();
+    let id = run_id("kill");
+    let dir = tmp.path().join("run");
+    let mut launcher = launch_child(&id, &dir);
+    wait_for_checkpoint(&dir);
+    let pid = agent_pid(&id, 1).expect("agent 1's process");
+    // SAFETY: a process of this test's own run.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let (status, took, err) = wait_exit(&mut launcher, Duration::from_secs(30));
+    assert!(!status.success(), "{err}");
+    assert!(err.contains("agent 1 (follower) died"), "{err}");
+    assert!(took < Duration::from_secs(5), "noticed after {took:?}");
+    assert_eq!(processes_of(&id), 0, "every process of the run stopped");
+    assert!(run_files(&id).is_empty(), "left behind: {:?}", run_files(&id));
+    let rows = read(&dir.join("metrics.csv")).lines().count() - 1;
+    assert!(rows >= 500, "completed episodes are kept: {rows}");
+
+    let o = maal(&["launch", "--quiet", "--run-id", &format!("{id}-r"), "--resume", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let whole = tmp.path().join("whole");
+    let o = maal(&[
+        "train",
+        "--quiet",
+        "--episodes",
+        "6000",
+        "--checkpoint-every",
+        "500",
+        "--seed",
+        "9",
+        "--out",
+        whole.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(read(&dir.join("metrics.csv")), read(&whole.join("metrics.csv")));
+}
+
+#[test]
+fn sigterm_and_ctrl_c_stop_every_process_cleanly() {
+    for (tag, sig) in [("term", libc::SIGTERM), ("int", libc::SIGINT)] {
+        let tmp = tempfile::tempdir().unwrap();
+        let id = run_id(tag);
+        let dir = tmp.path().join("run");
+        let mut launcher = launch_child(&id, &dir);
+        wait_for_checkpoint(&dir);
+        // SAFETY: our own child.
+        unsafe { libc::kill(launcher.id() as i32, sig) };
+        let (status, _, err) = wait_exit(&mut launcher, Duration::from_secs(30));
+        assert!(!status.success() && err.contains("interrupted"), "{tag}: {err}");
+        assert!(err.contains("--resume"), "{tag}: says how to continue: {err}");
+        assert_eq!(processes_of(&id), 0, "{tag}: every process stopped");
+        assert!(run_files(&id).is_empty(), "{tag}: left behind: {:?}", run_files(&id));
+    }
+}
