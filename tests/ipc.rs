@@ -214,7 +214,7 @@ impl Rogue {
     }
 
     /// Join as both agents, take observation 0, send `act`, and return the env-server's error.
-    fn play(mut self, act: impl FnOnce(&dyn Fn(ActionMsg), &dyn Fn(StepReport))) -> String {
+    fn play(mut self, act: Play) -> String {
         let t = RunTransport::new(&self.id, 2, "rogue").unwrap();
         let (a, r) = (t.actions().unwrap(), t.reports().unwrap());
         let (ap, rp) = (a.publisher_builder().create().unwrap(), r.publisher_builder().create().unwrap());
@@ -227,7 +227,14 @@ impl Rogue {
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
-        act(&|m| drop(ap.send_copy(m)), &|m| drop(rp.send_copy(m)));
+        act(
+            &|m| {
+                let _ = ap.send_copy(m);
+            },
+            &|m| {
+                let _ = rp.send_copy(m);
+            },
+        );
         let t0 = Instant::now();
         let status = loop {
             if let Some(s) = self.env.try_wait().unwrap() {
@@ -244,6 +251,9 @@ impl Rogue {
         err
     }
 }
+
+/// What the rogue does once it has observation 0: send actions, send reports.
+type Play = Box<dyn FnOnce(&dyn Fn(ActionMsg), &dyn Fn(StepReport))>;
 
 fn action(agent: u32, episode: u64, step: u32, a: usize) -> ActionMsg {
     ActionMsg { header: MessageHeader { episode, step, agent }, action: ActionData::discrete(a) }
@@ -262,7 +272,7 @@ fn report(agent: u32, belief: WireBelief) -> StepReport {
 #[test]
 fn bad_messages_are_rejected_naming_the_sender() {
     let uniform = WireBelief { n_goals: 4, valid: 1, probs: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0] };
-    let cases: Vec<(&str, Box<dyn FnOnce(&dyn Fn(ActionMsg), &dyn Fn(StepReport))>, &str)> = vec![
+    let cases: Vec<(&str, Play, &str)> = vec![
         (
             "step",
             Box::new(|a, _| a(action(0, 0, 3, 0))),
