@@ -91,3 +91,77 @@ fn tempfile_dir() -> Result<std::path::PathBuf> {
     std::fs::create_dir_all(&d)?;
     Ok(d)
 }
+
+/// `maal bench ipc`: the multi-process runtime against the in-process run of the same training.
+pub fn run_ipc(episodes: u64) -> Result<String> {
+    use crate::launch::{fresh_run_id, launch, sibling_bin_dir, LaunchPlan};
+    use maal_shared::transport::WaitStrategy;
+
+    let mut out = format!(
+        "maal bench ipc --episodes {episodes}   (ql-maal beta 0.01, default maze; env-server + k agent processes on this machine)\n"
+    );
+    out.push_str(&format!(
+        "{:<4} {:<17} {:<6} {:>10} {:>10} {:>12} {:>10} {:>14}\n",
+        "k", "P^i", "wait", "median us", "p99 us", "env steps/s", "seconds", "vs in-process"
+    ));
+    let tmp = tempfile_dir()?;
+    let mut per_250k = Vec::new();
+    let cases: Vec<(usize, PiMode, WaitStrategy)> = [1, 2, 4]
+        .into_iter()
+        .flat_map(|k| [WaitStrategy::Yield, WaitStrategy::Event].map(move |w| (k, PiMode::ObserverModel, w)))
+        .chain([(1, PiMode::Centralized, WaitStrategy::Yield)])
+        .collect();
+    for (k, pi, wait) in cases {
+        let config = TrainConfig { pi, episodes, followers: Some(k), checkpoint_every: episodes, ..Default::default() };
+        let t0 = Instant::now();
+        let inproc = train_in_process(
+            &config,
+            &tmp.join(format!("ip-{k}-{}", pi.name())),
+            &SessionOptions { quiet: true, ..Default::default() },
+        );
+        let in_secs = t0.elapsed().as_secs_f64();
+        let plan = LaunchPlan {
+            config,
+            out: tmp.join(format!("mp-{k}-{}-{}", pi.name(), wait.name())),
+            resume: false,
+            run_id: fresh_run_id(),
+            wait,
+            quiet: true,
+            bin_dir: sibling_bin_dir()?,
+            measure_exchange: true,
+        };
+        let t0 = Instant::now();
+        match (inproc, launch(&plan)) {
+            (Ok(_), Ok(s)) => {
+                let secs = t0.elapsed().as_secs_f64();
+                let l = s.exchange_us.unwrap_or(maal_env_server::session::LatencySummary {
+                    median: 0.0,
+                    p99: 0.0,
+                    samples: 0,
+                });
+                out.push_str(&format!(
+                    "{k:<4} {:<17} {:<6} {:>10.1} {:>10.1} {:>12.0} {:>10.2} {:>13.1}x\n",
+                    pi.name(),
+                    wait.name(),
+                    l.median,
+                    l.p99,
+                    s.env_steps_per_s,
+                    secs,
+                    secs / in_secs
+                ));
+                if k == 1 && wait == WaitStrategy::Yield {
+                    per_250k.push((pi, secs * 250_000.0 / episodes as f64));
+                }
+            }
+            (a, b) => {
+                let why = a.err().or(b.err()).map(|e| format!("{e:#}")).unwrap_or_default();
+                out.push_str(&format!("{k:<4} {:<17} {:<6} failed: {why}\n", pi.name(), wait.name()));
+            }
+        }
+    }
+    for (pi, s) in per_250k {
+        out.push_str(&format!("k 1, yield, {}: {s:.0} s per 250k episodes (extrapolated; target < 60 s decentralized, < 90 s centralized)\n", pi.name()));
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(out)
+}

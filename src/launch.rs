@@ -28,6 +28,8 @@ pub struct LaunchPlan {
     pub quiet: bool,
     /// Folder holding the `env-server` and `agent` binaries.
     pub bin_dir: PathBuf,
+    /// Time every lockstep round trip (for `maal bench ipc`).
+    pub measure_exchange: bool,
 }
 
 /// A fresh run id: unique on this machine at this moment.
@@ -97,6 +99,9 @@ pub fn launch(plan: &LaunchPlan) -> Result<RunSummary> {
     if plan.quiet {
         env_args.push("--quiet".into());
     }
+    if plan.measure_exchange {
+        env_args.push("--measure-exchange".into());
+    }
     procs.push(spawn(&plan.bin_dir.join("env-server"), &env_args, "env-server")?);
     for (k, a) in spec.agents.iter().enumerate() {
         let role = if a.role == Role::Leader { "leader" } else { "follower" };
@@ -114,6 +119,7 @@ pub fn launch(plan: &LaunchPlan) -> Result<RunSummary> {
     let mut failure: Option<String> = None;
     let mut interrupted = false;
     let mut stopping_since: Option<Instant> = None;
+    let mut failed_at: Option<Instant> = None;
     loop {
         if stop.load(Ordering::Relaxed) && !interrupted {
             interrupted = true;
@@ -132,8 +138,14 @@ pub fn launch(plan: &LaunchPlan) -> Result<RunSummary> {
             break;
         }
         if failure.is_some() && stopping_since.is_none() {
-            procs.iter().for_each(|p| signal(p, libc::SIGTERM));
-            stopping_since = Some(Instant::now());
+            // give the env-server the chance to notice the fault itself (it checks every 200 ms),
+            // name it and close its files, before the rest are stopped
+            let env_running = procs[0].status.is_none();
+            let since = *failed_at.get_or_insert_with(Instant::now);
+            if !env_running || since.elapsed() > Duration::from_secs(3) {
+                procs.iter().for_each(|p| signal(p, libc::SIGTERM));
+                stopping_since = Some(Instant::now());
+            }
         }
         if stopping_since.is_some_and(|t| t.elapsed() > Duration::from_secs(3)) {
             procs.iter().for_each(|p| signal(p, libc::SIGKILL));

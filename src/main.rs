@@ -68,10 +68,14 @@ enum Command {
         #[arg(long)]
         run: Option<PathBuf>,
     },
-    /// In-process training throughput against baselines run in the same command
+    /// Throughput against baselines run in the same command: `bench` (in-process) or `bench ipc`
     Bench {
-        #[arg(long, default_value_t = 250_000)]
-        episodes: u64,
+        /// inprocess, or ipc (the multi-process runtime)
+        #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc"])]
+        target: String,
+        /// Episodes per configuration (default 250000 in-process, 3000 ipc)
+        #[arg(long)]
+        episodes: Option<u64>,
     },
 }
 
@@ -106,8 +110,16 @@ fn run() -> Result<()> {
         Command::Launch { args, out, resume, force, quiet, wait, run_id } => {
             let (config, out, resume) = resolve_run(&args, out, resume, force)?;
             let run_id = run_id.unwrap_or_else(fresh_run_id);
-            let plan =
-                LaunchPlan { config, out: out.clone(), resume, run_id, wait, quiet, bin_dir: sibling_bin_dir()? };
+            let plan = LaunchPlan {
+                config,
+                out: out.clone(),
+                resume,
+                run_id,
+                wait,
+                quiet,
+                bin_dir: sibling_bin_dir()?,
+                measure_exchange: false,
+            };
             let summary = launch(&plan)?;
             println!("{}", summary.to_text());
             println!("run {} in {} processes; run directory: {}", plan.run_id, summary.agents.len() + 1, out.display());
@@ -115,12 +127,15 @@ fn run() -> Result<()> {
         Command::Train { args, out, resume, force, quiet } => {
             let (config, out, resume) = resolve_run(&args, out, resume, force)?;
             let summary =
-                maal::runner::train_in_process(&config, &out, &SessionOptions { quiet, resume, stop_after: None })?;
+                maal::runner::train_in_process(&config, &out, &SessionOptions { quiet, resume, ..Default::default() })?;
             println!("{}", summary.to_text());
             println!("run directory: {}", out.display());
         }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
-        Command::Bench { episodes } => print!("{}", maal::bench::run(episodes)?),
+        Command::Bench { target, episodes } => match target.as_str() {
+            "ipc" => print!("{}", maal::bench::run_ipc(episodes.unwrap_or(3000))?),
+            _ => print!("{}", maal::bench::run(episodes.unwrap_or(250_000))?),
+        },
     }
     Ok(())
 }

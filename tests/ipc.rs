@@ -59,6 +59,7 @@ fn multi_process_runs_equal_in_process_runs() {
         ("o1", "observer-model", "1"),
         ("c2", "centralized", "2"),
         ("a2", "action-inference", "2"),
+        ("c4", "centralized", "4"),
     ] {
         let (mp, ip) = both(
             tmp.path(),

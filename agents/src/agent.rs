@@ -115,9 +115,6 @@ impl ObsStatus {
     }
 }
 
-/// Largest dense Q-table (states); beyond it an agent refuses to start rather than exhaust memory.
-pub const MAX_DENSE_STATES: usize = 1 << 24;
-
 pub struct MaalAgent {
     state: AgentState,
     spec: EnvSpec,
@@ -155,14 +152,12 @@ impl MaalAgent {
         }
         let leader = (0..n).find(|&j| spec.has_private_goal(j));
         let has_goal = spec.has_private_goal(id);
-        let joint = n_cells
-            .checked_pow(n as u32)
-            .filter(|&j| j.saturating_mul(n_goals + 1) <= MAX_DENSE_STATES)
-            .ok_or_else(|| AgentError::Unsupported {
-                agent: id,
-                message: format!(
-                    "{n} agents on {n_cells} cells: the joint state table would exceed {MAX_DENSE_STATES} states"
-                ),
+        let joint =
+            n_cells.checked_pow(n as u32).filter(|&j| j.checked_mul(n_goals + 1).is_some()).ok_or_else(|| {
+                AgentError::Unsupported {
+                    agent: id,
+                    message: format!("{n} agents on {n_cells} cells: the joint state index overflows"),
+                }
             })?;
         let states = if has_goal {
             joint * n_goals
@@ -250,6 +245,7 @@ impl MaalAgent {
             });
         }
         a.state = state;
+        a.state.q.after_load();
         Ok(a)
     }
 
@@ -412,6 +408,12 @@ impl MaalAgent {
     /// The leader's softmax policy in tabular state `s` (the observer-model's `pi_hat`).
     fn observer_policy(&mut self, s: usize) -> &[f64] {
         let a = self.spec.n_actions();
+        if matches!(self.state.q, QTable::Sparse(_)) {
+            // too many states to cache: compute it (the cache's first row is scratch space)
+            self.policy_cache.resize(a, 0.0);
+            softmax(self.state.q.row(s), self.config.observer_model_temperature, &mut self.policy_cache[..a]);
+            return &self.policy_cache[..a];
+        }
         if self.policy_valid.is_empty() {
             self.policy_valid = vec![false; self.state.q.states()];
             self.policy_cache = vec![0.0; self.state.q.states() * a];

@@ -6,43 +6,111 @@ use serde::{Deserialize, Serialize};
 
 use maal_shared::seeding::Rng;
 
-/// `Q(s, a)` for `states x actions`, initialised to 0.
+/// Largest state count stored densely; bigger tables (many agents) store only visited states.
+pub const MAX_DENSE_STATES: usize = 1 << 22;
+
+/// `Q(s, a)` for `states x actions`. Dense (an `ndarray` matrix) when it fits, otherwise sparse:
+/// rows exist only for states that were updated, every other state reads `q0`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct QTable {
-    q: Array2<f64>,
+pub enum QTable {
+    Dense(Array2<f64>),
+    Sparse(SparseQ),
+}
+
+/// The sparse layout: rows in insertion order (so checkpoints are deterministic), with a hash
+/// index rebuilt after loading.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SparseQ {
+    states: usize,
+    actions: usize,
+    q0: f64,
+    keys: Vec<u64>,
+    values: Vec<f64>,
+    default_row: Vec<f64>,
+    #[serde(skip)]
+    index: std::collections::HashMap<u64, u32>,
+}
+
+impl PartialEq for SparseQ {
+    fn eq(&self, o: &Self) -> bool {
+        (self.states, self.actions, self.q0, &self.keys, &self.values)
+            == (o.states, o.actions, o.q0, &o.keys, &o.values)
+    }
 }
 
 impl QTable {
     pub fn zeros(states: usize, actions: usize) -> Self {
-        QTable { q: Array2::zeros((states, actions)) }
+        Self::filled(states, actions, 0.0)
     }
 
     /// Every entry `q0` (optimistic initialisation when `q0` exceeds the returns to expect).
     pub fn filled(states: usize, actions: usize, q0: f64) -> Self {
-        QTable { q: Array2::from_elem((states, actions), q0) }
+        if states <= MAX_DENSE_STATES {
+            QTable::Dense(Array2::from_elem((states, actions), q0))
+        } else {
+            QTable::Sparse(SparseQ {
+                states,
+                actions,
+                q0,
+                keys: Vec::new(),
+                values: Vec::new(),
+                default_row: vec![q0; actions],
+                index: Default::default(),
+            })
+        }
+    }
+
+    /// Rebuild what a checkpoint does not store (the sparse index).
+    pub fn after_load(&mut self) {
+        if let QTable::Sparse(sq) = self {
+            sq.index = sq.keys.iter().enumerate().map(|(i, &k)| (k, i as u32)).collect();
+        }
     }
 
     pub fn states(&self) -> usize {
-        self.q.nrows()
+        match self {
+            QTable::Dense(q) => q.nrows(),
+            QTable::Sparse(sq) => sq.states,
+        }
     }
 
     pub fn actions(&self) -> usize {
-        self.q.ncols()
+        match self {
+            QTable::Dense(q) => q.ncols(),
+            QTable::Sparse(sq) => sq.actions,
+        }
     }
 
     #[inline]
     pub fn row(&self, s: usize) -> &[f64] {
-        self.q.row(s).to_slice().expect("rows of a standard-layout array are contiguous")
+        match self {
+            QTable::Dense(q) => q.row(s).to_slice().expect("rows of a standard-layout array are contiguous"),
+            QTable::Sparse(sq) => match sq.index.get(&(s as u64)) {
+                Some(&i) => &sq.values[i as usize * sq.actions..(i as usize + 1) * sq.actions],
+                None => &sq.default_row,
+            },
+        }
     }
 
     #[inline]
     pub fn get(&self, s: usize, a: usize) -> f64 {
-        self.q[[s, a]]
+        self.row(s)[a]
     }
 
     #[inline]
     pub fn set(&mut self, s: usize, a: usize, v: f64) {
-        self.q[[s, a]] = v;
+        match self {
+            QTable::Dense(q) => q[[s, a]] = v,
+            QTable::Sparse(sq) => {
+                let n = sq.actions;
+                let i = *sq.index.entry(s as u64).or_insert_with(|| {
+                    sq.keys.push(s as u64);
+                    sq.values.extend(std::iter::repeat_n(sq.q0, n));
+                    (sq.keys.len() - 1) as u32
+                });
+                sq.values[i as usize * n + a] = v;
+            }
+        }
     }
 
     #[inline]
@@ -115,6 +183,22 @@ mod tests {
         q.set(0, 2, 1.0);
         assert!((0..50).all(|_| q.greedy(0, &mut rng) == 2));
         assert_eq!(q.greedy_deterministic(0), 2);
+    }
+
+    #[test]
+    fn sparse_table_reads_q0_until_written_and_survives_a_checkpoint() {
+        let mut q = QTable::filled(MAX_DENSE_STATES + 1, 3, 0.5);
+        assert!(matches!(q, QTable::Sparse(_)));
+        assert_eq!(q.row(MAX_DENSE_STATES), &[0.5, 0.5, 0.5]);
+        q.set(7, 1, 2.0);
+        q.set(MAX_DENSE_STATES, 2, -1.0);
+        assert_eq!(q.row(7), &[0.5, 2.0, 0.5]);
+        assert_eq!(q.max(7), 2.0);
+        let mut back: QTable = bincode::deserialize(&bincode::serialize(&q).unwrap()).unwrap();
+        back.after_load();
+        assert_eq!(back, q);
+        assert_eq!(back.get(MAX_DENSE_STATES, 2), -1.0);
+        assert_eq!(back.get(8, 0), 0.5);
     }
 
     #[test]

@@ -37,6 +37,9 @@ struct Args {
     /// No progress bar
     #[arg(long)]
     quiet: bool,
+    /// Time every lockstep round trip (median and p99 go to summary.json)
+    #[arg(long)]
+    measure_exchange: bool,
 }
 
 /// Exit code after SIGINT/SIGTERM.
@@ -49,7 +52,12 @@ fn run(args: &Args) -> Result<()> {
     let spec = maal_env_server::env::Environment::spec(&env).clone();
     let dir = RunDir::create(&args.run_dir)?;
     let mut link = IpcLink::connect(&args.run_id, &spec, args.wait, Duration::from_secs(args.connect_timeout))?;
-    let opts = SessionOptions { quiet: args.quiet, resume: args.resume, stop_after: None };
+    let opts = SessionOptions {
+        quiet: args.quiet,
+        resume: args.resume,
+        stop_after: None,
+        measure_exchange: args.measure_exchange,
+    };
     let result = run_session(&config, &mut env, &mut link, &dir, &opts);
     link.shutdown();
     let summary = result.with_context(|| format!("run {} ({})", args.run_id, args.run_dir.display()))?;

@@ -92,6 +92,49 @@ pub struct RunSummary {
     pub episodes_per_s: f64,
     pub env_steps_per_s: f64,
     pub resumed_from: Option<u64>,
+    /// Lockstep round trip (observation out, every action and report back), when measured.
+    #[serde(default)]
+    pub exchange_us: Option<LatencySummary>,
+}
+
+/// Median and 99th percentile of the lockstep round trip, in microseconds.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct LatencySummary {
+    pub median: f64,
+    pub p99: f64,
+    pub samples: u64,
+}
+
+/// A histogram of durations with 0.1 us bins up to 10 ms (longer ones land in the last bin).
+struct Latency {
+    bins: Vec<u32>,
+    n: u64,
+}
+
+impl Latency {
+    const BIN_NS: u64 = 100;
+    fn new() -> Self {
+        Latency { bins: vec![0; 100_000], n: 0 }
+    }
+    fn add(&mut self, d: std::time::Duration) {
+        let b = ((d.as_nanos() as u64) / Self::BIN_NS).min(self.bins.len() as u64 - 1) as usize;
+        self.bins[b] += 1;
+        self.n += 1;
+    }
+    fn quantile(&self, q: f64) -> f64 {
+        let target = (q * self.n as f64).ceil().max(1.0) as u64;
+        let mut seen = 0u64;
+        for (i, &c) in self.bins.iter().enumerate() {
+            seen += c as u64;
+            if seen >= target {
+                return (i as u64 * Self::BIN_NS) as f64 / 1000.0;
+            }
+        }
+        0.0
+    }
+    fn summary(&self) -> Option<LatencySummary> {
+        (self.n > 0).then(|| LatencySummary { median: self.quantile(0.5), p99: self.quantile(0.99), samples: self.n })
+    }
 }
 
 impl RunSummary {
@@ -118,6 +161,8 @@ pub struct SessionOptions {
     pub resume: bool,
     /// Stop after this many episodes in all (for tests of interrupted runs).
     pub stop_after: Option<u64>,
+    /// Time every lockstep round trip (for the IPC benchmark; summary.json `exchange_us`).
+    pub measure_exchange: bool,
 }
 
 fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> Result<(), SessionError> {
@@ -195,13 +240,18 @@ pub fn run_session(
     let mut reports = [StepReport::empty(0); MAX_AGENTS];
     let mut recent_success = 0u32;
     let mut steps_total = 0u64;
+    let mut latency = Latency::new();
     let t0 = Instant::now();
     for e in start..end {
         env.reset(e, &mut rng, &mut obs[..n]);
         recorder.begin(&env.goals());
         let mut t = 0u32;
         loop {
+            let started = opts.measure_exchange.then(Instant::now);
             link.exchange(&obs[..n], &mut actions[..n], &mut reports[..n])?;
+            if let Some(t) = started {
+                latency.add(t.elapsed());
+            }
             for i in 0..n {
                 check_report(&spec, &obs[i], i, &reports[i])?;
             }
@@ -249,6 +299,7 @@ pub fn run_session(
         episodes_per_s: ran as f64 / wall.max(1e-9),
         env_steps_per_s: steps_total as f64 / wall.max(1e-9),
         resumed_from,
+        exchange_us: latency.summary(),
     };
     let json = serde_json::to_vec_pretty(&summary).expect("a summary serialises");
     maal_shared::rundir::atomic_write(&dir.summary(), &json)?;
