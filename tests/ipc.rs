@@ -218,9 +218,11 @@ impl Rogue {
     fn play(mut self, act: Play) -> String {
         let t = RunTransport::new(&self.id, 2, "rogue").unwrap();
         let (a, r) = (t.actions().unwrap(), t.reports().unwrap());
-        let (ap, rp) = (a.publisher_builder().create().unwrap(), r.publisher_builder().create().unwrap());
         let (o0, o1) = (t.observations(0).unwrap(), t.observations(1).unwrap());
         let subs = [o0.subscriber_builder().create().unwrap(), o1.subscriber_builder().create().unwrap()];
+        // one publisher per agent it pretends to be, as real agents would have
+        let (ap, rp) = (a.publisher_builder().create().unwrap(), r.publisher_builder().create().unwrap());
+        let _second = (a.publisher_builder().create().unwrap(), r.publisher_builder().create().unwrap());
         let t0 = Instant::now();
         for s in &subs {
             while s.receive().unwrap().is_none() {

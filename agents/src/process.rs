@@ -76,8 +76,8 @@ fn perr(agent: usize) -> impl Fn(String) -> ProcessError {
 }
 
 impl AgentProcess {
-    /// Open this agent's ports. The observation subscriber comes last: the env-server takes it
-    /// as the sign that the agent is ready.
+    /// Open this agent's ports: the observation subscriber first (so nothing sent to this agent
+    /// is missed), the publishers last (the env-server counts them to know the agent is ready).
     pub fn connect(
         run_id: &str,
         agent: MaalAgent,
@@ -89,12 +89,10 @@ impl AgentProcess {
         let id = agent.id();
         let e = perr(id);
         let transport = RunTransport::new(run_id, n_agents, &agent_node(id)).map_err(|x| e(x.to_string()))?;
+        let obs_svc = transport.observations(id).map_err(|x| e(x.to_string()))?;
+        let obs = obs_svc.subscriber_builder().create().map_err(|x| e(format!("obs/{id} subscriber: {x:?}")))?;
         let own_query = transport.queries(id).map_err(|x| e(x.to_string()))?;
         let server = own_query.server_builder().create().map_err(|x| e(format!("query server: {x:?}")))?;
-        let actions_svc = transport.actions().map_err(|x| e(x.to_string()))?;
-        let reports_svc = transport.reports().map_err(|x| e(x.to_string()))?;
-        let actions = actions_svc.publisher_builder().create().map_err(|x| e(format!("actions publisher: {x:?}")))?;
-        let reports = reports_svc.publisher_builder().create().map_err(|x| e(format!("beliefs publisher: {x:?}")))?;
         let mut peer_services = Vec::new();
         let mut clients = Vec::new();
         if agent.wants_observer_beliefs() {
@@ -110,8 +108,11 @@ impl AgentProcess {
             .collect::<Result<Vec<_>, _>>()
             .map_err(|x| e(x.to_string()))?;
         let waiter = transport.waiter(wait, &agent_node(id)).map_err(|x| e(x.to_string()))?;
-        let obs_svc = transport.observations(id).map_err(|x| e(x.to_string()))?;
-        let obs = obs_svc.subscriber_builder().create().map_err(|x| e(format!("obs/{id} subscriber: {x:?}")))?;
+        // publishers last: the env-server counts them to know this agent is ready
+        let actions_svc = transport.actions().map_err(|x| e(x.to_string()))?;
+        let reports_svc = transport.reports().map_err(|x| e(x.to_string()))?;
+        let actions = actions_svc.publisher_builder().create().map_err(|x| e(format!("actions publisher: {x:?}")))?;
+        let reports = reports_svc.publisher_builder().create().map_err(|x| e(format!("beliefs publisher: {x:?}")))?;
         Ok(AgentProcess {
             id,
             agent,
@@ -262,9 +263,9 @@ impl AgentProcess {
         if self.transport.termination_requested() {
             return Ok(false);
         }
-        let dead = self.transport.reap_dead_nodes();
-        if dead.iter().any(|d| d == ENV_NODE) {
-            return Err(self.err("the env-server died"));
+        self.transport.reap_dead_nodes();
+        if self.stats.observations > 0 && !self.transport.alive_nodes().iter().any(|d| d == ENV_NODE) {
+            return Err(self.err("the env-server is gone"));
         }
         Ok(true)
     }

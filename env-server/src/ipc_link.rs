@@ -37,8 +37,7 @@ pub struct IpcLink {
 }
 
 impl IpcLink {
-    /// Open the run's services and wait until every agent has subscribed to its observations
-    /// (an agent subscribes last, once all its other ports exist).
+    /// Open the run's services and wait until every agent is connected.
     pub fn connect(run_id: &str, spec: &EnvSpec, wait: WaitStrategy, timeout: Duration) -> Result<Self, LinkError> {
         let n = spec.n_agents();
         let transport = RunTransport::new(run_id, n, ENV_NODE).map_err(link_err)?;
@@ -58,23 +57,29 @@ impl IpcLink {
             wakers.push(transport.waker(wait, &agent_node(k)).map_err(link_err)?);
         }
         let waiter = transport.waiter(wait, ENV_NODE).map_err(link_err)?;
+        // an agent opens its observation subscriber first and its publishers last, so once every
+        // agent publishes on both `actions` and `beliefs`, every agent is ready (eavesdroppers on
+        // an observation service publish nothing and cannot fake this)
         let t0 = Instant::now();
-        loop {
-            let missing: Vec<usize> =
-                (0..n).filter(|&k| obs_services[k].dynamic_config().number_of_subscribers() == 0).collect();
-            if missing.is_empty() {
-                break;
-            }
+        let ready = |svc_a: &PubSub<ActionMsg>, svc_r: &PubSub<StepReport>| {
+            svc_a.dynamic_config().number_of_publishers() >= n && svc_r.dynamic_config().number_of_publishers() >= n
+        };
+        while !ready(&actions_svc, &reports_svc) {
             if transport.termination_requested() {
                 return Err(link_err("interrupted while waiting for the agents to connect"));
             }
             if t0.elapsed() > timeout {
-                let names: Vec<String> = missing.iter().map(|&k| format!("{k} ({})", spec.agents[k].name)).collect();
-                return Err(link_err(format!(
-                    "agents not connected after {} s: {}",
-                    timeout.as_secs(),
+                let alive = transport.alive_nodes();
+                let names: Vec<String> = (0..n)
+                    .filter(|&k| !alive.contains(&agent_node(k)))
+                    .map(|k| format!("{k} ({})", spec.agents[k].name))
+                    .collect();
+                let which = if names.is_empty() {
+                    "some agents are up but never finished connecting".to_string()
+                } else {
                     names.join(", ")
-                )));
+                };
+                return Err(link_err(format!("agents not connected after {} s: {which}", timeout.as_secs())));
             }
             std::thread::sleep(Duration::from_millis(2));
         }
@@ -111,10 +116,12 @@ impl IpcLink {
             return Ok(());
         }
         self.last_check = Instant::now();
-        for dead in self.transport.reap_dead_nodes() {
-            if let Some(k) = (0..self.spec.n_agents()).find(|&k| agent_node(k) == dead) {
-                return Err(LinkError::agent(k, format!("{} died (its process is gone)", self.name(k))));
-            }
+        // a dead node may already have been reaped by another process of the run, so an agent
+        // counts as dead when its node is no longer alive, whoever cleaned up after it
+        self.transport.reap_dead_nodes();
+        let alive = self.transport.alive_nodes();
+        if let Some(k) = (0..self.spec.n_agents()).find(|&k| !alive.contains(&agent_node(k))) {
+            return Err(LinkError::agent(k, format!("{} died (its process is gone)", self.name(k))));
         }
         if self.transport.termination_requested() {
             return Err(link_err("interrupted by a signal"));
