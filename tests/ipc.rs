@@ -439,3 +439,36 @@ fn sigterm_and_ctrl_c_stop_every_process_cleanly() {
         assert!(run_files(&id).is_empty(), "{tag}: left behind: {:?}", run_files(&id));
     }
 }
+
+#[test]
+fn event_waiting_gives_the_same_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mp, ip) = (tmp.path().join("mp"), tmp.path().join("ip"));
+    let id = run_id("event");
+    let flags = ["--episodes", "200", "--seed", "2", "--pi", "centralized"];
+    let o = maal(
+        &[&["launch", "--quiet", "--wait", "event", "--run-id", &id, "--out", mp.to_str().unwrap()][..], &flags]
+            .concat(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = maal(&[&["train", "--quiet", "--out", ip.to_str().unwrap()][..], &flags].concat());
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(read(&mp.join("metrics.csv")), read(&ip.join("metrics.csv")));
+    assert!(run_files(&id).is_empty());
+}
+
+#[test]
+fn the_env_server_names_agents_that_never_connect() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("config.toml"), "episodes = 5\n").unwrap();
+    let id = run_id("lonely");
+    let o = Command::new(bin("env-server"))
+        .args(["--run-id", &id, "--run-dir", dir.path().to_str().unwrap(), "--quiet", "--connect-timeout", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("agents not connected after 1 s: 0 (leader), 1 (follower)"), "{err}");
+    remove_run_files(&id);
+    assert!(run_files(&id).is_empty());
+}
