@@ -19,43 +19,40 @@ struct Cli {
     command: Command,
 }
 
+/// Where a run goes and how it reports, for `train` and `launch`.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Run directory (default runs/<method>_beta<b>_<pi>_seed<s>)
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the stopped run in DIR from its last checkpoint (uses DIR/config.toml)
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    resume: Option<PathBuf>,
+    /// Replace an existing run in --out
+    #[arg(long)]
+    force: bool,
+    /// No progress bar
+    #[arg(long)]
+    quiet: bool,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Train agents in this process and write a run directory
     Train {
         #[command(flatten)]
         args: TrainArgs,
-        /// Run directory (default runs/<method>_beta<b>_<pi>_seed<s>)
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Continue the stopped run in DIR from its last checkpoint (uses DIR/config.toml)
-        #[arg(long, value_name = "DIR", conflicts_with = "out")]
-        resume: Option<PathBuf>,
-        /// Replace an existing run in --out
-        #[arg(long)]
-        force: bool,
-        /// No progress bar
-        #[arg(long)]
-        quiet: bool,
+        #[command(flatten)]
+        run: RunArgs,
     },
     /// Run env-server plus one process per agent over iceoryx2 (what ./launch.sh does)
     Launch {
         #[command(flatten)]
         args: TrainArgs,
-        /// Run directory (default runs/<method>_beta<b>_<pi>_seed<s>)
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Continue the stopped run in DIR from its last checkpoint (uses DIR/config.toml)
-        #[arg(long, value_name = "DIR", conflicts_with = "out")]
-        resume: Option<PathBuf>,
-        /// Replace an existing run in --out
-        #[arg(long)]
-        force: bool,
-        /// No progress bar
-        #[arg(long)]
-        quiet: bool,
+        #[command(flatten)]
+        run: RunArgs,
         /// How processes wait for messages: yield (poll, sched_yield when empty) or event
-        #[arg(long, default_value = "yield", value_parser = |s: &str| WaitStrategy::parse(s).ok_or(format!("unknown wait strategy {s:?}: use yield or event")))]
+        #[arg(long, default_value = "yield")]
         wait: WaitStrategy,
         /// Run id (the iceoryx2 namespace maal/<run-id>/...); default: a fresh one
         #[arg(long)]
@@ -107,7 +104,7 @@ fn resolve_run(
 
 fn run() -> Result<()> {
     match Cli::parse().command {
-        Command::Launch { args, out, resume, force, quiet, wait, run_id } => {
+        Command::Launch { args, run: RunArgs { out, resume, force, quiet }, wait, run_id } => {
             let (config, out, resume) = resolve_run(&args, out, resume, force)?;
             let run_id = run_id.unwrap_or_else(fresh_run_id);
             let plan = LaunchPlan {
@@ -124,7 +121,7 @@ fn run() -> Result<()> {
             println!("{}", summary.to_text());
             println!("run {} in {} processes; run directory: {}", plan.run_id, summary.agents.len() + 1, out.display());
         }
-        Command::Train { args, out, resume, force, quiet } => {
+        Command::Train { args, run: RunArgs { out, resume, force, quiet } } => {
             let (config, out, resume) = resolve_run(&args, out, resume, force)?;
             let summary =
                 maal::runner::train_in_process(&config, &out, &SessionOptions { quiet, resume, ..Default::default() })?;

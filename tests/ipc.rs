@@ -156,6 +156,7 @@ fn a_follower_never_receives_the_leaders_goal_before_the_episode_ends() {
         .args(["launch", "--quiet", "--run-id", &id, "--episodes", "200", "--out", dir.to_str().unwrap()])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let (mut follower_seen, mut leader_with_goal, mut ends) = (0, 0, 0);
@@ -185,7 +186,8 @@ fn a_follower_never_receives_the_leaders_goal_before_the_episode_ends() {
         }
         assert!(t0.elapsed() < Duration::from_secs(120), "run did not finish");
     }
-    assert!(child.wait().unwrap().success());
+    let (status, _, err) = wait_exit(&mut child, Duration::from_secs(10));
+    assert!(status.success(), "{err}");
     assert!(follower_seen > 100 && ends > 0, "saw {follower_seen} follower observations, {ends} episode ends");
     assert!(leader_with_goal > 0, "the eavesdropper sees the leader's goal on the leader's own service");
     assert_eq!(stats(&dir, 1)["foreign_goals_seen"], 0);

@@ -36,7 +36,7 @@ struct Args {
     #[arg(long)]
     resume: bool,
     /// yield or event
-    #[arg(long, default_value = "yield", value_parser = |s: &str| WaitStrategy::parse(s).ok_or(format!("unknown wait strategy {s:?}: use yield or event")))]
+    #[arg(long, default_value = "yield")]
     wait: WaitStrategy,
     /// Seconds to wait for the first observation
     #[arg(long, default_value_t = 30)]

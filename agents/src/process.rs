@@ -69,6 +69,7 @@ pub struct AgentProcess {
     waiter: Waiter,
     stats: ProcessStats,
     connect_timeout: Duration,
+    env_missing_since: Option<Instant>,
 }
 
 fn perr(agent: usize) -> impl Fn(String) -> ProcessError {
@@ -131,6 +132,7 @@ impl AgentProcess {
             waiter,
             stats: ProcessStats::default(),
             connect_timeout,
+            env_missing_since: None,
         })
     }
 
@@ -259,13 +261,21 @@ impl AgentProcess {
     }
 
     /// False once a termination signal arrived; an error once the env-server is gone.
-    fn alive(&self) -> Result<bool, ProcessError> {
+    fn alive(&mut self) -> Result<bool, ProcessError> {
         if self.transport.termination_requested() {
             return Ok(false);
         }
-        self.transport.reap_dead_nodes();
+        // as in the env-server: dead when seen dead, or missing from the live nodes for a second
+        let dead = self.transport.reap_dead_nodes();
+        if dead.iter().any(|d| d == ENV_NODE) {
+            return Err(self.err("the env-server died"));
+        }
         if self.stats.observations > 0 && !self.transport.alive_nodes().iter().any(|d| d == ENV_NODE) {
-            return Err(self.err("the env-server is gone"));
+            if self.env_missing_since.get_or_insert_with(Instant::now).elapsed() > Duration::from_secs(1) {
+                return Err(self.err("the env-server is gone"));
+            }
+        } else {
+            self.env_missing_since = None;
         }
         Ok(true)
     }

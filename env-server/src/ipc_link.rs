@@ -18,6 +18,7 @@ use maal_shared::wire::{ActionData, ActionMsg, Observation, StepReport, FLAG_SHU
 use crate::session::{AgentLink, LinkError};
 
 const LIVENESS_EVERY: Duration = Duration::from_millis(200);
+const MISSING_LIMIT: Duration = Duration::from_millis(1000);
 
 fn link_err(e: impl std::fmt::Display) -> LinkError {
     LinkError { agent: None, message: e.to_string() }
@@ -34,6 +35,7 @@ pub struct IpcLink {
     wakers: Vec<Waker>,
     waiter: Waiter,
     last_check: Instant,
+    missing_since: [Option<Instant>; MAX_AGENTS],
 }
 
 impl IpcLink {
@@ -94,6 +96,7 @@ impl IpcLink {
             wakers,
             waiter,
             last_check: Instant::now(),
+            missing_since: [None; MAX_AGENTS],
         })
     }
 
@@ -116,12 +119,21 @@ impl IpcLink {
             return Ok(());
         }
         self.last_check = Instant::now();
-        // a dead node may already have been reaped by another process of the run, so an agent
-        // counts as dead when its node is no longer alive, whoever cleaned up after it
-        self.transport.reap_dead_nodes();
+        // A node seen dead is dead. A dead node may also have been reaped already by another
+        // process of the run, so a node missing from the live ones for MISSING_LIMIT counts as
+        // dead too (not at once: a listing can miss a live node that is busy or under load).
+        let dead = self.transport.reap_dead_nodes();
         let alive = self.transport.alive_nodes();
-        if let Some(k) = (0..self.spec.n_agents()).find(|&k| !alive.contains(&agent_node(k))) {
-            return Err(LinkError::agent(k, format!("{} died (its process is gone)", self.name(k))));
+        for k in 0..self.spec.n_agents() {
+            let name = agent_node(k);
+            if dead.contains(&name) {
+                return Err(LinkError::agent(k, format!("{} died (its process is gone)", self.name(k))));
+            }
+            if alive.contains(&name) {
+                self.missing_since[k] = None;
+            } else if self.missing_since[k].get_or_insert_with(Instant::now).elapsed() > MISSING_LIMIT {
+                return Err(LinkError::agent(k, format!("{} died (its process is gone)", self.name(k))));
+            }
         }
         if self.transport.termination_requested() {
             return Err(link_err("interrupted by a signal"));

@@ -29,7 +29,7 @@ struct Args {
     #[arg(long)]
     resume: bool,
     /// yield (poll, sched_yield when empty) or event (block on iceoryx2 events)
-    #[arg(long, default_value = "yield", value_parser = |s: &str| WaitStrategy::parse(s).ok_or(format!("unknown wait strategy {s:?}: use yield or event")))]
+    #[arg(long, default_value = "yield")]
     wait: WaitStrategy,
     /// Seconds to wait for every agent to connect
     #[arg(long, default_value_t = 30)]

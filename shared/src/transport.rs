@@ -93,15 +93,19 @@ pub enum WaitStrategy {
     Event,
 }
 
-impl WaitStrategy {
-    pub fn parse(s: &str) -> Option<Self> {
+impl std::str::FromStr for WaitStrategy {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
         match s {
-            "yield" => Some(WaitStrategy::Yield),
-            "event" => Some(WaitStrategy::Event),
-            _ => None,
+            "yield" => Ok(WaitStrategy::Yield),
+            "event" => Ok(WaitStrategy::Event),
+            _ => Err(format!("unknown wait strategy {s:?}: use yield or event")),
         }
     }
+}
 
+impl WaitStrategy {
     pub fn name(self) -> &'static str {
         match self {
             WaitStrategy::Yield => "yield",
