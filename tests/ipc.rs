@@ -9,6 +9,14 @@ use std::time::{Duration, Instant};
 use maal_shared::transport::{remove_run_files, run_files, RunTransport};
 use maal_shared::wire::{ActionData, ActionMsg, MessageHeader, StepReport, WireBelief, FLAG_SHUTDOWN, NO_GOAL};
 
+/// The tests here start many busy processes each; they take turns so that a 2-core machine runs
+/// one scenario at a time (the isolation test still runs two runs at once, on purpose).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn bin(name: &str) -> PathBuf {
     let p = Path::new(env!("CARGO_BIN_EXE_maal")).parent().unwrap().join(name);
     assert!(p.exists(), "{} is missing: run the tests with cargo test --workspace", p.display());
@@ -53,6 +61,7 @@ fn stats(dir: &Path, k: usize) -> serde_json::Value {
 
 #[test]
 fn multi_process_runs_equal_in_process_runs() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     for (tag, pi, k) in [
         ("c1", "centralized", "1"),
@@ -98,6 +107,7 @@ fn multi_process_runs_equal_in_process_runs() {
 
 #[test]
 fn two_runs_at_once_do_not_see_each_other() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let go = |tag: &'static str, seed: &'static str| {
         let dir = tmp.path().join(tag);
@@ -144,6 +154,7 @@ fn two_runs_at_once_do_not_see_each_other() {
 
 #[test]
 fn a_follower_never_receives_the_leaders_goal_before_the_episode_ends() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let id = run_id("hygiene");
     let dir = tmp.path().join("run");
@@ -276,6 +287,7 @@ fn report(agent: u32, belief: WireBelief) -> StepReport {
 
 #[test]
 fn bad_messages_are_rejected_naming_the_sender() {
+    let _serial = serial();
     let uniform = WireBelief { n_goals: 4, valid: 1, probs: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0] };
     let cases: Vec<(&str, Play, &str)> = vec![
         (
@@ -388,6 +400,7 @@ fn launch_child(id: &str, dir: &Path) -> Child {
 
 #[test]
 fn a_killed_agent_is_noticed_named_cleaned_up_and_the_run_resumes_equal() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let id = run_id("kill");
     let dir = tmp.path().join("run");
@@ -426,6 +439,7 @@ fn a_killed_agent_is_noticed_named_cleaned_up_and_the_run_resumes_equal() {
 
 #[test]
 fn sigterm_and_ctrl_c_stop_every_process_cleanly() {
+    let _serial = serial();
     for (tag, sig) in [("term", libc::SIGTERM), ("int", libc::SIGINT)] {
         let tmp = tempfile::tempdir().unwrap();
         let id = run_id(tag);
@@ -444,6 +458,7 @@ fn sigterm_and_ctrl_c_stop_every_process_cleanly() {
 
 #[test]
 fn event_waiting_gives_the_same_run() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let (mp, ip) = (tmp.path().join("mp"), tmp.path().join("ip"));
     let id = run_id("event");
@@ -461,6 +476,7 @@ fn event_waiting_gives_the_same_run() {
 
 #[test]
 fn the_env_server_names_agents_that_never_connect() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("config.toml"), "episodes = 5\n").unwrap();
     let id = run_id("lonely");
