@@ -10,3 +10,4 @@ pub mod cli;
 pub mod launch;
 pub mod runner;
 pub mod show;
+pub mod sweep;

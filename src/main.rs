@@ -58,6 +58,23 @@ enum Command {
         #[arg(long)]
         run_id: Option<String>,
     },
+    /// Run a sweep (methods x betas x P^i modes x seeds x mazes) from a TOML file; resumable
+    Sweep {
+        /// The sweep file (see experiments/quick.toml)
+        file: PathBuf,
+        /// Output folder, one run directory per run (default runs/sweep-<file name>)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at once (default: the number of cores)
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run each training across processes (maal launch) instead of in this process
+        #[arg(long)]
+        processes: bool,
+        /// No progress bar
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
     Show {
         #[arg(long)]
@@ -127,6 +144,16 @@ fn run() -> Result<()> {
                 maal::runner::train_in_process(&config, &out, &SessionOptions { quiet, resume, ..Default::default() })?;
             println!("{}", summary.to_text());
             println!("run directory: {}", out.display());
+        }
+        Command::Sweep { file, out, jobs, processes, quiet } => {
+            let runs = maal::sweep::expand(&file)?;
+            let stem = file.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().to_string());
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sweep-{stem}")));
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let opts = maal::sweep::SweepOptions { out: out.clone(), jobs, processes, quiet };
+            let results = maal::sweep::run(&runs, &opts)?;
+            print!("{}", maal::sweep::report_lines(&out, &results));
+            println!("{} runs in {}", results.len(), out.display());
         }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
         Command::Bench { target, episodes } => match target.as_str() {

@@ -55,8 +55,8 @@ fn run(args: &Args) -> Result<()> {
     let opts = SessionOptions {
         quiet: args.quiet,
         resume: args.resume,
-        stop_after: None,
         measure_exchange: args.measure_exchange,
+        ..Default::default()
     };
     let result = run_session(&config, &mut env, &mut link, &dir, &opts);
     link.shutdown();

@@ -163,6 +163,8 @@ pub struct SessionOptions {
     pub stop_after: Option<u64>,
     /// Time every lockstep round trip (for the IPC benchmark; summary.json `exchange_us`).
     pub measure_exchange: bool,
+    /// Counts finished episodes as they happen (for a sweep's shared progress bar).
+    pub progress: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
 }
 
 fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> Result<(), SessionError> {
@@ -273,6 +275,9 @@ pub fn run_session(
             recent_success = 0;
         }
         bar.inc(1);
+        if let Some(p) = &opts.progress {
+            p.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
         if config.is_checkpoint(done) {
             writer.flush()?;
             dir.prepare_checkpoint(done)?;

@@ -1,0 +1,299 @@
+//! `maal sweep FILE.toml`: methods x betas x P^i modes x seeds x mazes, run in parallel, each in
+//! its own run directory, resumable (finished runs are skipped, interrupted ones resume from
+//! their checkpoint), with one progress bar for the whole sweep.
+//!
+//! Expansion: every method runs for every seed and maze. The MAAL methods (`ql-maal`,
+//! `sarsa-maal`) also run for every beta and every P^i mode. `iql` and `ql` have beta 0, so
+//! they run once per seed and maze, with the first listed P^i mode; that mode only decides which
+//! estimator's error is logged. Any other `TrainConfig` field goes under `[base]`.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Deserialize;
+use toml::Spanned;
+
+use maal_env_server::session::SessionOptions;
+use maal_shared::config::{Method, PiMode, TrainConfig};
+
+/// The sweep file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    methods: Vec<Spanned<String>>,
+    #[serde(default)]
+    betas: Vec<Spanned<f64>>,
+    #[serde(default)]
+    pi: Vec<Spanned<String>>,
+    #[serde(default)]
+    seeds: Vec<u64>,
+    /// Maze files (relative to the sweep file); `"default"` is the embedded maze.
+    #[serde(default)]
+    mazes: Vec<String>,
+    episodes: Option<u64>,
+    #[serde(default)]
+    base: Option<toml::Table>,
+}
+
+/// One run of a sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepRun {
+    /// Folder name inside the sweep's output folder.
+    pub name: String,
+    pub config: TrainConfig,
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// Read and expand a sweep file; errors name the file and line.
+pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read sweep file {}", path.display()))?;
+    let f: SweepFile = toml::from_str(&text).map_err(|e| anyhow::anyhow!("sweep file {}: {e}", path.display()))?;
+    let at = |span: std::ops::Range<usize>| format!("{}, line {}", path.display(), line_of(&text, span.start));
+    let mut methods = Vec::new();
+    for m in &f.methods {
+        let Some(method) = Method::parse(m.get_ref()) else {
+            bail!(
+                "{}: unknown method {:?}; choose from {}",
+                at(m.span()),
+                m.get_ref(),
+                Method::ALL.map(|m| m.name()).join(", ")
+            );
+        };
+        methods.push(method);
+    }
+    if methods.is_empty() {
+        bail!("{}: `methods` lists no method", path.display());
+    }
+    let mut betas = Vec::new();
+    for b in &f.betas {
+        let v = *b.get_ref();
+        if !(v.is_finite() && v >= 0.0) {
+            bail!("{}: beta {v} must be a non-negative number", at(b.span()));
+        }
+        betas.push(v);
+    }
+    if betas.is_empty() {
+        betas.push(TrainConfig::default().beta);
+    }
+    let mut pis = Vec::new();
+    for p in &f.pi {
+        let Some(mode) = PiMode::parse(p.get_ref()) else {
+            bail!(
+                "{}: unknown P^i mode {:?}; choose from {}",
+                at(p.span()),
+                p.get_ref(),
+                PiMode::ALL.map(|m| m.name()).join(", ")
+            );
+        };
+        pis.push(mode);
+    }
+    if pis.is_empty() {
+        pis.push(TrainConfig::default().pi);
+    }
+    let seeds = if f.seeds.is_empty() { vec![0] } else { f.seeds.clone() };
+    let mazes = if f.mazes.is_empty() { vec!["default".to_string()] } else { f.mazes.clone() };
+    let base: TrainConfig = match &f.base {
+        Some(t) => t.clone().try_into().map_err(|e| anyhow::anyhow!("sweep file {}: [base]: {e}", path.display()))?,
+        None => TrainConfig::default(),
+    };
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut runs = Vec::new();
+    for maze in &mazes {
+        let (maze_path, maze_tag) = if maze == "default" {
+            (None, "default".to_string())
+        } else {
+            let p = dir.join(maze);
+            let tag = p.file_stem().map_or("maze".into(), |s| s.to_string_lossy().to_string());
+            (Some(p), tag)
+        };
+        for &method in &methods {
+            let combos: Vec<(f64, PiMode)> = if method.is_maal() {
+                betas.iter().flat_map(|&b| pis.iter().map(move |&p| (b, p))).collect()
+            } else {
+                vec![(0.0, pis[0])]
+            };
+            for (beta, pi) in combos {
+                for &seed in &seeds {
+                    let mut c = base.clone();
+                    c.method = method;
+                    c.beta = beta;
+                    c.pi = pi;
+                    c.seed = seed;
+                    c.maze = maze_path.clone();
+                    if let Some(e) = f.episodes {
+                        c.episodes = e;
+                    }
+                    c.validate().map_err(|e| anyhow::anyhow!("sweep file {}: {e}", path.display()))?;
+                    let name = format!("{maze_tag}_{}_beta{beta}_{}_seed{seed}", method.name(), pi.name());
+                    runs.push(SweepRun { name, config: c });
+                }
+            }
+        }
+    }
+    Ok(runs)
+}
+
+/// What to do with a run's folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunState {
+    Finished,
+    Resumable,
+    Fresh,
+}
+
+/// A run is finished when its summary covers all its episodes, resumable when it has a
+/// complete checkpoint.
+pub fn run_state(dir: &Path, config: &TrainConfig) -> RunState {
+    let summary = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    if summary.and_then(|s| s["episodes"].as_u64()) == Some(config.episodes) {
+        return RunState::Finished;
+    }
+    let rd = maal_shared::rundir::RunDir { root: dir.to_path_buf() };
+    if matches!(rd.latest_checkpoint(), Ok(Some(_))) && dir.join("config.toml").exists() {
+        RunState::Resumable
+    } else {
+        RunState::Fresh
+    }
+}
+
+/// Options of `maal sweep`.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    pub out: PathBuf,
+    pub jobs: usize,
+    /// Run every training across processes (`maal launch`) instead of in this process.
+    pub processes: bool,
+    pub quiet: bool,
+}
+
+/// Run every run of the sweep that is not finished; returns (run, finished now) pairs.
+pub fn run(runs: &[SweepRun], opts: &SweepOptions) -> Result<Vec<(String, RunState)>> {
+    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    let states: Vec<RunState> = runs.iter().map(|r| run_state(&opts.out.join(&r.name), &r.config)).collect();
+    let total: u64 = runs.iter().map(|r| r.config.episodes).sum();
+    // episodes already behind us: finished runs in full, resumable ones up to their checkpoint
+    let done_already: u64 = runs
+        .iter()
+        .zip(&states)
+        .map(|(r, s)| match s {
+            RunState::Finished => r.config.episodes,
+            RunState::Resumable => {
+                let rd = maal_shared::rundir::RunDir { root: opts.out.join(&r.name) };
+                rd.latest_checkpoint().ok().flatten().unwrap_or(0)
+            }
+            RunState::Fresh => 0,
+        })
+        .sum();
+    let progress = Arc::new(AtomicU64::new(done_already));
+    let bar = if opts.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(total);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:40}] {pos}/{len} episodes of the sweep, eta {eta} {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        b
+    };
+    let next = AtomicUsize::new(0);
+    let errors = Mutex::new(Vec::new());
+    let finished = AtomicUsize::new(states.iter().filter(|s| **s == RunState::Finished).count());
+    std::thread::scope(|scope| {
+        for _ in 0..opts.jobs.max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(r) = runs.get(i) else { break };
+                if states[i] == RunState::Finished {
+                    continue;
+                }
+                let dir = opts.out.join(&r.name);
+                let resume = states[i] == RunState::Resumable;
+                if !resume {
+                    let _ = std::fs::remove_dir_all(&dir);
+                }
+                match run_one(r, &dir, resume, opts, &progress) {
+                    Ok(()) => {
+                        finished.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(e) => {
+                        errors.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{}: {e:#}", r.name));
+                    }
+                }
+            });
+        }
+        while finished.load(Ordering::Relaxed) + errors.lock().map_or(0, |e| e.len()) < runs.len() {
+            bar.set_position(progress.load(Ordering::Relaxed).min(total));
+            bar.set_message(format!("{}/{} runs", finished.load(Ordering::Relaxed), runs.len()));
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    });
+    bar.finish_and_clear();
+    let errors = errors.into_inner().unwrap_or_else(|p| p.into_inner());
+    if !errors.is_empty() {
+        bail!("{} run(s) failed:\n{}", errors.len(), errors.join("\n"));
+    }
+    Ok(runs.iter().zip(states).map(|(r, s)| (r.name.clone(), s)).collect())
+}
+
+fn run_one(r: &SweepRun, dir: &Path, resume: bool, opts: &SweepOptions, progress: &Arc<AtomicU64>) -> Result<()> {
+    if opts.processes {
+        let plan = crate::launch::LaunchPlan {
+            config: r.config.clone(),
+            out: dir.to_path_buf(),
+            resume,
+            run_id: format!("{}-{}", crate::launch::fresh_run_id(), progress.load(Ordering::Relaxed) % 100_000),
+            wait: maal_shared::transport::WaitStrategy::Yield,
+            quiet: true,
+            bin_dir: crate::launch::sibling_bin_dir()?,
+            measure_exchange: false,
+        };
+        let start = if resume {
+            maal_shared::rundir::RunDir { root: dir.to_path_buf() }.latest_checkpoint()?.unwrap_or(0)
+        } else {
+            0
+        };
+        crate::launch::launch(&plan)?;
+        progress.fetch_add(r.config.episodes - start, Ordering::Relaxed);
+    } else {
+        let o = SessionOptions { quiet: true, resume, progress: Some(Arc::clone(progress)), ..Default::default() };
+        crate::runner::train_in_process(&r.config, dir, &o)?;
+    }
+    Ok(())
+}
+
+/// A line per run: its state before this invocation and its last-window metrics.
+pub fn report_lines(out: &Path, results: &[(String, RunState)]) -> String {
+    let mut s = format!("{:<60} {:>9} {:>8} {:>8} {:>6} {:>6}\n", "run", "was", "success", "score", "PCR", "PTR");
+    for (name, state) in results {
+        let v = std::fs::read_to_string(out.join(name).join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+        let w = v.as_ref().map(|v| &v["last_window"]);
+        let f = |k: &str| w.and_then(|w| w[k].as_f64()).map_or("-".to_string(), |x| format!("{x:.3}"));
+        let was = match state {
+            RunState::Finished => "finished",
+            RunState::Resumable => "resumed",
+            RunState::Fresh => "new",
+        };
+        s.push_str(&format!(
+            "{name:<60} {was:>9} {:>8} {:>8} {:>6} {:>6}\n",
+            f("success_rate"),
+            f("score"),
+            f("pcr"),
+            f("ptr")
+        ));
+    }
+    s
+}

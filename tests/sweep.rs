@@ -1,0 +1,73 @@
+//! `maal sweep`: expansion, resumption of an interrupted sweep, and errors naming the line.
+
+use std::path::Path;
+
+use maal::sweep::{expand, run, RunState, SweepOptions};
+use maal_env_server::session::SessionOptions;
+use maal_shared::config::Method;
+
+fn opts(out: &Path) -> SweepOptions {
+    SweepOptions { out: out.to_path_buf(), jobs: 2, processes: false, quiet: true }
+}
+
+#[test]
+fn the_bundled_quick_sweep_expands_to_the_papers_grid() {
+    let runs = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/quick.toml")).unwrap();
+    // iql and ql: 2 seeds each; ql-maal and sarsa-maal: 2 betas x 3 P^i modes x 2 seeds each
+    assert_eq!(runs.len(), 2 + 2 + 12 + 12);
+    let mut names: Vec<_> = runs.iter().map(|r| r.name.clone()).collect();
+    names.sort();
+    names.dedup();
+    assert_eq!(names.len(), runs.len(), "run names are unique");
+    assert!(runs.iter().filter(|r| !r.config.method.is_maal()).all(|r| r.config.beta == 0.0));
+    assert_eq!(runs.iter().filter(|r| r.config.method == Method::SarsaMaal && r.config.beta == 0.1).count(), 6);
+    assert!(runs.iter().all(|r| r.config.episodes == 20_000));
+    let lfm = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/lfm.toml")).unwrap();
+    assert_eq!(lfm.len(), 5 * (1 + 1 + 6 + 6));
+}
+
+#[test]
+fn an_interrupted_sweep_finishes_with_the_same_results() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("s.toml");
+    std::fs::write(&file, "methods = [\"ql-maal\"]\nbetas = [0.1]\npi = [\"centralized\"]\nseeds = [0, 1]\nepisodes = 600\n[base]\ncheckpoint_every = 200\n").unwrap();
+    let runs = expand(&file).unwrap();
+    let (whole, part) = (tmp.path().join("whole"), tmp.path().join("part"));
+    run(&runs, &opts(&whole)).unwrap();
+    // interrupt the first run after 330 episodes (its last checkpoint is at 200)
+    let first = &runs[0];
+    maal::runner::train_in_process(
+        &first.config,
+        &part.join(&first.name),
+        &SessionOptions { quiet: true, stop_after: Some(330), ..Default::default() },
+    )
+    .unwrap();
+    let states = run(&runs, &opts(&part)).unwrap();
+    assert_eq!(states.iter().map(|s| s.1).collect::<Vec<_>>(), vec![RunState::Resumable, RunState::Fresh]);
+    for r in &runs {
+        let a = std::fs::read_to_string(whole.join(&r.name).join("metrics.csv")).unwrap();
+        let b = std::fs::read_to_string(part.join(&r.name).join("metrics.csv")).unwrap();
+        assert_eq!(a, b, "{}", r.name);
+    }
+    // a finished sweep is skipped, run by run
+    let again = run(&runs, &opts(&part)).unwrap();
+    assert!(again.iter().all(|s| s.1 == RunState::Finished));
+}
+
+#[test]
+fn bad_sweep_files_name_the_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("bad.toml");
+    std::fs::write(&file, "# a sweep\nmethods = [\"ql\",\n  \"dqn\"]\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("bad.toml, line 3") && e.contains("unknown method \"dqn\""), "{e}");
+    std::fs::write(&file, "methods = [\"ql-maal\"]\n\nbetas = [0.01, -0.5]\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("bad.toml, line 3") && e.contains("beta -0.5"), "{e}");
+    std::fs::write(&file, "methods = [\"ql-maal\"]\npi = [\"psychic\"]\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("line 2") && e.contains("unknown P^i mode"), "{e}");
+    std::fs::write(&file, "methods = [\"ql-maal\"]\nbetaz = [1.0]\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("betaz") && e.contains("line 2"), "{e}");
+}
