@@ -75,6 +75,8 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Tables and pictures from the run directories under DIR (writes DIR/report/)
+    Report { dir: PathBuf },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
     Show {
         #[arg(long)]
@@ -154,6 +156,11 @@ fn run() -> Result<()> {
             let results = maal::sweep::run(&runs, &opts)?;
             print!("{}", maal::sweep::report_lines(&out, &results));
             println!("{} runs in {}", results.len(), out.display());
+        }
+        Command::Report { dir } => {
+            let out = maal::report::report(&dir)?;
+            print!("{}", std::fs::read_to_string(out.join("summary.md"))?);
+            println!("report written to {}", out.display());
         }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
         Command::Bench { target, episodes } => match target.as_str() {

@@ -1,0 +1,355 @@
+//! `maal report DIR`: tables and pictures from run directories alone (no re-running).
+//!
+//! Every sub-folder of DIR holding `config.toml` and `metrics.csv` is a run. Runs that differ
+//! only in their seed form a group (a curve, a table row: mean and standard deviation over the
+//! seeds). Written to `DIR/report/`:
+//! - `summary.md` and `summary.csv`: the paper's summary table (method, training wall time,
+//!   score mean +- std) plus success, PCR, PTR, oracle gap and the P^i estimator error, all over
+//!   each run's last `summary_window` of episodes;
+//! - `curve_<metric>.svg|png` for the unshaped episode reward, success rate, PCR and PTR against
+//!   episodes (mean over seeds, a shaded band of one standard deviation);
+//! - `pcr_vs_beta.svg|png`, `ptr_vs_beta.svg|png`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use plotters::prelude::*;
+
+use maal_shared::config::TrainConfig;
+use maal_shared::metrics::{EpisodeMetrics, WindowSummary};
+use maal_shared::rundir::{atomic_write, read_metrics};
+
+/// Points per learning curve.
+const CURVE_BINS: usize = 100;
+
+/// One run directory, read back.
+pub struct RunData {
+    pub dir: PathBuf,
+    pub config: TrainConfig,
+    pub rows: Vec<EpisodeMetrics>,
+    pub wall_time_s: Option<f64>,
+}
+
+/// The label of a run's group: everything but the seed.
+pub fn group_label(c: &TrainConfig) -> String {
+    let maze =
+        c.maze.as_ref().and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
+    let maze = if maze == "default" { String::new() } else { format!(" [{maze}]") };
+    if c.method.is_maal() {
+        format!("{} beta={} {}{maze}", c.method.name(), c.beta, c.pi.name())
+    } else {
+        format!("{}{maze}", c.method.name())
+    }
+}
+
+/// Every run under `dir`, sorted by folder name.
+pub fn load_runs(dir: &Path) -> Result<Vec<RunData>> {
+    let mut runs = Vec::new();
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    entries.sort();
+    for d in entries {
+        if !(d.join("config.toml").exists() && d.join("metrics.csv").exists()) {
+            continue;
+        }
+        let config = TrainConfig::from_toml_file(&d.join("config.toml"))?;
+        let rows = read_metrics(&d.join("metrics.csv"))?;
+        if rows.is_empty() {
+            continue;
+        }
+        let wall_time_s = std::fs::read_to_string(d.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["wall_time_s"].as_f64());
+        runs.push(RunData { dir: d, config, rows, wall_time_s });
+    }
+    if runs.is_empty() {
+        bail!("{}: no run directories (folders with config.toml and metrics.csv)", dir.display());
+    }
+    Ok(runs)
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, var.sqrt())
+}
+
+/// One row of the summary table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableRow {
+    pub label: String,
+    pub seeds: usize,
+    pub wall_time_s: Option<f64>,
+    pub score: (f64, f64),
+    pub success: (f64, f64),
+    pub pcr: (f64, f64),
+    pub ptr: (f64, f64),
+    pub oracle_gap: Option<(f64, f64)>,
+    pub estimator_error: (f64, f64),
+}
+
+fn groups(runs: &[RunData]) -> BTreeMap<String, Vec<&RunData>> {
+    let mut g: BTreeMap<String, Vec<&RunData>> = BTreeMap::new();
+    for r in runs {
+        g.entry(group_label(&r.config)).or_default().push(r);
+    }
+    g
+}
+
+/// The summary table, a row per group.
+pub fn table(runs: &[RunData]) -> Vec<TableRow> {
+    groups(runs)
+        .into_iter()
+        .map(|(label, rs)| {
+            let w: Vec<WindowSummary> =
+                rs.iter().map(|r| WindowSummary::of_tail(&r.rows, r.config.summary_window)).collect();
+            let col = |f: &dyn Fn(&WindowSummary) -> f64| mean_std(&w.iter().map(f).collect::<Vec<_>>());
+            let gaps: Vec<f64> = w.iter().filter_map(|s| s.oracle_gap).collect();
+            let walls: Vec<f64> = rs.iter().filter_map(|r| r.wall_time_s).collect();
+            TableRow {
+                label,
+                seeds: rs.len(),
+                wall_time_s: (!walls.is_empty()).then(|| mean_std(&walls).0),
+                score: col(&|s| s.score),
+                success: col(&|s| s.success_rate),
+                pcr: col(&|s| s.pcr),
+                ptr: col(&|s| s.ptr),
+                oracle_gap: (!gaps.is_empty()).then(|| mean_std(&gaps)),
+                estimator_error: col(&|s| s.estimator_error),
+            }
+        })
+        .collect()
+}
+
+fn pm(v: (f64, f64)) -> String {
+    format!("{:.3} ± {:.3}", v.0, v.1)
+}
+
+/// The table as Markdown and as CSV.
+pub fn table_text(rows: &[TableRow]) -> (String, String) {
+    let mut md = String::from("| method | seeds | training wall time (s) | score | success | PCR | PTR | oracle gap | P^i estimator error |\n|---|---|---|---|---|---|---|---|---|\n");
+    let mut csv = String::from("method,seeds,wall_time_s,score_mean,score_std,success_mean,success_std,pcr_mean,pcr_std,ptr_mean,ptr_std,oracle_gap_mean,oracle_gap_std,estimator_error_mean,estimator_error_std\n");
+    for r in rows {
+        let wall = r.wall_time_s.map_or("-".into(), |w| format!("{w:.1}"));
+        let gap = r.oracle_gap.map_or("-".into(), pm);
+        md.push_str(&format!(
+            "| {} | {} | {wall} | {} | {} | {} | {} | {gap} | {} |\n",
+            r.label,
+            r.seeds,
+            pm(r.score),
+            pm(r.success),
+            pm(r.pcr),
+            pm(r.ptr),
+            pm(r.estimator_error)
+        ));
+        let g = r.oracle_gap.map_or((String::new(), String::new()), |g| (g.0.to_string(), g.1.to_string()));
+        csv.push_str(&format!(
+            "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.label,
+            r.seeds,
+            r.wall_time_s.map_or(String::new(), |w| w.to_string()),
+            r.score.0,
+            r.score.1,
+            r.success.0,
+            r.success.1,
+            r.pcr.0,
+            r.pcr.1,
+            r.ptr.0,
+            r.ptr.1,
+            g.0,
+            g.1,
+            r.estimator_error.0,
+            r.estimator_error.1
+        ));
+    }
+    (md, csv)
+}
+
+/// A learning-curve metric of one episode.
+#[derive(Clone, Copy)]
+struct Metric {
+    file: &'static str,
+    title: &'static str,
+    y_label: &'static str,
+    value: fn(&EpisodeMetrics) -> f64,
+}
+
+const METRICS: [Metric; 4] = [
+    Metric {
+        file: "curve_reward",
+        title: "Episode reward (unshaped, mean per agent)",
+        y_label: "reward",
+        value: |m| m.returns.iter().sum::<f64>() / m.returns.len().max(1) as f64,
+    },
+    Metric {
+        file: "curve_success",
+        title: "Success rate",
+        y_label: "fraction of episodes",
+        value: |m| m.success as u8 as f64,
+    },
+    Metric {
+        file: "curve_pcr",
+        title: "PCR (prediction correctness ratio)",
+        y_label: "PCR",
+        value: |m| m.final_prediction_correct,
+    },
+    Metric { file: "curve_ptr", title: "PTR (prediction time ratio)", y_label: "PTR", value: |m| m.ptr },
+];
+
+/// (episode at the bin's centre, mean over seeds, std over seeds) per bin.
+fn curve(rs: &[&RunData], value: fn(&EpisodeMetrics) -> f64) -> Vec<(f64, f64, f64)> {
+    let n = rs.iter().map(|r| r.rows.len()).min().unwrap_or(0);
+    if n == 0 {
+        return Vec::new();
+    }
+    let bins = CURVE_BINS.min(n);
+    (0..bins)
+        .map(|b| {
+            let (lo, hi) = (b * n / bins, ((b + 1) * n / bins).max(b * n / bins + 1));
+            let per_seed: Vec<f64> =
+                rs.iter().map(|r| r.rows[lo..hi].iter().map(value).sum::<f64>() / (hi - lo) as f64).collect();
+            let (m, s) = mean_std(&per_seed);
+            ((lo + hi) as f64 / 2.0, m, s)
+        })
+        .collect()
+}
+
+fn ensure_font() -> Result<()> {
+    static FONT: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    FONT.get_or_init(|| {
+        let candidates =
+            [std::env::var("MAAL_FONT").unwrap_or_default(), "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".into()];
+        for c in candidates.iter().filter(|c| !c.is_empty()) {
+            if let Ok(bytes) = std::fs::read(c) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                return plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+                    .map_err(|_| format!("{c}: not a usable TTF font"));
+            }
+        }
+        Err("pictures need a TTF font: install Debian's fonts-dejavu-core, or set MAAL_FONT=/path/to/font.ttf".into())
+    })
+    .clone()
+    .map_err(anyhow::Error::msg)
+}
+
+/// Series for one picture: label, points (x, mean, std).
+type Series = Vec<(String, Vec<(f64, f64, f64)>)>;
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &Series,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let pts = series.iter().flat_map(|(_, p)| p.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, m, s) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(m - s);
+        y1 = y1.max(m + s);
+    }
+    if x0 > x1 {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-3);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    for (i, (label, p)) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let band: Vec<(f64, f64)> =
+            p.iter().map(|&(x, m, s)| (x, m + s)).chain(p.iter().rev().map(|&(x, m, s)| (x, m - s))).collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        chart
+            .draw_series(LineSeries::new(p.iter().map(|&(x, m, _)| (x, m)), color.stroke_width(2)))
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?
+            .label(label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    Ok(())
+}
+
+/// Write `<out>/<name>.svg` and `.png` (through temporary files, then renamed).
+fn picture(out: &Path, name: &str, title: &str, x_label: &str, y_label: &str, series: &Series) -> Result<()> {
+    ensure_font()?;
+    let svg_tmp = out.join(format!("{name}.svg.tmp"));
+    let png_tmp = out.join(format!("{name}.png.tmp.png"));
+    draw(SVGBackend::new(&svg_tmp, (960, 600)).into_drawing_area(), title, x_label, y_label, series)?;
+    draw(BitMapBackend::new(&png_tmp, (960, 600)).into_drawing_area(), title, x_label, y_label, series)?;
+    std::fs::rename(&svg_tmp, out.join(format!("{name}.svg")))?;
+    std::fs::rename(&png_tmp, out.join(format!("{name}.png")))?;
+    Ok(())
+}
+
+/// Write the whole report for the runs under `dir`; returns the report folder.
+pub fn report(dir: &Path) -> Result<PathBuf> {
+    let runs = load_runs(dir)?;
+    let out = dir.join("report");
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let rows = table(&runs);
+    let (md, csv) = table_text(&rows);
+    atomic_write(&out.join("summary.md"), md.as_bytes())?;
+    atomic_write(&out.join("summary.csv"), csv.as_bytes())?;
+    let g = groups(&runs);
+    for m in METRICS {
+        let series: Series = g.iter().map(|(label, rs)| (label.clone(), curve(rs, m.value))).collect();
+        picture(&out, m.file, m.title, "episode", m.y_label, &series)?;
+    }
+    // PCR and PTR against beta: a line per (method, P^i mode); beta 0 is the method's own run
+    // where it exists (ql for ql-maal)
+    for (file, title, pick) in [("pcr_vs_beta", "PCR against beta", 0usize), ("ptr_vs_beta", "PTR against beta", 1)] {
+        let mut lines: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
+        for (label, rs) in &g {
+            let c = &rs[0].config;
+            if !c.method.is_maal() {
+                continue;
+            }
+            let row = rows.iter().find(|r| &r.label == label).expect("a row per group");
+            let v = if pick == 0 { row.pcr } else { row.ptr };
+            lines.entry(format!("{} {}", c.method.name(), c.pi.name())).or_default().push((c.beta, v.0, v.1));
+        }
+        let series: Series = lines
+            .into_iter()
+            .map(|(k, mut v)| {
+                v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                (k, v)
+            })
+            .collect();
+        picture(&out, file, title, "beta", if pick == 0 { "PCR" } else { "PTR" }, &series)?;
+    }
+    Ok(out)
+}

@@ -1,0 +1,90 @@
+//! `maal report` on a tiny fixture of run directories written here by hand.
+
+use std::path::Path;
+
+use maal_shared::config::{Method, PiMode, TrainConfig};
+use maal_shared::metrics::EpisodeMetrics;
+use maal_shared::rundir::MetricsWriter;
+
+fn row(episode: u64, success: bool, ret: f64, pcr: f64, ptr: f64) -> EpisodeMetrics {
+    EpisodeMetrics {
+        episode,
+        goal: "A".into(),
+        success,
+        terminated: true,
+        truncated: false,
+        steps: 10,
+        ptr,
+        final_prediction_correct: pcr,
+        estimator_error: 0.5,
+        oracle_steps: Some(5),
+        oracle_gap: success.then_some(2.0),
+        returns: vec![ret, ret],
+        shaped_returns: vec![ret, ret],
+    }
+}
+
+/// A run of 10 episodes whose last episode (the summary window is 10%) has the given values.
+fn fixture(root: &Path, name: &str, c: &TrainConfig, last: EpisodeMetrics, wall: f64) {
+    let d = root.join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("config.toml"), c.to_toml()).unwrap();
+    let mut rows: Vec<_> = (0..9).map(|e| row(e, false, -1.0, 0.0, 1.0)).collect();
+    rows.push(EpisodeMetrics { episode: 9, ..last });
+    let names = vec!["leader".to_string(), "follower".to_string()];
+    let mut w = MetricsWriter::start(&d.join("metrics.csv"), &names, &rows).unwrap();
+    w.flush().unwrap();
+    std::fs::write(d.join("summary.json"), format!("{{\"wall_time_s\": {wall}}}")).unwrap();
+}
+
+#[test]
+fn report_tables_match_a_hand_computation_and_pictures_are_valid() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maal = |seed| TrainConfig {
+        method: Method::QlMaal,
+        beta: 0.1,
+        pi: PiMode::Centralized,
+        episodes: 10,
+        seed,
+        ..Default::default()
+    };
+    fixture(tmp.path(), "a0", &maal(0), row(0, true, 1.0, 1.0, 0.25), 2.0);
+    fixture(tmp.path(), "a1", &maal(1), row(0, false, 0.0, 0.0, 1.0), 4.0);
+    let iql = TrainConfig { method: Method::Iql, beta: 0.0, episodes: 10, ..Default::default() };
+    fixture(tmp.path(), "b0", &iql, row(0, true, 0.5, 1.0, 0.5), 1.0);
+    std::fs::create_dir_all(tmp.path().join("not-a-run")).unwrap();
+
+    let out = maal::report::report(tmp.path()).unwrap();
+    let rows = maal::report::table(&maal::report::load_runs(tmp.path()).unwrap());
+    assert_eq!(rows.len(), 2);
+    let r = rows.iter().find(|r| r.label == "ql-maal beta=0.1 centralized").unwrap();
+    assert_eq!(r.seeds, 2);
+    assert_eq!(r.wall_time_s, Some(3.0));
+    // last-window scores 1.0 and 0.0: mean 0.5, population std 0.5
+    assert_eq!(r.score, (0.5, 0.5));
+    assert_eq!(r.success, (0.5, 0.5));
+    assert_eq!(r.pcr, (0.5, 0.5));
+    assert_eq!(r.ptr, (0.625, 0.375));
+    assert_eq!(r.oracle_gap, Some((2.0, 0.0)), "only the run with a success has a gap");
+    let b = rows.iter().find(|r| r.label == "iql").unwrap();
+    assert_eq!((b.seeds, b.score, b.ptr), (1, (0.5, 0.0), (0.5, 0.0)));
+
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(md.contains("| ql-maal beta=0.1 centralized | 2 | 3.0 | 0.500 ± 0.500 | 0.500 ± 0.500 | 0.500 ± 0.500 | 0.625 ± 0.375 | 2.000 ± 0.000 | 0.500 ± 0.000 |"), "{md}");
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(csv.lines().nth(1).unwrap().starts_with("\"iql\",1,1,0.5,0,"), "{csv}");
+    for name in ["curve_reward", "curve_success", "curve_pcr", "curve_ptr", "pcr_vs_beta", "ptr_vs_beta"] {
+        let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.contains("<text"), "{name}.svg");
+        let png = std::fs::read(out.join(format!("{name}.png"))).unwrap();
+        assert!(png.len() > 1000 && png.starts_with(b"\x89PNG\r\n\x1a\n"), "{name}.png");
+    }
+    assert!(std::fs::read_dir(&out).unwrap().flatten().all(|e| !e.file_name().to_string_lossy().contains(".tmp")));
+}
+
+#[test]
+fn report_on_a_folder_without_runs_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = format!("{:#}", maal::report::report(tmp.path()).unwrap_err());
+    assert!(e.contains("no run directories"), "{e}");
+}
