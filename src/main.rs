@@ -75,6 +75,18 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Draw the maze with the greedy trajectories for one goal, one panel per --run
+    Render {
+        /// Run directory (repeat to draw runs side by side)
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        /// Exit letter of the leader's goal
+        #[arg(long)]
+        goal: String,
+        /// Output path without extension (default: <first run>/render_goal_<goal>)
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Tables and pictures from the run directories under DIR (writes DIR/report/)
     Report { dir: PathBuf },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
@@ -156,6 +168,11 @@ fn run() -> Result<()> {
             let results = maal::sweep::run(&runs, &opts)?;
             print!("{}", maal::sweep::report_lines(&out, &results));
             println!("{} runs in {}", results.len(), out.display());
+        }
+        Command::Render { run, goal, out } => {
+            let out = out.unwrap_or_else(|| run[0].join(format!("render_goal_{goal}")));
+            let (svg, png) = maal::render::render(&run, &goal, &out)?;
+            println!("wrote {} and {}", svg.display(), png.display());
         }
         Command::Report { dir } => {
             let out = maal::report::report(&dir)?;

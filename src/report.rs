@@ -220,7 +220,7 @@ fn curve(rs: &[&RunData], value: fn(&EpisodeMetrics) -> f64) -> Vec<(f64, f64, f
         .collect()
 }
 
-fn ensure_font() -> Result<()> {
+pub(crate) fn ensure_font() -> Result<()> {
     static FONT: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     FONT.get_or_init(|| {
         let candidates =

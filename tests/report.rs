@@ -88,3 +88,31 @@ fn report_on_a_folder_without_runs_says_so() {
     let e = format!("{:#}", maal::report::report(tmp.path()).unwrap_err());
     assert!(e.contains("no run directories"), "{e}");
 }
+
+#[test]
+fn render_draws_greedy_trajectories_side_by_side() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maze = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny.maze");
+    let mut dirs = Vec::new();
+    for (name, method, beta) in [("ql", Method::Ql, 0.0), ("maal", Method::QlMaal, 0.1)] {
+        let c = TrainConfig { method, beta, episodes: 3000, maze: Some(maze.clone()), ..Default::default() };
+        let d = tmp.path().join(name);
+        maal::runner::train_in_process(
+            &c,
+            &d,
+            &maal_env_server::session::SessionOptions { quiet: true, ..Default::default() },
+        )
+        .unwrap();
+        dirs.push(d);
+    }
+    let (svg, png) = maal::render::render(&dirs, "B", &tmp.path().join("fig")).unwrap();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.starts_with("<svg") && text.contains("ql-maal beta=0.1") && text.contains("goal B"),
+        "{}",
+        &text[..200.min(text.len())]
+    );
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG\r\n\x1a\n"));
+    let e = format!("{:#}", maal::render::render(&dirs, "Q", &tmp.path().join("x")).unwrap_err());
+    assert!(e.contains("--goal Q") && e.contains("exits AB"), "{e}");
+}

@@ -12,8 +12,9 @@ use serde::Serialize;
 
 use crate::metrics::EpisodeMetrics;
 
-/// Version of the checkpoint encoding; bump it when a checkpointed type changes.
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+/// Version of the checkpoint encoding; bump it when a checkpointed type changes
+/// (2: Q-tables are dense or sparse).
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
 const CHECKPOINT_MAGIC: &[u8; 8] = b"MAALCKPT";
 
 #[derive(Debug, thiserror::Error)]

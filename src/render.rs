@@ -1,0 +1,136 @@
+//! `maal render --run DIR [--run DIR2 ...] --goal B`: the maze as a picture with the trained
+//! agents' greedy trajectories for one goal, one panel per run, side by side, in the spirit of
+//! the paper's Figure 1 (an illegible route against a legible one).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use maal_env_server::maze::Maze;
+
+use crate::show::{greedy_trajectories, Trajectory};
+
+const CELL_PX: u32 = 40;
+
+fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, maze: &Maze, t: &Trajectory, title: &str) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("{x:?}");
+    area.fill(&WHITE).map_err(e)?;
+    let (rows, cols) = (maze.rows as f64, maze.cols as f64);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(8)
+        .build_cartesian_2d(0.0..cols, 0.0..rows)
+        .map_err(e)?;
+    // row r is drawn from the top
+    let y = |r: usize| rows - r as f64;
+    let wall = RGBColor(60, 60, 70);
+    let floor = RGBColor(240, 240, 235);
+    for r in 0..maze.rows {
+        for c in 0..maze.cols {
+            let color = if maze.is_wall(r, c) { wall } else { floor };
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(c as f64, y(r)), (c as f64 + 1.0, y(r) - 1.0)],
+                    color.filled(),
+                )))
+                .map_err(e)?;
+        }
+    }
+    let centre = |cell: u32, dx: f64| {
+        let (r, c) = maze.position(cell);
+        (c as f64 + 0.5 + dx, y(r) - 0.5 + dx)
+    };
+    for (g, &cell) in maze.exit_cells.iter().enumerate() {
+        let (x, yy) = centre(cell, 0.0);
+        let color = if g == t.goal { RGBColor(40, 160, 60) } else { RGBColor(200, 60, 60) };
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x - 0.5, yy + 0.5), (x + 0.5, yy - 0.5)],
+                color.mix(0.5).filled(),
+            )))
+            .map_err(e)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                maze.exit_letters[g].to_string(),
+                (x - 0.2, yy + 0.3),
+                ("sans-serif", 20),
+            )))
+            .map_err(e)?;
+    }
+    let n = t.cells.first().map_or(0, |c| c.len());
+    let colors = [BLUE, RGBColor(230, 120, 0), MAGENTA, CYAN, RGBColor(120, 60, 0)];
+    for a in 0..n {
+        let dx = if a == 0 { -0.12 } else { 0.12 };
+        let color = colors[a.min(colors.len() - 1)];
+        let pts: Vec<(f64, f64)> = t.cells.iter().map(|c| centre(c[a], dx)).collect();
+        chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(3))).map_err(e)?;
+        chart.draw_series(pts.first().map(|&p| Circle::new(p, 6, color.filled()))).map_err(e)?;
+        let label = if a == 0 { "L".to_string() } else { "F".to_string() };
+        chart
+            .draw_series(
+                pts.first().map(|&(x, yy)| Text::new(label.clone(), (x + 0.15, yy + 0.45), ("sans-serif", 14))),
+            )
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+/// Draw the greedy trajectories for `goal` of every run in `runs`, side by side, into
+/// `<out>.svg` and `<out>.png`. Returns the two paths.
+pub fn render(runs: &[PathBuf], goal: &str, out: &Path) -> Result<(PathBuf, PathBuf)> {
+    if runs.is_empty() {
+        bail!("give at least one --run DIR");
+    }
+    let mut panels = Vec::new();
+    for dir in runs {
+        let (maze, trajs) = greedy_trajectories(dir)?;
+        let Some(g) = maze.exit_letters.iter().position(|l| l.to_string() == goal) else {
+            bail!(
+                "--goal {goal}: the maze of {} has exits {}",
+                dir.display(),
+                maze.exit_letters.iter().collect::<String>()
+            );
+        };
+        let config = crate::cli::config_of_run(dir)?;
+        let t = trajs.into_iter().nth(g).expect("a trajectory per goal");
+        let steps = t.cells.len() - 1;
+        let first = t.predictions.iter().rposition(|p| !p.is_correct(g)).map_or(0, |k| k + 1);
+        let known =
+            if first > steps { "never recognised".to_string() } else { format!("recognised from step {first}") };
+        let title = format!(
+            "{}: goal {goal}, {} in {steps} steps, {known}",
+            crate::report::group_label(&config),
+            if t.success { "success" } else { "no success" }
+        );
+        panels.push((maze, t, title));
+    }
+    crate::report::ensure_font()?;
+    let (w, h) = (panels[0].0.cols as u32 * CELL_PX, panels[0].0.rows as u32 * CELL_PX + 40);
+    let size = (w * panels.len() as u32, h);
+    let svg = out.with_extension("svg");
+    let png = out.with_extension("png");
+    let tmp_svg = out.with_extension("svg.tmp");
+    let tmp_png = out.with_extension("tmp.png");
+    {
+        let root = SVGBackend::new(&tmp_svg, size).into_drawing_area();
+        for (area, (maze, t, title)) in root.split_evenly((1, panels.len())).iter().zip(&panels) {
+            panel(area, maze, t, title)?;
+        }
+        root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    }
+    {
+        let root = BitMapBackend::new(&tmp_png, size).into_drawing_area();
+        for (area, (maze, t, title)) in root.split_evenly((1, panels.len())).iter().zip(&panels) {
+            panel(area, maze, t, title)?;
+        }
+        root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    }
+    std::fs::rename(&tmp_svg, &svg).with_context(|| svg.display().to_string())?;
+    std::fs::rename(&tmp_png, &png).with_context(|| png.display().to_string())?;
+    Ok((svg, png))
+}
