@@ -71,3 +71,22 @@ fn bad_sweep_files_name_the_line() {
     let e = format!("{:#}", expand(&file).unwrap_err());
     assert!(e.contains("betaz") && e.contains("line 2"), "{e}");
 }
+
+#[test]
+fn a_sweep_across_processes_equals_the_in_process_sweep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("s.toml");
+    std::fs::write(
+        &file,
+        "methods = [\"ql-maal\"]\nbetas = [0.1]\npi = [\"centralized\", \"observer-model\"]\nepisodes = 200\n",
+    )
+    .unwrap();
+    let runs = expand(&file).unwrap();
+    let (mp, ip) = (tmp.path().join("mp"), tmp.path().join("ip"));
+    run(&runs, &SweepOptions { processes: true, jobs: 1, ..opts(&mp) }).unwrap();
+    run(&runs, &opts(&ip)).unwrap();
+    for r in &runs {
+        let a = std::fs::read_to_string(mp.join(&r.name).join("metrics.csv")).unwrap();
+        assert_eq!(a, std::fs::read_to_string(ip.join(&r.name).join("metrics.csv")).unwrap(), "{}", r.name);
+    }
+}
