@@ -41,7 +41,14 @@ pub fn fresh_run_id() -> String {
 /// The folder of the running executable (where cargo puts all the workspace's binaries).
 pub fn sibling_bin_dir() -> Result<PathBuf> {
     let exe = std::env::current_exe().context("locating the maal binary")?;
-    Ok(exe.parent().context("the maal binary has no folder")?.to_path_buf())
+    let dir = exe.parent().context("the maal binary has no folder")?;
+    // a test executable lives in target/<profile>/deps, beside which cargo puts the binaries
+    if !dir.join("env-server").exists() && dir.ends_with("deps") {
+        if let Some(up) = dir.parent() {
+            return Ok(up.to_path_buf());
+        }
+    }
+    Ok(dir.to_path_buf())
 }
 
 struct Proc {
