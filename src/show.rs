@@ -161,10 +161,14 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
                 let first_correct = t.predictions.iter().rposition(|p| !p.is_correct(t.goal)).map_or(0, |k| k + 1);
                 writeln!(
                     s,
-                    "goal {letter}: {} in {steps} steps (oracle {}); follower predicts {letter} from step {}",
+                    "goal {letter}: {} in {steps} steps (oracle {}); follower {}",
                     if t.success { "success" } else { "no success" },
                     maze.oracle_steps(t.goal),
-                    if first_correct > steps { "never".to_string() } else { first_correct.to_string() }
+                    if first_correct > steps {
+                        format!("never settles on {letter}")
+                    } else {
+                        format!("predicts {letter} from step {first_correct}")
+                    }
                 )?;
                 s.push_str(&draw(&maze, t));
                 s.push('\n');
