@@ -251,7 +251,11 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("{x:?}");
+    root.fill(&WHITE).map_err(e)?;
+    // the legend gets its own column to the right, so it never covers a curve
+    let (w, _) = root.dim_in_pixel();
+    let (plot, legend) = root.split_horizontally(w * 7 / 10);
     let pts = series.iter().flat_map(|(_, p)| p.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for &(x, m, s) in pts {
@@ -264,42 +268,28 @@ where
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
     let pad = ((y1 - y0) * 0.05).max(1e-3);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 24))
+    let mut chart = ChartBuilder::on(&plot)
+        .caption(title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(44)
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    for (i, (label, p)) in series.iter().enumerate() {
+        .map_err(e)?;
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).label_style(("sans-serif", 14)).draw().map_err(e)?;
+    for (i, (_, p)) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         let band: Vec<(f64, f64)> =
             p.iter().map(|&(x, m, s)| (x, m + s)).chain(p.iter().rev().map(|&(x, m, s)| (x, m - s))).collect();
-        chart
-            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        chart
-            .draw_series(LineSeries::new(p.iter().map(|&(x, m, _)| (x, m)), color.stroke_width(2)))
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?
-            .label(label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.15)))).map_err(e)?;
+        chart.draw_series(LineSeries::new(p.iter().map(|&(x, m, _)| (x, m)), color.stroke_width(2))).map_err(e)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    for (i, (label, _)) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let y = 60 + 20 * i as i32;
+        legend.draw(&PathElement::new(vec![(8, y), (36, y)], color.stroke_width(3))).map_err(e)?;
+        legend.draw(&Text::new(label.clone(), (44, y - 7), ("sans-serif", 13))).map_err(e)?;
+    }
+    root.present().map_err(e)?;
     Ok(())
 }
 
@@ -308,8 +298,8 @@ fn picture(out: &Path, name: &str, title: &str, x_label: &str, y_label: &str, se
     ensure_font()?;
     let svg_tmp = out.join(format!("{name}.svg.tmp"));
     let png_tmp = out.join(format!("{name}.png.tmp.png"));
-    draw(SVGBackend::new(&svg_tmp, (960, 600)).into_drawing_area(), title, x_label, y_label, series)?;
-    draw(BitMapBackend::new(&png_tmp, (960, 600)).into_drawing_area(), title, x_label, y_label, series)?;
+    draw(SVGBackend::new(&svg_tmp, (1200, 600)).into_drawing_area(), title, x_label, y_label, series)?;
+    draw(BitMapBackend::new(&png_tmp, (1200, 600)).into_drawing_area(), title, x_label, y_label, series)?;
     std::fs::rename(&svg_tmp, out.join(format!("{name}.svg")))?;
     std::fs::rename(&png_tmp, out.join(format!("{name}.png")))?;
     Ok(())
