@@ -13,15 +13,15 @@ fn opts(out: &Path) -> SweepOptions {
 #[test]
 fn the_bundled_quick_sweep_expands_to_the_papers_grid() {
     let runs = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/quick.toml")).unwrap();
-    // iql and ql: 2 seeds each; ql-maal and sarsa-maal: 2 betas x 3 P^i modes x 2 seeds each
-    assert_eq!(runs.len(), 2 + 2 + 12 + 12);
+    // iql and ql: 2 seeds each; ql-maal: 2 betas x 2 P^i modes x 2 seeds
+    assert_eq!(runs.len(), 2 + 2 + 8);
     let mut names: Vec<_> = runs.iter().map(|r| r.name.clone()).collect();
     names.sort();
     names.dedup();
     assert_eq!(names.len(), runs.len(), "run names are unique");
     assert!(runs.iter().filter(|r| !r.config.method.is_maal()).all(|r| r.config.beta == 0.0));
-    assert_eq!(runs.iter().filter(|r| r.config.method == Method::SarsaMaal && r.config.beta == 0.1).count(), 6);
-    assert!(runs.iter().all(|r| r.config.episodes == 20_000));
+    assert_eq!(runs.iter().filter(|r| r.config.method == Method::QlMaal && r.config.beta == 0.1).count(), 4);
+    assert!(runs.iter().all(|r| r.config.episodes == 100_000));
     let lfm = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/lfm.toml")).unwrap();
     assert_eq!(lfm.len(), 5 * (1 + 1 + 6 + 6));
 }
