@@ -9,12 +9,13 @@ use anyhow::{Context, Result};
 use maal_env_server::env::Environment;
 use maal_env_server::lfm::{maze_spec, LeadFollowMaze};
 use maal_env_server::maze::Maze;
+use maal_env_server::session::AgentLink;
 use maal_shared::belief::Prediction;
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::RunDir;
-use maal_shared::wire::{ActionData, Observation, MAX_AGENTS};
+use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
 
-use crate::runner::{build_agent, load_maze};
+use crate::runner::{build_agent, load_maze, InProcessLink};
 
 /// One greedy episode of trained agents with a chosen goal.
 #[derive(Debug, Clone)]
@@ -48,47 +49,31 @@ pub fn greedy_trajectories(dir: &Path) -> Result<(Maze, Vec<Trajectory>)> {
 fn rollout(
     config: &TrainConfig,
     maze: &Maze,
-    agents: &mut [maal_agents::agent::MaalAgent],
+    agents: &mut Vec<maal_agents::agent::MaalAgent>,
     goal: usize,
 ) -> Result<Trajectory> {
-    let n = agents.len();
+    // the same lockstep exchange as training, through the in-process link
+    let mut link = InProcessLink { agents: std::mem::take(agents) };
+    let n = link.agents.len();
     let mut env = LeadFollowMaze::new(maze.clone(), config.rules);
     let mut obs = [Observation::empty(0, n); MAX_AGENTS];
-    let episode = agents[0].state().next_episode;
-    env.reset_with_goal(episode, goal, &mut obs[..n]);
+    env.reset_with_goal(link.agents[0].state().next_episode, goal, &mut obs[..n]);
     let mut t = Trajectory { goal, cells: Vec::new(), predictions: Vec::new(), success: false };
     let mut actions = [ActionData::NONE; MAX_AGENTS];
+    let mut reports = [StepReport::empty(0); MAX_AGENTS];
     loop {
         t.cells.push(obs[0].cells[..n].to_vec());
-        for (i, a) in agents.iter_mut().enumerate() {
-            a.observe(&obs[i])?;
-        }
-        t.predictions.push(
-            agents
-                .get(1)
-                .and_then(|f| f.belief_about(0))
-                .map_or(Prediction::Undecided, |b| b.predict(config.undecided_threshold)),
-        );
+        link.exchange(&obs[..n], &mut actions[..n], &mut reports[..n])?;
+        // the (first) follower's belief about the leader at this step
+        let belief = if n > 1 { reports[1].beliefs[0].decode()? } else { None };
+        t.predictions.push(belief.map_or(Prediction::Undecided, |b| b.predict(config.undecided_threshold)));
         if obs[0].done() {
             t.success = obs[0].success();
             break;
         }
-        for i in 0..n {
-            if agents[i].wants_observer_beliefs() {
-                let beliefs: Vec<_> = agents[i]
-                    .observers()
-                    .to_vec()
-                    .iter()
-                    .map(|&j| *agents[j].belief_about(i).expect("observers track the leader"))
-                    .collect();
-                agents[i].receive_observer_beliefs(&beliefs)?;
-            }
-        }
-        for (i, a) in agents.iter_mut().enumerate() {
-            actions[i] = a.act()?.unwrap_or(ActionData::NONE);
-        }
         env.step(&actions[..n], &mut obs[..n])?;
     }
+    *agents = link.agents;
     Ok(t)
 }
 
