@@ -1,0 +1,78 @@
+//! The maze guard of the runtime reshape (issue 7): `metrics.csv` of a fixed set of maze
+//! configurations, recorded with the build before the reshape (`tests/fixtures/guard/`, made by
+//! `tools/make_guard_fixtures.sh`), must come out byte for byte the same in process and across
+//! processes. A commit that changes learning on purpose regenerates them and says why.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn bin(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_BIN_EXE_maal")).parent().unwrap().join(name);
+    assert!(p.exists(), "{} is missing: run the tests with cargo test --workspace", p.display());
+    p
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// (name, flags) of every line of the manifest.
+fn manifest() -> Vec<(String, Vec<String>)> {
+    let text = std::fs::read_to_string(root().join("tests/fixtures/guard/MANIFEST")).unwrap();
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| {
+            let mut w = l.split_whitespace().map(String::from);
+            (w.next().unwrap(), w.collect())
+        })
+        .collect()
+}
+
+fn run(sub: &[&str], name: &str, flags: &[String], out: &Path) -> String {
+    let o = Command::new(bin("maal"))
+        .args(sub)
+        .args(["--quiet", "--out", out.to_str().unwrap()])
+        .args(flags)
+        .current_dir(root())
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{name}: {}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    std::fs::read_to_string(out.join("metrics.csv")).unwrap()
+}
+
+fn expected(name: &str) -> String {
+    std::fs::read_to_string(root().join(format!("tests/fixtures/guard/{name}.csv"))).unwrap()
+}
+
+fn first_difference(a: &str, b: &str) -> String {
+    match a.lines().zip(b.lines()).enumerate().find(|(_, (x, y))| x != y) {
+        Some((i, (x, y))) => format!("line {}:\n  got      {x}\n  expected {y}", i + 1),
+        None => format!("lengths differ: {} vs {} lines", a.lines().count(), b.lines().count()),
+    }
+}
+
+#[test]
+fn maze_in_process_equals_the_pre_reshape_fixtures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let all = manifest();
+    assert!(all.len() >= 12, "the manifest lists {} fixtures", all.len());
+    for (name, flags) in &all {
+        let got = run(&["train"], name, flags, &tmp.path().join(name));
+        let want = expected(name);
+        assert!(got == want, "{name}: {}", first_difference(&got, &want));
+    }
+}
+
+#[test]
+fn maze_across_processes_equals_the_pre_reshape_fixtures() {
+    let tmp = tempfile::tempdir().unwrap();
+    // one per P^i mode, with one and two followers
+    for name in ["ql-maal-c-k2-s1", "ql-maal-om-k1-s0", "ql-maal-ai-k2-s0"] {
+        let (_, flags) = manifest().into_iter().find(|(n, _)| n == name).unwrap();
+        let id = format!("g{}-{name}", std::process::id());
+        let got = run(&["launch", "--run-id", &id], name, &flags, &tmp.path().join(name));
+        let want = expected(name);
+        assert!(got == want, "{name} across processes: {}", first_difference(&got, &want));
+    }
+}
