@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod cli;
 pub mod launch;
+pub mod particle;
 pub mod render;
 pub mod report;
 pub mod runner;

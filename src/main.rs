@@ -87,6 +87,11 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The particle world: `maal particle replay TRACE.json ...` checks it against PettingZoo
+    Particle {
+        #[command(subcommand)]
+        command: ParticleCommand,
+    },
     /// Tables and pictures from the run directories under DIR (writes DIR/report/)
     Report { dir: PathBuf },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
@@ -96,14 +101,24 @@ enum Command {
         #[arg(long)]
         run: Option<PathBuf>,
     },
-    /// Throughput against baselines run in the same command: `bench` (in-process) or `bench ipc`
+    /// Throughput against baselines run in the same command: `bench` (in-process), `bench ipc`
+    /// or `bench particle`
     Bench {
-        /// inprocess, or ipc (the multi-process runtime)
-        #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc"])]
+        /// inprocess, ipc (the multi-process runtime) or particle (the particle world)
+        #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc", "particle"])]
         target: String,
-        /// Episodes per configuration (default 250000 in-process, 3000 ipc)
+        /// Episodes per configuration (default 250000 in-process, 3000 ipc, 20000 particle)
         #[arg(long)]
         episodes: Option<u64>,
+    },
+}
+
+#[derive(Subcommand)]
+enum ParticleCommand {
+    /// Replay PettingZoo simple_spread traces; print the largest errors, fail above tolerance
+    Replay {
+        #[arg(required = true)]
+        traces: Vec<PathBuf>,
     },
 }
 
@@ -179,9 +194,13 @@ fn run() -> Result<()> {
             print!("{}", std::fs::read_to_string(out.join("summary.md"))?);
             println!("report written to {}", out.display());
         }
+        Command::Particle { command: ParticleCommand::Replay { traces } } => {
+            print!("{}", maal::particle::replay_traces(&traces)?)
+        }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
         Command::Bench { target, episodes } => match target.as_str() {
             "ipc" => print!("{}", maal::bench::run_ipc(episodes.unwrap_or(3000))?),
+            "particle" => print!("{}", maal::particle::bench(episodes.unwrap_or(20_000))?),
             _ => print!("{}", maal::bench::run(episodes.unwrap_or(250_000))?),
         },
     }

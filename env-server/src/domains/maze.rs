@@ -12,7 +12,7 @@ use std::path::Path;
 use maal_shared::wire::MAX_AGENTS;
 
 /// The maze of the paper, embedded in the binary (also shipped as `env-server/mazes/default.maze`).
-pub const DEFAULT_MAZE: &str = include_str!("../mazes/default.maze");
+pub const DEFAULT_MAZE: &str = include_str!("../../mazes/default.maze");
 
 /// Action indices: up, down, left, right, stay.
 pub const ACTIONS: [&str; 5] = ["up", "down", "left", "right", "stay"];
