@@ -10,13 +10,13 @@ use std::time::Instant;
 use anyhow::Result;
 use rand::Rng as _;
 
-use maal_env_server::env::Environment;
+use maal_env_server::env::{Environment, Observations, Outcome};
 use maal_env_server::lfm::LeadFollowMaze;
 use maal_env_server::maze::Maze;
 use maal_env_server::session::SessionOptions;
 use maal_shared::config::{Method, PiMode, TrainConfig};
 use maal_shared::seeding::env_rng;
-use maal_shared::wire::{ActionData, Observation, MAX_AGENTS};
+use maal_shared::wire::ActionData;
 
 use crate::runner::train_in_process;
 
@@ -25,17 +25,20 @@ const PAPER_SECONDS_FOR_250K: f64 = 1.3 * 3600.0;
 fn random_env(episodes: u64) -> (f64, u64) {
     let mut env = LeadFollowMaze::new(Maze::default_maze(), Default::default());
     let mut rng = env_rng(0);
-    let mut obs = [Observation::empty(0, 2); MAX_AGENTS];
+    let mut obs = Observations::for_spec(env.spec());
+    let mut out = Outcome::default();
     let mut steps = 0;
     let t0 = Instant::now();
-    for e in 0..episodes {
-        env.reset(e, &mut rng, &mut obs[..2]);
-        while !obs[0].done() {
+    for _ in 0..episodes {
+        env.reset(&mut rng, &mut obs);
+        out = Outcome::default();
+        while !out.done(2) {
             let acts = [ActionData::discrete(rng.random_range(0..5)), ActionData::discrete(rng.random_range(0..5))];
-            env.step(&acts, &mut obs[..2]).expect("valid actions");
+            env.step(&acts, &mut obs, &mut out).expect("valid actions");
             steps += 1;
         }
     }
+    std::hint::black_box(out);
     (t0.elapsed().as_secs_f64(), steps)
 }
 

@@ -6,10 +6,10 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use maal_env_server::env::Environment;
+use maal_env_server::env::{Environment, Observations, Outcome};
 use maal_env_server::lfm::{maze_spec, LeadFollowMaze};
 use maal_env_server::maze::Maze;
-use maal_env_server::session::AgentLink;
+use maal_env_server::session::{write_wire_observations, AgentLink};
 use maal_shared::belief::Prediction;
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::RunDir;
@@ -56,13 +56,18 @@ fn rollout(
     let mut link = InProcessLink { agents: std::mem::take(agents) };
     let n = link.agents.len();
     let mut env = LeadFollowMaze::new(maze.clone(), config.rules);
+    let episode = link.agents[0].state().next_episode;
+    let mut env_obs = Observations::for_spec(env.spec());
+    let mut outcome = Outcome::default();
     let mut obs = [Observation::empty(0, n); MAX_AGENTS];
-    env.reset_with_goal(link.agents[0].state().next_episode, goal, &mut obs[..n]);
+    env.reset_with_goal(goal, &mut env_obs);
     let mut t = Trajectory { goal, cells: Vec::new(), predictions: Vec::new(), success: false };
     let mut actions = [ActionData::NONE; MAX_AGENTS];
     let mut reports = [StepReport::empty(0); MAX_AGENTS];
+    let mut step = 0;
+    write_wire_observations(&env, episode, step, &env_obs, &outcome, &actions, &mut obs[..n]);
     loop {
-        t.cells.push(obs[0].cells[..n].to_vec());
+        t.cells.push(env.cells().to_vec());
         link.exchange(&obs[..n], &mut actions[..n], &mut reports[..n])?;
         // the (first) follower's belief about the leader at this step
         let belief = if n > 1 { reports[1].beliefs[0].decode()? } else { None };
@@ -71,7 +76,9 @@ fn rollout(
             t.success = obs[0].success();
             break;
         }
-        env.step(&actions[..n], &mut obs[..n])?;
+        env.step(&actions[..n], &mut env_obs, &mut outcome)?;
+        step += 1;
+        write_wire_observations(&env, episode, step, &env_obs, &outcome, &actions, &mut obs[..n]);
     }
     *agents = link.agents;
     Ok(t)

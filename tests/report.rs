@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use maal_shared::config::{Method, PiMode, TrainConfig};
-use maal_shared::metrics::EpisodeMetrics;
+use maal_shared::metrics::{EpisodeMetrics, MetricsLayout};
 use maal_shared::rundir::MetricsWriter;
 
 fn row(episode: u64, success: bool, ret: f64, pcr: f64, ptr: f64) -> EpisodeMetrics {
@@ -21,6 +21,8 @@ fn row(episode: u64, success: bool, ret: f64, pcr: f64, ptr: f64) -> EpisodeMetr
         oracle_gap: success.then_some(2.0),
         returns: vec![ret, ret],
         shaped_returns: vec![ret, ret],
+        score: None,
+        pairs: Vec::new(),
     }
 }
 
@@ -32,7 +34,7 @@ fn fixture(root: &Path, name: &str, c: &TrainConfig, last: EpisodeMetrics, wall:
     let mut rows: Vec<_> = (0..9).map(|e| row(e, false, -1.0, 0.0, 1.0)).collect();
     rows.push(EpisodeMetrics { episode: 9, ..last });
     let names = vec!["leader".to_string(), "follower".to_string()];
-    let mut w = MetricsWriter::start(&d.join("metrics.csv"), &names, &rows).unwrap();
+    let mut w = MetricsWriter::start(&d.join("metrics.csv"), &names, &MetricsLayout::default(), &rows).unwrap();
     w.flush().unwrap();
     std::fs::write(d.join("summary.json"), format!("{{\"wall_time_s\": {wall}}}")).unwrap();
 }

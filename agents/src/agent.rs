@@ -43,6 +43,8 @@ pub enum AgentError {
     OutOfOrder { agent: usize, expected_episode: u64, expected_step: u32, episode: u64, step: u32 },
     #[error("agent {agent}: observation of agent {other} has action {action}, outside 0..{n_actions}")]
     BadAction { agent: usize, other: usize, action: u32, n_actions: usize },
+    #[error("agent {agent}: observation has {got} values, the observation space {expected}")]
+    BadObservation { agent: usize, got: usize, expected: usize },
     #[error("agent {agent}: centralized mode needs the observers' beliefs before acting at step {step}")]
     MissingObserverBeliefs { agent: usize, step: u32 },
     #[error("agent {agent}: expected {expected} observer beliefs, got {got}")]
@@ -319,6 +321,10 @@ impl MaalAgent {
         }
         let n = self.spec.n_agents();
         let n_actions = self.spec.n_actions();
+        let dim = self.spec.agents[id].observation.dim();
+        if obs.n_features as usize != dim {
+            return Err(AgentError::BadObservation { agent: id, got: obs.n_features as usize, expected: dim });
+        }
         if h.step == 0 {
             self.start_episode(obs);
         } else {
@@ -367,7 +373,7 @@ impl MaalAgent {
 
     /// Plan recognition on the others' actions at `t - 1`, and the decentralized estimates.
     fn update_beliefs(&mut self, obs: &Observation) {
-        let prev_cells = self.ep.obs.cells;
+        let prev_cells = cells_of(&self.ep.obs);
         for (j, rec) in self.state.recognizers.iter_mut().enumerate() {
             if let (Some(rec), Some(b)) = (rec.as_mut(), self.ep.beliefs[j].as_mut()) {
                 rec.observe(b, prev_cells[j], obs.last_actions[j].discrete as usize);
@@ -479,7 +485,7 @@ impl MaalAgent {
     /// The tabular state of the current observation: the joint positions of all agents, then
     /// the agent's own goal (leader) or its predicted goal (follower; not under `iql`).
     fn encode_state(&self) -> usize {
-        let joint = self.joint_index(&self.ep.obs.cells);
+        let joint = self.joint_index(&cells_of(&self.ep.obs));
         let ng = self.spec.n_goals();
         if let Some(g) = self.ep.goal {
             return joint * ng + g;
@@ -570,6 +576,15 @@ impl MaalAgent {
     }
 }
 
+/// The maze's observation: the cell of every agent, as `f32`s.
+fn cells_of(obs: &Observation) -> [u32; MAX_AGENTS] {
+    let mut cells = [0; MAX_AGENTS];
+    for (c, &v) in cells.iter_mut().zip(obs.values()) {
+        *c = v as u32;
+    }
+    cells
+}
+
 /// Why an agent could not be built or restored.
 #[derive(Debug, thiserror::Error)]
 pub enum BuildError {
@@ -609,18 +624,21 @@ pub fn build_agent(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maal_shared::spec::{ActionSpace, AgentSpec, Role};
+    use maal_shared::spec::{AgentSpec, Role, Space};
 
     fn spec() -> EnvSpec {
+        let agent = |name: &str, role| AgentSpec {
+            name: name.into(),
+            role,
+            observation: Space::Box { low: 0.0, high: 2.0, shape: 2 },
+            action: Space::Discrete { n: 2 },
+        };
         EnvSpec {
-            agents: vec![
-                AgentSpec { name: "leader".into(), role: Role::Leader },
-                AgentSpec { name: "follower".into(), role: Role::Follower },
-            ],
+            domain: "maze".into(),
+            agents: vec![agent("leader", Role::Leader), agent("follower", Role::Follower)],
             goal_names: vec!["A".into(), "B".into()],
-            action_space: ActionSpace::Discrete { n: 2 },
+            recognition: vec![(1, 0)],
             n_cells: 3,
-            n_features: 0,
             max_steps: 10,
         }
     }
@@ -629,7 +647,9 @@ mod tests {
         let mut o = Observation::empty(0, 2);
         o.header = MessageHeader { episode: 0, step, agent: 0 };
         o.goal = 1;
-        o.cells[..2].copy_from_slice(&cells);
+        o.n_features = 2;
+        o.features[0] = cells[0] as f32;
+        o.features[1] = cells[1] as f32;
         if step > 0 {
             o.last_actions[0] = ActionData::discrete(actions[0]);
             o.last_actions[1] = ActionData::discrete(actions[1]);

@@ -14,13 +14,16 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use maal_shared::config::TrainConfig;
-use maal_shared::metrics::{EpisodeRecorder, WindowSummary};
+use maal_shared::metrics::{EpisodeRecorder, MetricsLayout, WindowSummary};
 use maal_shared::rundir::{load_checkpoint, read_metrics_prefix, save_checkpoint, MetricsWriter, RunDir, RunDirError};
 use maal_shared::seeding::{env_rng, Rng};
 use maal_shared::spec::EnvSpec;
-use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
+use maal_shared::wire::{
+    ActionData, MessageHeader, Observation, StepReport, FLAG_SUCCESS, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS,
+    MAX_FEATURES, NO_GOAL,
+};
 
-use crate::env::{EnvError, Environment};
+use crate::env::{EnvError, Environment, Observations, Outcome};
 
 /// A failure of the agents' side, with the agent it concerns where known.
 #[derive(Debug, thiserror::Error)]
@@ -62,6 +65,8 @@ pub enum SessionError {
     Link(#[from] LinkError),
     #[error("report from agent {agent} ({name}): {message}")]
     BadReport { agent: usize, name: String, message: String },
+    #[error("domain {0}")]
+    Spec(String),
     #[error("cannot resume {dir}: {message}")]
     Resume { dir: PathBuf, message: String },
 }
@@ -186,6 +191,45 @@ fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> 
     Ok(())
 }
 
+/// Write observation `t` of every agent as its wire message: the header, the addressee's private
+/// goal, the outcome of the joint action `actions` (rewards, flags; nothing at `t = 0`), and at
+/// the episode's end every agent's true goal, revealed to all.
+pub fn write_wire_observations(
+    env: &dyn Environment,
+    episode: u64,
+    t: u32,
+    obs: &Observations,
+    out: &Outcome,
+    actions: &[ActionData],
+    wire: &mut [Observation],
+) {
+    let n = env.spec().n_agents();
+    let done = out.done(n);
+    for (i, o) in wire.iter_mut().enumerate().take(n) {
+        let values = obs.agent(i);
+        o.header = MessageHeader { episode, step: t, agent: i as u32 };
+        o.n_agents = n as u32;
+        o.goal = env.private_goal(i).map_or(NO_GOAL, |g| g as u32);
+        o.flags = (out.terminated[i] as u32 * FLAG_TERMINATED)
+            | (out.truncated as u32 * FLAG_TRUNCATED)
+            | (out.success as u32 * FLAG_SUCCESS);
+        o.n_features = values.len().min(MAX_FEATURES) as u32;
+        o.features[..values.len()].copy_from_slice(values);
+        o.reward = out.rewards[i];
+        if t == 0 {
+            o.last_actions = [ActionData::NONE; MAX_AGENTS];
+        } else {
+            o.last_actions[..n].copy_from_slice(&actions[..n]);
+        }
+        o.revealed_goals = [NO_GOAL; MAX_AGENTS];
+        if done {
+            for (j, r) in o.revealed_goals.iter_mut().enumerate().take(n) {
+                *r = env.true_goal(j).map_or(NO_GOAL, |g| g as u32);
+            }
+        }
+    }
+}
+
 /// Run (or resume) training to `config.episodes` episodes, writing the run directory.
 pub fn run_session(
     config: &TrainConfig,
@@ -218,7 +262,7 @@ pub fn run_session(
         (0, env_rng(config.seed), Vec::new(), None)
     };
     rows.reserve(config.episodes.saturating_sub(start) as usize);
-    let mut writer = MetricsWriter::start(&dir.metrics(), &names, &rows)?;
+    let mut writer = MetricsWriter::start(&dir.metrics(), &names, &MetricsLayout::of(&spec), &rows)?;
     let end = opts.stop_after.map_or(config.episodes, |s| s.min(config.episodes));
 
     let bar = if opts.quiet {
@@ -236,7 +280,16 @@ pub fn run_session(
         b
     };
 
+    if spec.max_obs_dim() > MAX_FEATURES {
+        return Err(SessionError::Spec(format!(
+            "observations of {} values exceed the wire's {MAX_FEATURES}",
+            spec.max_obs_dim()
+        )));
+    }
     let mut recorder = EpisodeRecorder::new(&spec, config.undecided_threshold);
+    let mut env_obs = Observations::for_spec(&spec);
+    let mut outcome;
+    let mut true_goals = [None; MAX_AGENTS];
     let mut obs = [Observation::empty(0, n); MAX_AGENTS];
     let mut actions = [ActionData::NONE; MAX_AGENTS];
     let mut reports = [StepReport::empty(0); MAX_AGENTS];
@@ -245,8 +298,13 @@ pub fn run_session(
     let mut latency = Latency::new();
     let t0 = Instant::now();
     for e in start..end {
-        env.reset(e, &mut rng, &mut obs[..n]);
-        recorder.begin(&env.goals());
+        env.reset(&mut rng, &mut env_obs);
+        outcome = Outcome::default();
+        write_wire_observations(env, e, 0, &env_obs, &outcome, &actions, &mut obs[..n]);
+        for (i, g) in true_goals.iter_mut().enumerate().take(n) {
+            *g = env.true_goal(i);
+        }
+        recorder.begin(&true_goals[..n]);
         let mut t = 0u32;
         loop {
             let started = opts.measure_exchange.then(Instant::now);
@@ -261,8 +319,9 @@ pub fn run_session(
             if obs[0].done() {
                 break;
             }
-            env.step(&actions[..n], &mut obs[..n])?;
+            env.step(&actions[..n], &mut env_obs, &mut outcome)?;
             t += 1;
+            write_wire_observations(env, e, t, &env_obs, &outcome, &actions, &mut obs[..n]);
         }
         steps_total += t as u64;
         let m = recorder.finish(e, t, &obs[0], env.oracle_steps());

@@ -39,6 +39,50 @@ pub struct EpisodeMetrics {
     pub returns: Vec<f64>,
     /// Shaped return `sum r_tilde` of every agent.
     pub shaped_returns: Vec<f64>,
+    /// Domains scored per step (Simple Navigation): the episode's mean per-step team reward.
+    /// `None` where the score is the mean return per agent (the maze).
+    pub score: Option<f64>,
+    /// Per (observer, target) pair, in the spec's recognition order, where the domain keeps
+    /// them (Simple Navigation; empty for the maze, whose `ptr` is already per pair).
+    pub pairs: Vec<PairOutcome>,
+}
+
+/// PTR and final correctness of one (observer, target) pair in one episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PairOutcome {
+    pub ptr: f64,
+    pub correct: bool,
+}
+
+impl EpisodeMetrics {
+    /// The episode's score: its own `score`, or the mean unshaped return per agent.
+    pub fn score_value(&self) -> f64 {
+        self.score.unwrap_or_else(|| self.returns.iter().sum::<f64>() / self.returns.len().max(1) as f64)
+    }
+}
+
+/// How a domain's episodes are scored and which per-pair columns `metrics.csv` has.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MetricsLayout {
+    /// Score = mean per-step team reward (a `score` column), instead of the mean return.
+    pub step_score: bool,
+    /// `(observer, target)` names of the pairs with their own columns.
+    pub pair_names: Vec<(String, String)>,
+}
+
+impl MetricsLayout {
+    /// The maze keeps the columns it always had; other domains score per step and keep every
+    /// recognition pair.
+    pub fn of(spec: &EnvSpec) -> Self {
+        if spec.domain == "maze" {
+            return MetricsLayout::default();
+        }
+        let name = |i: usize| spec.agents[i].name.clone();
+        MetricsLayout {
+            step_score: true,
+            pair_names: spec.recognition.iter().map(|&(o, t)| (name(o), name(t))).collect(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -56,7 +100,9 @@ pub struct EpisodeRecorder {
     goal_names: Vec<String>,
     n_agents: usize,
     pairs: Vec<PairTrack>,
-    weights: Vec<ObserverWeights>,
+    /// Every recognised agent with its observers (ascending) and their equal weights.
+    targets: Vec<(usize, Vec<usize>, ObserverWeights)>,
+    layout: MetricsLayout,
     goals: [Option<usize>; MAX_AGENTS],
     returns: [f64; MAX_AGENTS],
     shaped: [f64; MAX_AGENTS],
@@ -67,20 +113,30 @@ pub struct EpisodeRecorder {
 impl EpisodeRecorder {
     pub fn new(spec: &EnvSpec, threshold: f64) -> Self {
         let n = spec.n_agents();
-        let mut pairs = Vec::new();
-        let mut weights = Vec::new();
-        for target in (0..n).filter(|&i| spec.has_private_goal(i)) {
-            for observer in (0..n).filter(|&j| j != target) {
-                pairs.push(PairTrack { target, observer, correct_from: None, last_correct: false });
-            }
-            weights.push(ObserverWeights::uniform(n - 1));
-        }
+        let pairs = spec
+            .recognition
+            .iter()
+            .map(|&(observer, target)| PairTrack { target, observer, correct_from: None, last_correct: false })
+            .collect();
+        let mut targets: Vec<usize> = spec.recognition.iter().map(|&(_, t)| t).collect();
+        targets.sort_unstable();
+        targets.dedup();
+        let targets: Vec<(usize, Vec<usize>, ObserverWeights)> = targets
+            .into_iter()
+            .map(|t| {
+                let obs = spec.observers_of(t);
+                let w = ObserverWeights::uniform(obs.len());
+                (t, obs, w)
+            })
+            .collect();
+        let layout = MetricsLayout::of(spec);
         EpisodeRecorder {
             threshold,
             goal_names: spec.goal_names.clone(),
             n_agents: n,
             pairs,
-            weights,
+            targets,
+            layout,
             goals: [None; MAX_AGENTS],
             returns: [0.0; MAX_AGENTS],
             shaped: [0.0; MAX_AGENTS],
@@ -122,25 +178,23 @@ impl EpisodeRecorder {
             }
             p.last_correct = correct;
         }
-        let mut w = 0;
         let mut actual = [Belief::uniform(1); MAX_AGENTS];
-        for target in (0..self.n_agents).filter(|&i| self.goals[i].is_some()) {
-            let Ok(Some(estimate)) = reports[target].estimate.decode() else {
+        for (target, observers, weights) in &self.targets {
+            let Ok(Some(estimate)) = reports[*target].estimate.decode() else {
                 continue;
             };
             let mut k = 0;
-            for j in (0..self.n_agents).filter(|&j| j != target) {
-                if let Ok(Some(b)) = reports[j].beliefs[target].decode() {
+            for &j in observers {
+                if let Ok(Some(b)) = reports[j].beliefs[*target].decode() {
                     actual[k] = b;
                     k += 1;
                 }
             }
-            if k == self.n_agents - 1 && w < self.weights.len() {
-                let mean = self.weights[w].aggregate(&actual[..k]);
+            if k == observers.len() && k > 0 {
+                let mean = weights.aggregate(&actual[..k]);
                 self.error_sum += kl_divergence(&mean, &estimate);
                 self.error_n += 1;
             }
-            w += 1;
         }
     }
 
@@ -158,6 +212,22 @@ impl EpisodeRecorder {
         let success = last.success();
         let goal =
             self.goals.iter().flatten().next().map(|&g| self.goal_names[g].clone()).unwrap_or_else(|| "-".into());
+        let n = self.n_agents;
+        let score = self.layout.step_score.then(|| {
+            let total: f64 = self.returns[..n].iter().sum();
+            total / n as f64 / steps.max(1) as f64
+        });
+        let pairs = if self.layout.pair_names.is_empty() {
+            Vec::new()
+        } else {
+            self.pairs
+                .iter()
+                .map(|p| PairOutcome {
+                    ptr: pair_ptr(p.correct_from.filter(|_| p.last_correct), steps),
+                    correct: p.last_correct,
+                })
+                .collect()
+        };
         EpisodeMetrics {
             episode,
             goal,
@@ -175,6 +245,8 @@ impl EpisodeRecorder {
             },
             returns: self.returns[..self.n_agents].to_vec(),
             shaped_returns: self.shaped[..self.n_agents].to_vec(),
+            score,
+            pairs,
         }
     }
 }
@@ -218,6 +290,11 @@ pub struct WindowSummary {
     pub oracle_gap: Option<f64>,
     pub estimator_error: f64,
     pub mean_steps: f64,
+    /// Per recognition pair (domains that keep them): PCR and PTR, in the spec's order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pair_pcr: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pair_ptr: Vec<f64>,
 }
 
 impl WindowSummary {
@@ -225,18 +302,24 @@ impl WindowSummary {
         let n = rows.len().max(1) as f64;
         let mean = |f: &dyn Fn(&EpisodeMetrics) -> f64| rows.iter().map(f).sum::<f64>() / n;
         let per_agent = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let n_pairs = rows.first().map_or(0, |r| r.pairs.len());
+        let pair_mean = |f: &dyn Fn(&PairOutcome) -> f64| -> Vec<f64> {
+            (0..n_pairs).map(|k| mean(&|r| r.pairs.get(k).map_or(0.0, f))).collect()
+        };
         let gaps: Vec<f64> = rows.iter().filter_map(|r| r.oracle_gap).collect();
         WindowSummary {
             episodes: rows.len(),
             first_episode: rows.first().map(|r| r.episode).unwrap_or(0),
             success_rate: mean(&|r| r.success as u8 as f64),
-            score: mean(&|r| per_agent(&r.returns)),
+            score: mean(&|r| r.score_value()),
             shaped_score: mean(&|r| per_agent(&r.shaped_returns)),
             pcr: mean(&|r| r.final_prediction_correct),
             ptr: mean(&|r| r.ptr),
             oracle_gap: (!gaps.is_empty()).then(|| gaps.iter().sum::<f64>() / gaps.len() as f64),
             estimator_error: mean(&|r| r.estimator_error),
             mean_steps: mean(&|r| r.steps as f64),
+            pair_pcr: pair_mean(&|p| p.correct as u8 as f64),
+            pair_ptr: pair_mean(&|p| p.ptr),
         }
     }
 
@@ -266,6 +349,8 @@ mod tests {
             oracle_gap: correct.then_some(2.0),
             returns: vec![1.0, 0.5],
             shaped_returns: vec![1.5, 0.5],
+            score: None,
+            pairs: Vec::new(),
         }
     }
 
@@ -300,17 +385,20 @@ mod tests {
 
     #[test]
     fn recorder_from_reports_by_hand() {
-        use crate::spec::{ActionSpace, AgentSpec, Role};
+        use crate::spec::{AgentSpec, Role, Space};
         use crate::wire::{WireBelief, FLAG_SUCCESS, FLAG_TERMINATED};
+        let agent = |name: &str, role| AgentSpec {
+            name: name.into(),
+            role,
+            observation: Space::Box { low: 0.0, high: 3.0, shape: 2 },
+            action: Space::Discrete { n: 5 },
+        };
         let spec = EnvSpec {
-            agents: vec![
-                AgentSpec { name: "leader".into(), role: Role::Leader },
-                AgentSpec { name: "follower".into(), role: Role::Follower },
-            ],
+            domain: "maze".into(),
+            agents: vec![agent("leader", Role::Leader), agent("follower", Role::Follower)],
             goal_names: vec!["A".into(), "B".into()],
-            action_space: ActionSpace::Discrete { n: 5 },
+            recognition: vec![(1, 0)],
             n_cells: 4,
-            n_features: 0,
             max_steps: 50,
         };
         let mut rec = EpisodeRecorder::new(&spec, 0.5);

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::metrics::EpisodeMetrics;
+use crate::metrics::{EpisodeMetrics, MetricsLayout, PairOutcome};
 
 /// Version of the checkpoint encoding; bump it when a checkpointed type changes
 /// (2: Q-tables are dense or sparse).
@@ -148,8 +148,10 @@ impl RunDir {
     }
 }
 
-/// Column names of `metrics.csv` for the given agent names.
-pub fn metrics_header(agents: &[String]) -> Vec<String> {
+/// Column names of `metrics.csv` for the given agent names and layout: the maze's columns, then
+/// (other domains) `score` and `ptr_<observer>_on_<target>`, `correct_<observer>_on_<target>`
+/// for every recognition pair.
+pub fn metrics_header(agents: &[String], layout: &MetricsLayout) -> Vec<String> {
     let mut h: Vec<String> = [
         "episode",
         "goal",
@@ -168,6 +170,13 @@ pub fn metrics_header(agents: &[String]) -> Vec<String> {
     .collect();
     h.extend(agents.iter().map(|a| format!("return_{a}")));
     h.extend(agents.iter().map(|a| format!("shaped_return_{a}")));
+    if layout.step_score {
+        h.push("score".into());
+    }
+    for (o, t) in &layout.pair_names {
+        h.push(format!("ptr_{o}_on_{t}"));
+        h.push(format!("correct_{o}_on_{t}"));
+    }
     h
 }
 
@@ -188,6 +197,13 @@ fn metrics_record(m: &EpisodeMetrics) -> Vec<String> {
     ];
     r.extend(m.returns.iter().map(|v| v.to_string()));
     r.extend(m.shaped_returns.iter().map(|v| v.to_string()));
+    if let Some(s) = m.score {
+        r.push(s.to_string());
+    }
+    for p in &m.pairs {
+        r.push(p.ptr.to_string());
+        r.push(b(p.correct));
+    }
     r
 }
 
@@ -200,10 +216,15 @@ pub struct MetricsWriter {
 impl MetricsWriter {
     /// Start `metrics.csv` afresh with `rows` already in it (empty for a new run, the
     /// checkpoint's episodes on resume), written atomically.
-    pub fn start(path: &Path, agents: &[String], rows: &[EpisodeMetrics]) -> Result<Self, RunDirError> {
+    pub fn start(
+        path: &Path,
+        agents: &[String],
+        layout: &MetricsLayout,
+        rows: &[EpisodeMetrics],
+    ) -> Result<Self, RunDirError> {
         let csv_err = |e: csv::Error| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() };
         let mut w = csv::Writer::from_writer(Vec::new());
-        w.write_record(metrics_header(agents)).map_err(csv_err)?;
+        w.write_record(metrics_header(agents, layout)).map_err(csv_err)?;
         for m in rows {
             w.write_record(metrics_record(m)).map_err(csv_err)?;
         }
@@ -244,13 +265,17 @@ pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>,
     let headers =
         rd.headers().map_err(|e| RunDirError::Csv { path: path.into(), line: 1, message: e.to_string() })?.clone();
     let n_returns = headers.iter().filter(|h| h.starts_with("return_")).count();
+    let score_col = headers.iter().position(|h| h == "score");
+    let pair_cols: Vec<usize> =
+        headers.iter().enumerate().filter(|(_, h)| h.starts_with("ptr_")).map(|(k, _)| k).collect();
+    let n_fields = 11 + 2 * n_returns + score_col.is_some() as usize + 2 * pair_cols.len();
     let mut rows = Vec::new();
     for (i, rec) in rd.records().enumerate().take(n) {
         let line = i as u64 + 2;
         let err = |message: String| RunDirError::Csv { path: path.into(), line, message };
         let rec = rec.map_err(|e| err(e.to_string()))?;
-        if rec.len() != 11 + 2 * n_returns {
-            return Err(err(format!("expected {} fields, found {}", 11 + 2 * n_returns, rec.len())));
+        if rec.len() != n_fields {
+            return Err(err(format!("expected {n_fields} fields, found {}", rec.len())));
         }
         let f = |k: usize| -> Result<f64, RunDirError> {
             rec[k].parse::<f64>().map_err(|_| err(format!("column {} is not a number: {:?}", &headers[k], &rec[k])))
@@ -276,6 +301,11 @@ pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>,
             oracle_gap: opt(10)?,
             returns: (0..n_returns).map(|k| f(11 + k)).collect::<Result<_, _>>()?,
             shaped_returns: (0..n_returns).map(|k| f(11 + n_returns + k)).collect::<Result<_, _>>()?,
+            score: score_col.map(f).transpose()?,
+            pairs: pair_cols
+                .iter()
+                .map(|&k| Ok(PairOutcome { ptr: f(k)?, correct: f(k + 1)? != 0.0 }))
+                .collect::<Result<_, RunDirError>>()?,
         });
     }
     Ok(rows)
@@ -319,9 +349,11 @@ mod tests {
             oracle_gap: Some(1.2),
             returns: vec![0.9, 0.8],
             shaped_returns: vec![0.95, 0.8],
+            score: None,
+            pairs: Vec::new(),
         };
         let names = vec!["leader".to_string(), "follower".to_string()];
-        let mut w = MetricsWriter::start(&p, &names, std::slice::from_ref(&m)).unwrap();
+        let mut w = MetricsWriter::start(&p, &names, &MetricsLayout::default(), std::slice::from_ref(&m)).unwrap();
         let mut m2 = m.clone();
         m2.episode = 4;
         m2.oracle_gap = None;
@@ -333,6 +365,26 @@ mod tests {
         // a killed run may leave half a line after the last checkpoint: the prefix still reads
         std::fs::OpenOptions::new().append(true).open(&p).unwrap().write_all(b"5,B,1,1").unwrap();
         assert!(read_metrics(&p).is_err());
-        assert_eq!(read_metrics_prefix(&p, 1).unwrap(), vec![m]);
+        assert_eq!(read_metrics_prefix(&p, 1).unwrap(), vec![m.clone()]);
+
+        // a domain scored per step, with per-pair columns
+        let layout = MetricsLayout {
+            step_score: true,
+            pair_names: vec![("a2".into(), "a1".into()), ("a3".into(), "a2".into())],
+        };
+        let mut m3 = m;
+        m3.score = Some(-0.5);
+        m3.pairs = vec![PairOutcome { ptr: 0.25, correct: true }, PairOutcome { ptr: 1.0, correct: false }];
+        let mut w = MetricsWriter::start(&p, &names, &layout, std::slice::from_ref(&m3)).unwrap();
+        w.flush().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(
+            text.lines()
+                .next()
+                .unwrap()
+                .ends_with(",score,ptr_a2_on_a1,correct_a2_on_a1,ptr_a3_on_a2,correct_a3_on_a2"),
+            "{text}"
+        );
+        assert_eq!(read_metrics(&p).unwrap(), vec![m3]);
     }
 }

@@ -1,6 +1,6 @@
-//! What every process may know about a domain: its agents, goals and spaces (declared, not
-//! inferred, as in PettingZoo), and the goal-directed model that the `action-inference`
-//! estimator uses. The `Environment` trait itself lives in `maal-env-server`.
+//! What every process may know about a domain: its agents with their observation and action
+//! spaces (declared, not inferred, as in PettingZoo), its goals, and who recognises whom. The
+//! `Environment` trait itself lives in `maal-env-server`.
 
 use serde::{Deserialize, Serialize};
 
@@ -14,31 +14,64 @@ pub enum Role {
     Follower,
 }
 
+/// A space of observations or actions (PettingZoo's `Discrete` and `Box`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct AgentSpec {
-    /// `leader`, `follower`, `follower<k>`: used in file columns and messages.
-    pub name: String,
-    pub role: Role,
+pub enum Space {
+    /// `0..n`.
+    Discrete { n: usize },
+    /// `shape` numbers, each in `[low, high]` (infinite bounds allowed).
+    Box { low: f32, high: f32, shape: usize },
 }
 
-/// The action space of every agent.
+impl Space {
+    /// Number of discrete values (0 for a box).
+    pub fn n(&self) -> usize {
+        match *self {
+            Space::Discrete { n } => n,
+            Space::Box { .. } => 0,
+        }
+    }
+
+    /// Number of `f32`s a value of this space takes (1 for a discrete value).
+    pub fn dim(&self) -> usize {
+        match *self {
+            Space::Discrete { .. } => 1,
+            Space::Box { shape, .. } => shape,
+        }
+    }
+
+    pub fn describe(&self) -> String {
+        match *self {
+            Space::Discrete { n } => format!("discrete 0..{n}"),
+            Space::Box { low, high, shape } => format!("box [{low}, {high}]^{shape}"),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum ActionSpace {
-    Discrete { n: usize },
-    Continuous { dim: usize, low: f32, high: f32 },
+pub struct AgentSpec {
+    /// `leader`, `follower`, `follower<k>`, `agent1`..: used in file columns and messages.
+    pub name: String,
+    pub role: Role,
+    pub observation: Space,
+    pub action: Space,
 }
 
 /// The declared shape of a domain.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EnvSpec {
+    /// `maze` or `simple-navigation`.
+    pub domain: String,
     pub agents: Vec<AgentSpec>,
-    /// Display names of the goals (the maze's exit letters).
+    /// Display names of the goals (the maze's exit letters, the landmarks' numbers).
     pub goal_names: Vec<String>,
-    pub action_space: ActionSpace,
-    /// Number of discrete positions (`Observation::cells` values are below it); 0 if none.
+    /// `(observer, target)`: `observer` runs plan recognition on `target`'s moves. In the maze
+    /// every follower recognises the leader; in Simple Navigation agent 2 recognises agent 1
+    /// and agent 3 recognises agent 2.
+    pub recognition: Vec<(usize, usize)>,
+    /// Number of discrete positions (the maze's cells, the observation's first `n_agents`
+    /// values); 0 if none.
     pub n_cells: usize,
-    /// Length of `Observation::features`; 0 if none.
-    pub n_features: usize,
     pub max_steps: u32,
 }
 
@@ -51,11 +84,9 @@ impl EnvSpec {
         self.goal_names.len()
     }
 
+    /// Number of discrete actions of agent 0 (0 when its actions are continuous).
     pub fn n_actions(&self) -> usize {
-        match self.action_space {
-            ActionSpace::Discrete { n } => n,
-            ActionSpace::Continuous { .. } => 0,
-        }
+        self.agents.first().map_or(0, |a| a.action.n())
     }
 
     /// Agents that carry a private goal (whose legibility is measured).
@@ -65,6 +96,25 @@ impl EnvSpec {
 
     pub fn agent_names(&self) -> Vec<String> {
         self.agents.iter().map(|a| a.name.clone()).collect()
+    }
+
+    /// The agents that recognise `target`, in ascending order.
+    pub fn observers_of(&self, target: usize) -> Vec<usize> {
+        let mut v: Vec<usize> = self.recognition.iter().filter(|&&(_, t)| t == target).map(|&(o, _)| o).collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// The agents that `observer` recognises, in ascending order.
+    pub fn targets_of(&self, observer: usize) -> Vec<usize> {
+        let mut v: Vec<usize> = self.recognition.iter().filter(|&&(o, _)| o == observer).map(|&(_, t)| t).collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// Largest observation length over the agents.
+    pub fn max_obs_dim(&self) -> usize {
+        self.agents.iter().map(|a| a.observation.dim()).max().unwrap_or(0)
     }
 }
 

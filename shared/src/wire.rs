@@ -2,9 +2,9 @@
 //!
 //! The in-process runner uses exactly these types too, so the multi-process runtime moves the
 //! same bytes the equivalence tests compare. Sizes are fixed by the `MAX_*` constants; a domain
-//! that needs more raises them here, in one place. Continuous domains (particle navigation)
-//! use `features` and `ActionData::continuous`; grid domains use `cells` and
-//! `ActionData::discrete`.
+//! that needs more raises them here, in one place. An observation's values are the `f32`s of the
+//! addressee's declared observation space (`features`; the maze sends every agent's cell there);
+//! actions are `ActionData::discrete` or `ActionData::continuous` as the action space says.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -83,13 +83,11 @@ pub struct Observation {
     pub n_features: u32,
     /// Reward of the addressee for its action at `t - 1` (0 at t = 0).
     pub reward: f64,
-    /// Discrete position of every agent (grid domains); unused entries are 0.
-    pub cells: [u32; MAX_AGENTS],
     /// Every agent's action at `t - 1` (`ActionData::NONE` at t = 0).
     pub last_actions: [ActionData; MAX_AGENTS],
     /// Private goals of all agents, revealed in the episode's last observation only.
     pub revealed_goals: [u32; MAX_AGENTS],
-    /// Continuous observation (particle domains).
+    /// The observation proper: `n_features` values of the addressee's observation space.
     pub features: [f32; MAX_FEATURES],
 }
 
@@ -102,7 +100,6 @@ impl Observation {
             flags: 0,
             n_features: 0,
             reward: 0.0,
-            cells: [0; MAX_AGENTS],
             last_actions: [ActionData::NONE; MAX_AGENTS],
             revealed_goals: [NO_GOAL; MAX_AGENTS],
             features: [0.0; MAX_FEATURES],
@@ -124,6 +121,11 @@ impl Observation {
     /// The episode is over (terminated or truncated): no action is expected.
     pub fn done(&self) -> bool {
         self.terminated() || self.truncated()
+    }
+
+    /// The observation values.
+    pub fn values(&self) -> &[f32] {
+        &self.features[..(self.n_features as usize).min(MAX_FEATURES)]
     }
 
     pub fn own_goal(&self) -> Option<usize> {

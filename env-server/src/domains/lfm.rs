@@ -10,25 +10,30 @@
 
 use maal_shared::config::MazeRules;
 use maal_shared::seeding::Rng;
-use maal_shared::spec::{ActionSpace, AgentSpec, EnvSpec, GoalModel, Role};
-use maal_shared::wire::{
-    ActionData, MessageHeader, Observation, FLAG_SUCCESS, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS, NO_GOAL,
-};
+use maal_shared::spec::{AgentSpec, EnvSpec, GoalModel, Role, Space};
+use maal_shared::wire::{ActionData, MAX_AGENTS};
 use rand::Rng as _;
 
-use crate::env::{EnvError, Environment};
+use crate::env::{EnvError, Environment, Goals, Observations, Outcome};
 use crate::maze::{Maze, ACTIONS, STAY};
 
 /// Agent 0 is the leader; agents 1.. are the followers.
 pub const LEADER: usize = 0;
 
 /// The names of the agents for `followers` followers: `leader`, then `follower` (one) or
-/// `follower1`.. (several).
-pub fn agent_specs(followers: usize) -> Vec<AgentSpec> {
-    let mut v = vec![AgentSpec { name: "leader".into(), role: Role::Leader }];
+/// `follower1`.. (several). Every agent observes the cells of all agents.
+pub fn agent_specs(followers: usize, n_cells: usize) -> Vec<AgentSpec> {
+    let observation = Space::Box { low: 0.0, high: n_cells.saturating_sub(1) as f32, shape: followers + 1 };
+    let action = Space::Discrete { n: ACTIONS.len() };
+    let mut v = vec![AgentSpec {
+        name: "leader".into(),
+        role: Role::Leader,
+        observation: observation.clone(),
+        action: action.clone(),
+    }];
     for k in 1..=followers {
         let name = if followers == 1 { "follower".to_string() } else { format!("follower{k}") };
-        v.push(AgentSpec { name, role: Role::Follower });
+        v.push(AgentSpec { name, role: Role::Follower, observation: observation.clone(), action: action.clone() });
     }
     v
 }
@@ -45,14 +50,15 @@ pub fn load_maze(config: &maal_shared::config::TrainConfig) -> Result<Maze, crat
     })
 }
 
-/// The maze's spec, for processes that know the maze but do not run it.
+/// The maze's spec. An observation is the cell of every agent, as `f32`s in agent order.
 pub fn maze_spec(maze: &Maze, rules: &MazeRules) -> EnvSpec {
+    let followers = maze.follower_starts.len();
     EnvSpec {
-        agents: agent_specs(maze.follower_starts.len()),
+        domain: "maze".into(),
+        agents: agent_specs(followers, maze.n_cells()),
         goal_names: maze.exit_letters.iter().map(|c| c.to_string()).collect(),
-        action_space: ActionSpace::Discrete { n: ACTIONS.len() },
+        recognition: (1..=followers).map(|k| (k, LEADER)).collect(),
         n_cells: maze.n_cells(),
-        n_features: 0,
         max_steps: rules.max_steps,
     }
 }
@@ -61,7 +67,6 @@ pub struct LeadFollowMaze {
     maze: Maze,
     rules: MazeRules,
     spec: EnvSpec,
-    episode: u64,
     t: u32,
     goal: usize,
     cells: [u32; MAX_AGENTS],
@@ -71,40 +76,32 @@ pub struct LeadFollowMaze {
 impl LeadFollowMaze {
     pub fn new(maze: Maze, rules: MazeRules) -> Self {
         let spec = maze_spec(&maze, &rules);
-        LeadFollowMaze { maze, rules, spec, episode: 0, t: 0, goal: 0, cells: [0; MAX_AGENTS], done: true }
+        LeadFollowMaze { maze, rules, spec, t: 0, goal: 0, cells: [0; MAX_AGENTS], done: true }
     }
 
     pub fn maze(&self) -> &Maze {
         &self.maze
     }
 
+    /// The cell of every agent.
+    pub fn cells(&self) -> &[u32] {
+        &self.cells[..self.n()]
+    }
+
     fn n(&self) -> usize {
         self.spec.agents.len()
     }
 
-    fn write_obs(&self, obs: &mut [Observation], actions: &[ActionData], rewards: &[f64], flags: u32) {
-        let n = self.n();
-        for (i, o) in obs.iter_mut().enumerate().take(n) {
-            o.header = MessageHeader { episode: self.episode, step: self.t, agent: i as u32 };
-            o.n_agents = n as u32;
-            o.goal = if i == LEADER { self.goal as u32 } else { NO_GOAL };
-            o.flags = flags;
-            o.n_features = 0;
-            o.reward = rewards[i];
-            o.cells = self.cells;
-            o.last_actions[..n].copy_from_slice(&actions[..n]);
-            o.revealed_goals = [NO_GOAL; MAX_AGENTS];
-            if flags & (FLAG_TERMINATED | FLAG_TRUNCATED) != 0 {
-                o.revealed_goals[LEADER] = self.goal as u32;
+    fn write_obs(&self, obs: &mut Observations) {
+        for i in 0..self.n() {
+            for (o, &c) in obs.agent_mut(i).iter_mut().zip(&self.cells[..self.n()]) {
+                *o = c as f32;
             }
         }
     }
-}
 
-impl LeadFollowMaze {
     /// Start an episode with a chosen goal instead of a drawn one (for displays and tests).
-    pub fn reset_with_goal(&mut self, episode: u64, goal: usize, obs: &mut [Observation]) {
-        self.episode = episode;
+    pub fn reset_with_goal(&mut self, goal: usize, obs: &mut Observations) {
         self.t = 0;
         self.done = false;
         self.goal = goal;
@@ -113,7 +110,21 @@ impl LeadFollowMaze {
         for (k, &c) in self.maze.follower_starts.iter().enumerate() {
             self.cells[1 + k] = c;
         }
-        self.write_obs(obs, &[ActionData::NONE; MAX_AGENTS], &[0.0; MAX_AGENTS], 0);
+        self.write_obs(obs);
+    }
+}
+
+impl Goals for LeadFollowMaze {
+    fn private_goal(&self, agent: usize) -> Option<usize> {
+        (agent == LEADER).then_some(self.goal)
+    }
+
+    fn true_goal(&self, agent: usize) -> Option<usize> {
+        self.private_goal(agent)
+    }
+
+    fn oracle_steps(&self) -> Option<u32> {
+        Some(self.maze.oracle_steps(self.goal))
     }
 }
 
@@ -122,12 +133,12 @@ impl Environment for LeadFollowMaze {
         &self.spec
     }
 
-    fn reset(&mut self, episode: u64, rng: &mut Rng, obs: &mut [Observation]) {
+    fn reset(&mut self, rng: &mut Rng, obs: &mut Observations) {
         let goal = rng.random_range(0..self.maze.n_exits());
-        self.reset_with_goal(episode, goal, obs);
+        self.reset_with_goal(goal, obs);
     }
 
-    fn step(&mut self, actions: &[ActionData], obs: &mut [Observation]) -> Result<(), EnvError> {
+    fn step(&mut self, actions: &[ActionData], obs: &mut Observations, out: &mut Outcome) -> Result<(), EnvError> {
         if self.done {
             return Err(EnvError::EpisodeOver);
         }
@@ -142,7 +153,8 @@ impl Environment for LeadFollowMaze {
                 });
             }
         }
-        let mut rewards = [0.0; MAX_AGENTS];
+        *out = Outcome::default();
+        let rewards = &mut out.rewards;
         for i in 0..n {
             let a = actions[i].discrete as usize;
             if self.maze.exit_of(self.cells[i]).is_some() {
@@ -157,27 +169,26 @@ impl Environment for LeadFollowMaze {
         let goal_cell = self.maze.exit_cells[self.goal];
         let all_on_goal = self.cells[..n].iter().all(|&c| c == goal_cell);
         let any_wrong = self.cells[..n].iter().any(|&c| c != goal_cell && self.maze.exit_of(c).is_some());
-        let mut flags = 0;
         if any_wrong {
-            flags = FLAG_TERMINATED;
+            out.terminated[..n].fill(true);
             rewards[..n].iter_mut().for_each(|r| *r += self.rules.failure_reward);
         } else if all_on_goal {
-            flags = FLAG_TERMINATED | FLAG_SUCCESS;
+            out.terminated[..n].fill(true);
+            out.success = true;
             rewards[..n].iter_mut().for_each(|r| *r += self.rules.success_reward);
         } else if self.t >= self.rules.max_steps {
-            flags = FLAG_TRUNCATED;
+            out.truncated = true;
         }
-        self.done = flags != 0;
-        self.write_obs(obs, actions, &rewards, flags);
+        self.done = out.done(n);
+        self.write_obs(obs);
         Ok(())
     }
 
-    fn goals(&self) -> Vec<Option<usize>> {
-        (0..self.n()).map(|i| (i == LEADER).then_some(self.goal)).collect()
-    }
-
-    fn oracle_steps(&self) -> Option<u32> {
-        Some(self.maze.oracle_steps(self.goal))
+    /// The cell of every agent, then the leader's goal.
+    fn state(&self, out: &mut Vec<f32>) {
+        out.clear();
+        out.extend(self.cells[..self.n()].iter().map(|&c| c as f32));
+        out.push(self.goal as f32);
     }
 }
 
@@ -196,10 +207,29 @@ mod tests {
     use super::*;
     use maal_shared::seeding::env_rng;
 
-    fn run(env: &mut LeadFollowMaze, obs: &mut [Observation], plan: &[[usize; 2]]) {
-        for p in plan {
-            let acts = [ActionData::discrete(p[0]), ActionData::discrete(p[1])];
-            env.step(&acts, obs).unwrap();
+    struct Run {
+        env: LeadFollowMaze,
+        obs: Observations,
+        out: Outcome,
+    }
+
+    impl Run {
+        fn new(env: LeadFollowMaze) -> Self {
+            let obs = Observations::for_spec(env.spec());
+            Run { env, obs, out: Outcome::default() }
+        }
+        fn reset(&mut self, rng: &mut Rng) {
+            self.env.reset(rng, &mut self.obs);
+            self.out = Outcome::default();
+        }
+        fn play(&mut self, plan: &[[usize; 2]]) {
+            for p in plan {
+                let acts = [ActionData::discrete(p[0]), ActionData::discrete(p[1])];
+                self.env.step(&acts, &mut self.obs, &mut self.out).unwrap();
+            }
+        }
+        fn done(&self) -> bool {
+            self.out.done(2)
         }
     }
 
@@ -209,85 +239,83 @@ mod tests {
     }
 
     #[test]
-    fn goal_is_private_and_revealed_at_the_end() {
-        let mut env = tiny();
-        let mut obs = [Observation::empty(0, 2); 2];
-        let mut rng = env_rng(1);
-        env.reset(0, &mut rng, &mut obs);
-        let g = env.goals()[0].unwrap();
-        assert_eq!(obs[0].own_goal(), Some(g));
-        assert_eq!(obs[1].own_goal(), None);
-        assert!(obs[1].revealed_goals.iter().all(|&v| v == NO_GOAL));
+    fn goal_is_private() {
+        let mut r = Run::new(tiny());
+        r.reset(&mut env_rng(1));
+        let g = r.env.private_goal(0).unwrap();
+        assert_eq!(r.env.private_goal(1), None);
+        assert_eq!(r.env.true_goal(1), None);
+        assert_eq!(r.obs.agent(1), &[r.env.maze().leader_start as f32, r.env.maze().follower_starts[0] as f32]);
         // both walk to the goal
         let (a, b) = if g == 0 { (2, 2) } else { (3, 3) };
-        run(&mut env, &mut obs, &[[a, b]]);
-        assert!(!obs[0].done());
-        run(&mut env, &mut obs, &[[a, b]]);
-        assert!(obs[1].done() && obs[1].success() && obs[1].terminated());
-        assert_eq!(obs[1].revealed_goals[0], g as u32);
+        r.play(&[[a, b]]);
+        assert!(!r.done());
+        r.play(&[[a, b]]);
+        assert!(r.done() && r.out.success && r.out.terminated[1] && !r.out.truncated);
+        let mut st = Vec::new();
+        r.env.state(&mut st);
+        assert_eq!(st[2], g as f32);
     }
 
     #[test]
     fn success_failure_costs_and_truncation() {
-        let mut env = tiny();
-        let mut obs = [Observation::empty(0, 2); 2];
+        let mut r = Run::new(tiny());
         let mut rng = env_rng(3);
         // find a seed-drawn goal B (index 1) episode
         loop {
-            env.reset(0, &mut rng, &mut obs);
-            if env.goals()[0] == Some(1) {
+            r.reset(&mut rng);
+            if r.env.private_goal(0) == Some(1) {
                 break;
             }
         }
         // leader right onto B (cost), follower stays (free)
-        run(&mut env, &mut obs, &[[3, 4]]);
-        assert!((obs[0].reward + 0.01).abs() < 1e-12 && obs[1].reward == 0.0);
+        r.play(&[[3, 4]]);
+        assert!((r.out.rewards[0] + 0.01).abs() < 1e-12 && r.out.rewards[1] == 0.0);
         // leader on the exit: its moves are free and ignored
-        run(&mut env, &mut obs, &[[2, 3]]);
-        assert_eq!(obs[0].reward, -0.01 * 0.0);
-        assert_eq!(obs[0].cells[0], env.maze().exit_cells[1]);
-        run(&mut env, &mut obs, &[[2, 3]]);
-        assert!(obs[0].success());
-        assert!((obs[1].reward - (1.0 - 0.01)).abs() < 1e-12);
-        assert!(env.step(&[ActionData::discrete(4); 2], &mut obs).is_err());
+        r.play(&[[2, 3]]);
+        assert_eq!(r.out.rewards[0], -0.01 * 0.0);
+        assert_eq!(r.env.cells()[0], r.env.maze().exit_cells[1]);
+        r.play(&[[2, 3]]);
+        assert!(r.out.success);
+        assert!((r.out.rewards[1] - (1.0 - 0.01)).abs() < 1e-12);
+        let e = r.env.step(&[ActionData::discrete(4); 2], &mut r.obs, &mut r.out);
+        assert!(e.is_err());
 
         // failure: the follower walks onto A
-        env.reset(1, &mut rng, &mut obs);
-        let g = env.goals()[0].unwrap();
+        r.reset(&mut rng);
+        let g = r.env.private_goal(0).unwrap();
         let wrong_for_follower = if g == 0 { 3 } else { 2 };
-        run(&mut env, &mut obs, &[[4, wrong_for_follower]]);
+        r.play(&[[4, wrong_for_follower]]);
         if g == 1 {
-            assert!(obs[0].terminated() && !obs[0].success());
+            assert!(r.out.terminated[0] && !r.out.success);
         }
 
         // truncation at max_steps
-        let mut env = LeadFollowMaze::new(env.maze().clone(), MazeRules { max_steps: 3, ..Default::default() });
-        env.reset(2, &mut rng, &mut obs);
-        run(&mut env, &mut obs, &[[4, 4], [4, 4]]);
-        assert!(!obs[0].done());
-        run(&mut env, &mut obs, &[[4, 4]]);
-        assert!(obs[0].truncated() && !obs[0].terminated());
-        assert_eq!(obs[0].header.step, 3);
+        let maze = r.env.maze().clone();
+        let mut r = Run::new(LeadFollowMaze::new(maze, MazeRules { max_steps: 3, ..Default::default() }));
+        r.reset(&mut rng);
+        r.play(&[[4, 4], [4, 4]]);
+        assert!(!r.done());
+        r.play(&[[4, 4]]);
+        assert!(r.out.truncated && !r.out.terminated[0]);
     }
 
     #[test]
     fn bad_action_names_the_agent() {
-        let mut env = tiny();
-        let mut obs = [Observation::empty(0, 2); 2];
-        env.reset(0, &mut env_rng(0), &mut obs);
-        let e = env.step(&[ActionData::discrete(0), ActionData::discrete(9)], &mut obs).unwrap_err();
+        let mut r = Run::new(tiny());
+        r.reset(&mut env_rng(0));
+        let e = r.env.step(&[ActionData::discrete(0), ActionData::discrete(9)], &mut r.obs, &mut r.out).unwrap_err();
         assert!(e.to_string().contains("agent 1 (follower)"), "{e}");
     }
 
     #[test]
     fn goals_are_uniform() {
-        let mut env = LeadFollowMaze::new(Maze::default_maze(), MazeRules::default());
-        let mut obs = [Observation::empty(0, 2); 2];
+        let mut r = Run::new(LeadFollowMaze::new(Maze::default_maze(), MazeRules::default()));
         let mut rng = env_rng(9);
         let mut counts = [0; 4];
-        for e in 0..4000 {
-            env.reset(e, &mut rng, &mut obs);
-            counts[env.goals()[0].unwrap()] += 1;
+        for _ in 0..4000 {
+            r.reset(&mut rng);
+            counts[r.env.private_goal(0).unwrap()] += 1;
         }
         assert!(counts.iter().all(|&c| (900..1100).contains(&c)), "{counts:?}");
     }
