@@ -6,11 +6,18 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use maal_shared::config::{Method, PiMode, TrainConfig};
+use maal_shared::config::{EnvKind, Method, PiMode, TrainConfig};
 
 fn parse_method(s: &str) -> Result<Method, String> {
     Method::parse(s)
         .ok_or_else(|| format!("unknown method {s:?}; choose one of {}", Method::ALL.map(|m| m.name()).join(", ")))
+}
+
+fn parse_env(s: &str) -> Result<EnvKind, String> {
+    [EnvKind::Maze, EnvKind::SimpleNavigation]
+        .into_iter()
+        .find(|k| k.name() == s)
+        .ok_or_else(|| format!("unknown domain {s:?}; choose maze or simple-navigation"))
 }
 
 fn parse_pi(s: &str) -> Result<PiMode, String> {
@@ -21,10 +28,13 @@ fn parse_pi(s: &str) -> Result<PiMode, String> {
 /// The flags that define a training run.
 #[derive(Debug, Clone, Args, Default)]
 pub struct TrainArgs {
+    /// Domain: maze (default) or simple-navigation (method scripted unless given)
+    #[arg(long, value_parser = parse_env)]
+    pub env: Option<EnvKind>,
     /// Maze file (default: the paper's Lead-Follow Maze, embedded)
     #[arg(long)]
     pub maze: Option<PathBuf>,
-    /// iql, ql, ql-maal or sarsa-maal
+    /// iql, ql, ql-maal, sarsa-maal (maze) or scripted (simple-navigation)
     #[arg(long, value_parser = parse_method)]
     pub method: Option<Method>,
     /// Legibility weight beta (default 0.01 for the MAAL methods, 0 otherwise)
@@ -54,6 +64,7 @@ impl TrainArgs {
     /// Whether any flag that changes the run's config was given.
     pub fn sets_config(&self) -> bool {
         self.maze.is_some()
+            || self.env.is_some()
             || self.method.is_some()
             || self.beta.is_some()
             || self.pi.is_some()
@@ -70,6 +81,12 @@ impl TrainArgs {
             Some(p) => TrainConfig::from_toml_file(p)?,
             None => TrainConfig::default(),
         };
+        if let Some(k) = self.env {
+            c.env.kind = k;
+            if k == EnvKind::SimpleNavigation && self.method.is_none() && c.method.is_tabular() {
+                c.method = Method::Scripted;
+            }
+        }
         if let Some(m) = self.method {
             c.method = m;
             if !m.is_maal() && self.beta.is_none() {
@@ -107,9 +124,14 @@ impl TrainArgs {
     }
 }
 
-/// The default run directory for a config: `runs/<method>_beta<b>_<pi>_seed<s>`.
+/// The default run directory for a config: `runs/<method>_beta<b>_<pi>_seed<s>` (prefixed with
+/// `simple-navigation_` on that domain).
 pub fn default_out(c: &TrainConfig) -> PathBuf {
-    PathBuf::from("runs").join(format!("{}_beta{}_{}_seed{}", c.method.name(), c.beta, c.pi.name(), c.seed))
+    let domain = match c.env.kind {
+        EnvKind::Maze => String::new(),
+        k => format!("{}_", k.name()),
+    };
+    PathBuf::from("runs").join(format!("{domain}{}_beta{}_{}_seed{}", c.method.name(), c.beta, c.pi.name(), c.seed))
 }
 
 /// Refuse to write over a finished or started run unless asked to.

@@ -6,23 +6,22 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use maal_agents::agent::MaalAgent;
-use maal_env_server::lfm::{maze_spec, LeadFollowMaze};
+use maal_agents::actor::Agent;
 use maal_env_server::session::{run_session, AgentLink, LinkError, RunSummary, SessionOptions};
 use maal_shared::belief::Belief;
 use maal_shared::config::TrainConfig;
-use maal_shared::rundir::{save_checkpoint, RunDir};
+use maal_shared::rundir::RunDir;
 use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
 
 pub use maal_agents::agent::build_agent;
 pub use maal_env_server::lfm::load_maze;
 
 /// Every agent in this process.
-pub struct InProcessLink {
-    pub agents: Vec<MaalAgent>,
+pub struct InProcessLink<A: Agent = Box<dyn Agent>> {
+    pub agents: Vec<A>,
 }
 
-impl AgentLink for InProcessLink {
+impl<A: Agent> AgentLink for InProcessLink<A> {
     fn exchange(
         &mut self,
         obs: &[Observation],
@@ -57,7 +56,7 @@ impl AgentLink for InProcessLink {
 
     fn checkpoint(&mut self, dir: &RunDir, episodes: u64) -> Result<(), LinkError> {
         for a in &self.agents {
-            save_checkpoint(&dir.agent_checkpoint(episodes, a.id()), a.state())
+            a.save_checkpoint(&dir.agent_checkpoint(episodes, a.id()))
                 .map_err(|e| LinkError::agent(a.id(), e.to_string()))?;
         }
         Ok(())
@@ -67,8 +66,8 @@ impl AgentLink for InProcessLink {
 /// Train in this process, writing (or resuming) the run directory `out`.
 pub fn train_in_process(config: &TrainConfig, out: &Path, opts: &SessionOptions) -> Result<RunSummary> {
     config.validate()?;
-    let maze = load_maze(config)?;
-    let spec = maze_spec(&maze, &config.rules);
+    let mut env = maal_env_server::domains::build(config)?;
+    let spec = env.spec().clone();
     let dir = RunDir::create(out)?;
     let from = if opts.resume {
         let done = dir
@@ -79,9 +78,8 @@ pub fn train_in_process(config: &TrainConfig, out: &Path, opts: &SessionOptions)
         None
     };
     let agents = (0..spec.n_agents())
-        .map(|i| build_agent(i, &spec, Box::new(maze.clone()), config, from))
+        .map(|i| maal_agents::actor::build(i, &spec, config, from))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut env = LeadFollowMaze::new(maze, config.rules);
     let mut link = InProcessLink { agents };
-    Ok(run_session(config, &mut env, &mut link, &dir, opts)?)
+    Ok(run_session(config, env.as_mut(), &mut link, &dir, opts)?)
 }

@@ -576,6 +576,45 @@ impl MaalAgent {
     }
 }
 
+impl crate::actor::Agent for MaalAgent {
+    fn id(&self) -> usize {
+        MaalAgent::id(self)
+    }
+    fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
+        MaalAgent::observe(self, obs)
+    }
+    fn wants_observer_beliefs(&self) -> bool {
+        MaalAgent::wants_observer_beliefs(self)
+    }
+    fn observers(&self) -> &[usize] {
+        MaalAgent::observers(self)
+    }
+    fn belief_about(&self, j: usize) -> Option<&Belief> {
+        MaalAgent::belief_about(self, j)
+    }
+    fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError> {
+        MaalAgent::receive_observer_beliefs(self, beliefs)
+    }
+    fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
+        MaalAgent::act(self)
+    }
+    fn report(&self) -> &StepReport {
+        MaalAgent::report(self)
+    }
+    fn position(&self) -> Option<(u64, u32)> {
+        MaalAgent::position(self)
+    }
+    fn config(&self) -> &TrainConfig {
+        MaalAgent::config(self)
+    }
+    fn has_private_goal(&self) -> bool {
+        MaalAgent::has_private_goal(self)
+    }
+    fn save_checkpoint(&self, path: &std::path::Path) -> Result<(), maal_shared::rundir::RunDirError> {
+        maal_shared::rundir::save_checkpoint(path, self.state())
+    }
+}
+
 /// The maze's observation: the cell of every agent, as `f32`s.
 fn cells_of(obs: &Observation) -> [u32; MAX_AGENTS] {
     let mut cells = [0; MAX_AGENTS];
@@ -638,6 +677,7 @@ mod tests {
             agents: vec![agent("leader", Role::Leader), agent("follower", Role::Follower)],
             goal_names: vec!["A".into(), "B".into()],
             recognition: vec![(1, 0)],
+            observes: vec![vec![1], vec![0]],
             n_cells: 3,
             max_steps: 10,
         }

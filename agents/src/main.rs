@@ -9,9 +9,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 
-use maal_agents::agent::build_agent;
 use maal_agents::process::AgentProcess;
-use maal_env_server::lfm::{load_maze, maze_spec};
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::RunDir;
 use maal_shared::spec::Role;
@@ -45,17 +43,16 @@ struct Args {
 
 fn run(args: &Args) -> Result<()> {
     let config = TrainConfig::from_toml_file(&args.run_dir.join("config.toml"))?;
-    let maze = load_maze(&config)?;
-    let spec = maze_spec(&maze, &config.rules);
+    let spec = maal_env_server::domains::build(&config)?.spec().clone();
     let Some(me) = spec.agents.get(args.id) else {
-        bail!("--id {}: this maze has agents 0..{}", args.id, spec.n_agents());
+        bail!("--id {}: this {} has agents 0..{}", args.id, spec.domain, spec.n_agents());
     };
     let role = match me.role {
         Role::Leader => "leader",
         Role::Follower => "follower",
     };
     if args.role != role {
-        bail!("--role {}: agent {} of this maze is the {role}", args.role, args.id);
+        bail!("--role {}: agent {} of this {} is the {role}", args.role, args.id, spec.domain);
     }
     let dir = RunDir { root: args.run_dir.clone() };
     let from = if args.resume {
@@ -66,7 +63,7 @@ fn run(args: &Args) -> Result<()> {
     } else {
         None
     };
-    let agent = build_agent(args.id, &spec, Box::new(maze), &config, from.map(|e| (&dir, e)))?;
+    let agent = maal_agents::actor::build(args.id, &spec, &config, from.map(|e| (&dir, e)))?;
     let process = AgentProcess::connect(
         &args.run_id,
         agent,

@@ -17,7 +17,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::Belief;
-use maal_shared::rundir::{atomic_write, save_checkpoint, RunDir};
+use maal_shared::rundir::{atomic_write, RunDir};
 use maal_shared::transport::{
     agent_node, Ipc, PubSub, QueryService, RunTransport, WaitStrategy, Waiter, Waker, ENV_NODE,
 };
@@ -26,7 +26,7 @@ use maal_shared::wire::{
     MAX_AGENTS, NO_GOAL,
 };
 
-use crate::agent::MaalAgent;
+use crate::actor::Agent;
 
 const LIVENESS_EVERY: Duration = Duration::from_millis(200);
 
@@ -53,7 +53,7 @@ type Pending = PendingResponse<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
 
 pub struct AgentProcess {
     id: usize,
-    agent: MaalAgent,
+    agent: Box<dyn Agent>,
     dir: RunDir,
     transport: RunTransport,
     _services: (PubSub<Observation>, PubSub<ActionMsg>, PubSub<StepReport>, QueryService),
@@ -81,7 +81,7 @@ impl AgentProcess {
     /// is missed), the publishers last (the env-server counts them to know the agent is ready).
     pub fn connect(
         run_id: &str,
-        agent: MaalAgent,
+        agent: Box<dyn Agent>,
         dir: RunDir,
         n_agents: usize,
         wait: WaitStrategy,
@@ -186,7 +186,8 @@ impl AgentProcess {
             let done = h.episode + 1;
             if self.agent.config().is_checkpoint(done) {
                 self.dir.prepare_checkpoint(done).map_err(|x| self.err(x.to_string()))?;
-                save_checkpoint(&self.dir.agent_checkpoint(done, self.id), self.agent.state())
+                self.agent
+                    .save_checkpoint(&self.dir.agent_checkpoint(done, self.id))
                     .map_err(|x| self.err(x.to_string()))?;
             }
         }

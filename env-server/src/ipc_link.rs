@@ -11,7 +11,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::PortFactory as _;
 
 use maal_shared::rundir::RunDir;
-use maal_shared::spec::EnvSpec;
+use maal_shared::spec::{EnvSpec, Space};
 use maal_shared::transport::{agent_node, Ipc, PubSub, RunTransport, WaitStrategy, Waiter, Waker, ENV_NODE};
 use maal_shared::wire::{ActionData, ActionMsg, Observation, StepReport, FLAG_SHUTDOWN, MAX_AGENTS};
 
@@ -184,7 +184,6 @@ impl AgentLink for IpcLink {
             self.wakers[k].wake();
         }
         let expect_actions = !obs[0].done();
-        let n_actions = self.spec.n_actions();
         let mut got_action = [!expect_actions; MAX_AGENTS];
         let mut got_report = [false; MAX_AGENTS];
         let (mut n_act, mut n_rep) = (if expect_actions { 0 } else { n }, 0);
@@ -202,11 +201,28 @@ impl AgentLink for IpcLink {
                     };
                     return Err(LinkError::agent(k, format!("{} sent {why}", self.name(k))));
                 }
-                if !matches!(m.action.discrete_index(), Some(a) if a < n_actions) {
-                    return Err(LinkError::agent(
-                        k,
-                        format!("{} sent action {:?}, outside 0..{n_actions}", self.name(k), m.action.discrete_index()),
-                    ));
+                match &self.spec.agents[k].action {
+                    Space::Discrete { n: n_actions } => {
+                        if !matches!(m.action.discrete_index(), Some(a) if a < *n_actions) || m.action.dim != 0 {
+                            return Err(LinkError::agent(
+                                k,
+                                format!(
+                                    "{} sent action {:?}, outside 0..{n_actions}",
+                                    self.name(k),
+                                    m.action.discrete_index()
+                                ),
+                            ));
+                        }
+                    }
+                    Space::Box { low, high, shape } => {
+                        let v = &m.action.continuous[..(m.action.dim as usize).min(m.action.continuous.len())];
+                        if m.action.dim as usize != *shape || !v.iter().all(|x| (*low..=*high).contains(x)) {
+                            return Err(LinkError::agent(
+                                k,
+                                format!("{} sent action {v:?}, outside [{low}, {high}]^{shape}", self.name(k)),
+                            ));
+                        }
+                    }
                 }
                 actions[k] = m.action;
                 got_action[k] = true;

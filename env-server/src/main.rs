@@ -10,7 +10,6 @@ use anyhow::{Context, Result};
 use clap::Parser;
 
 use maal_env_server::ipc_link::IpcLink;
-use maal_env_server::lfm::{load_maze, LeadFollowMaze};
 use maal_env_server::session::{run_session, SessionOptions};
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::RunDir;
@@ -47,9 +46,8 @@ const INTERRUPTED: u8 = 130;
 
 fn run(args: &Args) -> Result<()> {
     let config = TrainConfig::from_toml_file(&args.run_dir.join("config.toml"))?;
-    let maze = load_maze(&config)?;
-    let mut env = LeadFollowMaze::new(maze, config.rules);
-    let spec = maal_env_server::env::Environment::spec(&env).clone();
+    let mut env = maal_env_server::domains::build(&config)?;
+    let spec = env.spec().clone();
     let dir = RunDir::create(&args.run_dir)?;
     let mut link = IpcLink::connect(&args.run_id, &spec, args.wait, Duration::from_secs(args.connect_timeout))?;
     let opts = SessionOptions {
@@ -58,7 +56,7 @@ fn run(args: &Args) -> Result<()> {
         measure_exchange: args.measure_exchange,
         ..Default::default()
     };
-    let result = run_session(&config, &mut env, &mut link, &dir, &opts);
+    let result = run_session(&config, env.as_mut(), &mut link, &dir, &opts);
     link.shutdown();
     let summary = result.with_context(|| format!("run {} ({})", args.run_id, args.run_dir.display()))?;
     if !args.quiet {

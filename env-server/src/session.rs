@@ -206,7 +206,7 @@ pub fn write_wire_observations(
     let n = env.spec().n_agents();
     let done = out.done(n);
     for (i, o) in wire.iter_mut().enumerate().take(n) {
-        let values = obs.agent(i);
+        let values = &obs.agent(i)[..env.spec().agents[i].observation.dim()];
         o.header = MessageHeader { episode, step: t, agent: i as u32 };
         o.n_agents = n as u32;
         o.goal = env.private_goal(i).map_or(NO_GOAL, |g| g as u32);
@@ -216,10 +216,13 @@ pub fn write_wire_observations(
         o.n_features = values.len().min(MAX_FEATURES) as u32;
         o.features[..values.len()].copy_from_slice(values);
         o.reward = out.rewards[i];
-        if t == 0 {
-            o.last_actions = [ActionData::NONE; MAX_AGENTS];
-        } else {
-            o.last_actions[..n].copy_from_slice(&actions[..n]);
+        // an agent sees its own last action and those of the agents it observes
+        o.last_actions = [ActionData::NONE; MAX_AGENTS];
+        if t > 0 {
+            o.last_actions[i] = actions[i];
+            for &j in &env.spec().observes[i] {
+                o.last_actions[j] = actions[j];
+            }
         }
         o.revealed_goals = [NO_GOAL; MAX_AGENTS];
         if done {

@@ -48,10 +48,14 @@ pub enum Method {
     QlMaal,
     /// SARSA with plan recognition and the legibility reward.
     SarsaMaal,
+    /// Simple Navigation without a learner: each agent takes the discrete move with the best
+    /// one-step shaped reward (progress to its goal plus beta times the predicted KLG); a
+    /// follower drives to its predicted target and holds still while undecided.
+    Scripted,
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [Method::Iql, Method::Ql, Method::QlMaal, Method::SarsaMaal];
+    pub const ALL: [Method; 5] = [Method::Iql, Method::Ql, Method::QlMaal, Method::SarsaMaal, Method::Scripted];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -59,6 +63,7 @@ impl Method {
             Method::Ql => "ql",
             Method::QlMaal => "ql-maal",
             Method::SarsaMaal => "sarsa-maal",
+            Method::Scripted => "scripted",
         }
     }
 
@@ -68,7 +73,12 @@ impl Method {
 
     /// Whether the method shapes the reward with KLG.
     pub fn is_maal(self) -> bool {
-        matches!(self, Method::QlMaal | Method::SarsaMaal)
+        matches!(self, Method::QlMaal | Method::SarsaMaal | Method::Scripted)
+    }
+
+    /// Whether the method learns a tabular Q-function (the maze's learners).
+    pub fn is_tabular(self) -> bool {
+        !matches!(self, Method::Scripted)
     }
 
     /// Whether followers see their predicted goal.
@@ -136,6 +146,174 @@ impl Default for MazeRules {
     }
 }
 
+/// Which domain a run is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EnvKind {
+    /// The Lead-Follow Maze (`maze`, `followers` and `[rules]` configure it).
+    Maze,
+    /// The paper's particle domain on PettingZoo's MPE physics (the other `[env]` fields).
+    SimpleNavigation,
+}
+
+impl EnvKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvKind::Maze => "maze",
+            EnvKind::SimpleNavigation => "simple-navigation",
+        }
+    }
+}
+
+/// `[env]`: the domain, and every constant of Simple Navigation (ignored by the maze).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    pub kind: EnvKind,
+    /// Number of agents (agent1 is the leader, told the target).
+    pub agents: usize,
+    /// Number of landmarks; one of them is the episode's target.
+    pub landmarks: usize,
+    /// Number of immovable circular obstacles.
+    pub obstacles: usize,
+    /// Agent radius (MPE's `simple_spread`: 0.15).
+    pub agent_radius: f64,
+    /// Landmark radius (MPE: 0.05; landmarks do not collide).
+    pub landmark_radius: f64,
+    pub obstacle_radius: f64,
+    /// Everything is placed uniformly in [-arena, arena]^2.
+    pub arena: f64,
+    /// Truncation (MPE's `max_cycles`: 25).
+    pub max_steps: u32,
+    /// An agent touches the target within this distance; success = all touch at the last step.
+    pub touch_distance: f64,
+    /// MPE's continuous actions (5 numbers in [0, 1]) instead of the 5 discrete moves.
+    pub continuous: bool,
+    /// Concentration `kappa` of the goal-directed Boltzmann recognizer:
+    /// `p(a | s, g) ∝ exp(kappa * cos angle(force of a, direction to g))`.
+    pub kappa: f64,
+    /// Who observes whom (`agentK` names). Observing an agent means seeing its relative
+    /// position, velocity and last action; a follower recognises the agents it observes.
+    /// Empty: the paper's chain (agent1 observes all others, agentK observes agent(K-1)).
+    pub observes: std::collections::BTreeMap<String, Vec<String>>,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            kind: EnvKind::Maze,
+            agents: 3,
+            landmarks: 6,
+            obstacles: 3,
+            agent_radius: 0.15,
+            landmark_radius: 0.05,
+            obstacle_radius: 0.2,
+            arena: 1.0,
+            max_steps: 25,
+            touch_distance: 0.2,
+            continuous: false,
+            kappa: 2.0,
+            observes: Default::default(),
+        }
+    }
+}
+
+impl EnvConfig {
+    /// The name of agent `i` (0-based) in Simple Navigation: `agent1`, `agent2`, ...
+    pub fn agent_name(i: usize) -> String {
+        format!("agent{}", i + 1)
+    }
+
+    /// `observes[i]`: the agents agent `i` observes, ascending; the config's graph or the chain.
+    pub fn observation_graph(&self) -> Result<Vec<Vec<usize>>, ConfigError> {
+        let n = self.agents;
+        if self.observes.is_empty() {
+            return Ok((0..n).map(|i| if i == 0 { (1..n).collect() } else { vec![i - 1] }).collect());
+        }
+        let index = |name: &str| -> Result<usize, ConfigError> {
+            (0..n).find(|&i| Self::agent_name(i) == name).ok_or_else(|| ConfigError::Field {
+                key: format!("env.observes.{name}"),
+                message: format!("no agent {name:?}: the agents are agent1..agent{n}"),
+            })
+        };
+        let mut graph = vec![Vec::new(); n];
+        for (who, seen) in &self.observes {
+            let i = index(who)?;
+            for s in seen {
+                let j = index(s).map_err(|_| ConfigError::Field {
+                    key: format!("env.observes.{who}"),
+                    message: format!("{who} observes {s:?}, but the agents are agent1..agent{n}"),
+                })?;
+                if j == i {
+                    return Err(ConfigError::Field {
+                        key: format!("env.observes.{who}"),
+                        message: format!("{who} observes itself"),
+                    });
+                }
+                graph[i].push(j);
+            }
+            graph[i].sort_unstable();
+            graph[i].dedup();
+        }
+        Ok(graph)
+    }
+
+    /// Check Simple Navigation's constants; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.kind != EnvKind::SimpleNavigation {
+            return Ok(());
+        }
+        let bad = |key: &str, message: String| Err(ConfigError::Field { key: format!("env.{key}"), message });
+        if !(2..=crate::wire::MAX_AGENTS).contains(&self.agents) {
+            return bad("agents", format!("must be between 2 and {}, got {}", crate::wire::MAX_AGENTS, self.agents));
+        }
+        if !(2..=crate::wire::MAX_GOALS).contains(&self.landmarks) {
+            return bad(
+                "landmarks",
+                format!("must be between 2 and {}, got {}", crate::wire::MAX_GOALS, self.landmarks),
+            );
+        }
+        for (k, v) in [
+            ("agent_radius", self.agent_radius),
+            ("landmark_radius", self.landmark_radius),
+            ("obstacle_radius", self.obstacle_radius),
+            ("arena", self.arena),
+            ("touch_distance", self.touch_distance),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, format!("must be a positive number, got {v}"));
+            }
+        }
+        if !(self.kappa.is_finite() && self.kappa >= 0.0) {
+            return bad("kappa", format!("must be a non-negative number, got {}", self.kappa));
+        }
+        if self.max_steps == 0 {
+            return bad("max_steps", "must be at least 1".into());
+        }
+        // obstacles must leave room: their total area at most half the arena's
+        let arena_area = 4.0 * self.arena * self.arena;
+        let taken = self.obstacles as f64 * std::f64::consts::PI * (self.obstacle_radius + self.agent_radius).powi(2);
+        if taken > 0.5 * arena_area || self.obstacle_radius + self.agent_radius >= self.arena {
+            return bad(
+                "obstacles",
+                format!(
+                    "{} obstacles of radius {} cannot be placed in [-{a}, {a}]^2 with room for agents of radius {}",
+                    self.obstacles,
+                    self.obstacle_radius,
+                    self.agent_radius,
+                    a = self.arena
+                ),
+            );
+        }
+        let graph = self.observation_graph()?;
+        let obs_dim = 4 + 2 * (self.landmarks + self.obstacles) + graph.iter().map(|g| 6 * g.len()).max().unwrap_or(0);
+        if obs_dim > crate::wire::MAX_FEATURES {
+            return bad("observes", format!("observations of {obs_dim} values exceed {}", crate::wire::MAX_FEATURES));
+        }
+        Ok(())
+    }
+}
+
 /// A full training configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -146,6 +324,8 @@ pub struct TrainConfig {
     pub pi: PiMode,
     pub episodes: u64,
     pub seed: u64,
+    /// The domain and its constants (`[env]`).
+    pub env: EnvConfig,
     /// Maze file; `None` is the embedded default maze.
     pub maze: Option<PathBuf>,
     /// Number of followers placed on the maze's follower start; `None` keeps the maze's `F`s.
@@ -176,6 +356,7 @@ impl Default for TrainConfig {
             pi: PiMode::ObserverModel,
             episodes: 250_000,
             seed: 0,
+            env: EnvConfig::default(),
             maze: None,
             followers: None,
             rules: MazeRules::default(),
@@ -200,6 +381,36 @@ pub enum ConfigError {
     Parse { path: PathBuf, message: String },
     #[error("{0}")]
     Invalid(String),
+    #[error("{key}: {message}")]
+    Field { key: String, message: String },
+    #[error("config file {path}:{line}: {key}: {message}")]
+    FieldAt { path: PathBuf, line: usize, key: String, message: String },
+}
+
+/// The 1-based line of dotted `key` (`env.obstacle_radius`) in TOML `text`, if written there.
+pub fn key_line(text: &str, key: &str) -> Option<usize> {
+    let mut table = String::new();
+    let mut best = None;
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if let Some(h) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            table = h.trim().trim_matches(['[', ']']).to_string();
+            if table == key {
+                best = Some(i + 1);
+            }
+            continue;
+        }
+        let Some((k, _)) = line.split_once('=') else { continue };
+        let k = k.trim().trim_matches('"');
+        let full = if table.is_empty() { k.to_string() } else { format!("{table}.{k}") };
+        if full == key {
+            return Some(i + 1);
+        }
+        if key.starts_with(&format!("{full}.")) {
+            best = Some(i + 1);
+        }
+    }
+    best
 }
 
 impl TrainConfig {
@@ -213,7 +424,13 @@ impl TrainConfig {
         if !cfg.method.is_maal() && !table.contains_key("beta") {
             cfg.beta = 0.0;
         }
-        cfg.validate().map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
+        cfg.validate().map_err(|e| match e {
+            ConfigError::Field { key, message } => match key_line(&text, &key) {
+                Some(line) => ConfigError::FieldAt { path: path.into(), line, key, message },
+                None => ConfigError::Parse { path: path.into(), message: format!("{key}: {message}") },
+            },
+            e => ConfigError::Parse { path: path.into(), message: e.to_string() },
+        })?;
         Ok(cfg)
     }
 
@@ -277,6 +494,22 @@ impl TrainConfig {
         if !(self.summary_window > 0.0 && self.summary_window <= 1.0) {
             return bad(format!("summary_window must be in (0, 1], got {}", self.summary_window));
         }
+        self.env.validate()?;
+        if self.env.kind == EnvKind::SimpleNavigation && self.method.is_tabular() {
+            return Err(ConfigError::Field {
+                key: "method".into(),
+                message: format!(
+                    "method {} is tabular (the maze's); Simple Navigation runs `scripted` (neural learners come later)",
+                    self.method.name()
+                ),
+            });
+        }
+        if self.env.kind == EnvKind::Maze && !self.method.is_tabular() {
+            return Err(ConfigError::Field {
+                key: "method".into(),
+                message: format!("method {} runs on simple-navigation, not on the maze", self.method.name()),
+            });
+        }
         if let Some(k) = self.followers {
             if k == 0 || k + 1 > crate::wire::MAX_AGENTS {
                 return bad(format!("followers must be between 1 and {}, got {k}", crate::wire::MAX_AGENTS - 1));
@@ -335,6 +568,29 @@ mod tests {
         std::fs::write(&p, "method = \"qlx\"\n").unwrap();
         let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
+    }
+
+    #[test]
+    fn navigation_errors_name_the_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("nav.toml");
+        let head = "method = \"scripted\"\nbeta = 0.1\n[env]\nkind = \"simple-navigation\"\n";
+        for (body, line, want) in [
+            ("obstacle_radius = -0.2\n", 5, "env.obstacle_radius: must be a positive number"),
+            ("landmarks = 1\n", 5, "env.landmarks: must be between 2"),
+            ("obstacles = 40\nobstacle_radius = 0.3\n", 5, "cannot be placed"),
+            ("[env.observes]\nagent1 = [\"agent2\"]\nagent2 = [\"agent7\"]\n", 7, "agent2 observes \"agent7\""),
+        ] {
+            std::fs::write(&p, format!("{head}{body}")).unwrap();
+            let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
+            assert!(e.contains(&format!("nav.toml:{line}:")) && e.contains(want), "{e}");
+        }
+        std::fs::write(&p, head).unwrap();
+        let c = TrainConfig::from_toml_file(&p).unwrap();
+        assert_eq!(c.env.observation_graph().unwrap(), vec![vec![1, 2], vec![0], vec![1]]);
+        std::fs::write(&p, "method = \"ql\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
+        let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
+        assert!(e.contains("nav.toml:1:") && e.contains("tabular"), "{e}");
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //! - [`metrics`]: success, PCR, PTR, score, oracle gap, estimator error;
 //! - [`wire`]: the `#[repr(C)]` messages of the lockstep protocol;
 //! - [`spec`]: what every process may know about a domain;
+//! - [`particle`]: MPE's constants and action decoding, shared by the particle world and agents;
 //! - [`config`], [`rundir`], [`seeding`]: a run's configuration, its files, its generators.
 //!
 //! It owns no learning algorithm (see `maal-agents`) and no environment (see `maal-env-server`).
@@ -17,6 +18,7 @@ pub mod config;
 pub mod legibility;
 pub mod metrics;
 pub mod observers;
+pub mod particle;
 pub mod rundir;
 pub mod seeding;
 pub mod spec;

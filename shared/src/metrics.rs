@@ -398,6 +398,7 @@ mod tests {
             agents: vec![agent("leader", Role::Leader), agent("follower", Role::Follower)],
             goal_names: vec!["A".into(), "B".into()],
             recognition: vec![(1, 0)],
+            observes: vec![vec![1], vec![0]],
             n_cells: 4,
             max_steps: 50,
         };

@@ -69,6 +69,9 @@ pub struct EnvSpec {
     /// every follower recognises the leader; in Simple Navigation agent 2 recognises agent 1
     /// and agent 3 recognises agent 2.
     pub recognition: Vec<(usize, usize)>,
+    /// `observes[i]`: the agents whose moves agent `i` sees (their last actions reach it); in the
+    /// maze everyone sees everyone.
+    pub observes: Vec<Vec<usize>>,
     /// Number of discrete positions (the maze's cells, the observation's first `n_agents`
     /// values); 0 if none.
     pub n_cells: usize,

@@ -58,6 +58,7 @@ pub fn maze_spec(maze: &Maze, rules: &MazeRules) -> EnvSpec {
         agents: agent_specs(followers, maze.n_cells()),
         goal_names: maze.exit_letters.iter().map(|c| c.to_string()).collect(),
         recognition: (1..=followers).map(|k| (k, LEADER)).collect(),
+        observes: (0..=followers).map(|i| (0..=followers).filter(|&j| j != i).collect()).collect(),
         n_cells: maze.n_cells(),
         max_steps: rules.max_steps,
     }

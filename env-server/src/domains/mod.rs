@@ -1,8 +1,31 @@
 //! Every domain the env-server can run, one module each:
 //! - [`maze`] and [`lfm`]: the maze format and the paper's Lead-Follow Maze;
 //! - [`particle`]: the particle world of PettingZoo's MPE (its physics, `simple_spread`, and
-//!   the replay of PettingZoo traces that checks them).
+//!   the replay of PettingZoo traces that checks them);
+//! - [`navigation`]: Simple Navigation, the paper's particle domain.
+//!
+//! [`build`] is the one place a run's domain is made from its config.
 
 pub mod lfm;
 pub mod maze;
+pub mod navigation;
 pub mod particle;
+
+use maal_shared::config::{EnvKind, TrainConfig};
+
+use crate::env::Environment;
+
+/// Why a domain could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum DomainError {
+    #[error(transparent)]
+    Maze(#[from] maze::MazeError),
+}
+
+/// The domain a config names.
+pub fn build(config: &TrainConfig) -> Result<Box<dyn Environment + Send>, DomainError> {
+    Ok(match config.env.kind {
+        EnvKind::Maze => Box::new(lfm::LeadFollowMaze::new(lfm::load_maze(config)?, config.rules)),
+        EnvKind::SimpleNavigation => Box::new(navigation::SimpleNavigation::new(&config.env)),
+    })
+}

@@ -39,7 +39,14 @@ pub struct Physics {
 
 impl Default for Physics {
     fn default() -> Self {
-        Physics { dt: 0.1, damping: 0.25, contact_force: 100.0, contact_margin: 1e-3, sensitivity: 5.0 }
+        use maal_shared::particle as mpe;
+        Physics {
+            dt: mpe::DT,
+            damping: mpe::DAMPING,
+            contact_force: mpe::CONTACT_FORCE,
+            contact_margin: mpe::CONTACT_MARGIN,
+            sensitivity: mpe::SENSITIVITY,
+        }
     }
 }
 
@@ -105,26 +112,7 @@ pub fn contact_force(phys: &Physics, a: &Body, b: &Body) -> Option<[f64; 2]> {
     Some([phys.contact_force * delta[0] / dist * penetration, phys.contact_force * delta[1] / dist * penetration])
 }
 
-/// Discrete MPE action -> unit control: 0 none, 1 -x, 2 +x, 3 -y, 4 +y. `None` outside 0..5.
-#[inline]
-pub fn discrete_control(action: usize) -> Option<[f64; 2]> {
-    Some(match action {
-        0 => [0.0, 0.0],
-        1 => [-1.0, 0.0],
-        2 => [1.0, 0.0],
-        3 => [0.0, -1.0],
-        4 => [0.0, 1.0],
-        _ => return None,
-    })
-}
-
-/// Continuous MPE action (5 numbers, each in [0, 1] by the space) -> unit control:
-/// `u_x = a2 - a1`, `u_y = a4 - a3` (`a0`, "no-op", is ignored, as in `_set_action`). The
-/// differences are taken in `f32`, as numpy does for the `float32` actions of the Box space.
-#[inline]
-pub fn continuous_control(action: &[f32]) -> [f64; 2] {
-    [(action[2] - action[1]) as f64, (action[4] - action[3]) as f64]
-}
+pub use maal_shared::particle::{continuous_control, discrete_control};
 
 /// A particle world: the bodies (agents first, then landmarks and obstacles) and the scratch
 /// space of one step.
@@ -234,13 +222,5 @@ mod tests {
         // agent 1, 0.36 away, is below 1e-6)
         let pen = 1e-3 * (1.0 + f64::exp(0.1 / 1e-3)).ln();
         assert!((b[0] - 100.0 * pen * 0.1).abs() < 1e-6, "{} vs {}", b[0], 100.0 * pen * 0.1);
-    }
-
-    #[test]
-    fn action_decoding() {
-        assert_eq!(discrete_control(2), Some([1.0, 0.0]));
-        assert_eq!(discrete_control(3), Some([0.0, -1.0]));
-        assert_eq!(discrete_control(5), None);
-        assert_eq!(continuous_control(&[0.9, 0.25, 1.0, 0.5, 0.0]), [0.75, -0.5]);
     }
 }

@@ -1,0 +1,97 @@
+//! The [`Agent`] seam: what every runtime (the in-process link, the agent process) asks of an
+//! agent, whatever its domain and learner. One step `t`: `observe` (plan recognition and the
+//! decentralized `P^i` estimates), in centralized mode `receive_observer_beliefs` (answered
+//! from the observers' `belief_about`), then `act` (shaped reward, learning, the action) and
+//! `report`. [`build`] is the one place an agent is made from a run's config.
+
+use std::path::Path;
+
+use maal_shared::belief::Belief;
+use maal_shared::config::{EnvKind, TrainConfig};
+use maal_shared::rundir::{RunDir, RunDirError};
+use maal_shared::spec::EnvSpec;
+use maal_shared::wire::{ActionData, Observation, StepReport};
+
+use crate::agent::{AgentError, BuildError};
+
+pub trait Agent: Send {
+    fn id(&self) -> usize;
+    /// Take observation `t`.
+    fn observe(&mut self, obs: &Observation) -> Result<(), AgentError>;
+    /// Whether `act` needs the observers' actual beliefs first (centralized `P^i`).
+    fn wants_observer_beliefs(&self) -> bool;
+    /// The agents whose beliefs about this one make up `P^i`, in the order
+    /// [`Agent::receive_observer_beliefs`] expects them.
+    fn observers(&self) -> &[usize];
+    /// This agent's current belief about agent `j`'s goal (the answer to a query).
+    fn belief_about(&self, j: usize) -> Option<&Belief>;
+    fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError>;
+    /// Learn from the transition ending at observation `t` and choose the action for `t`
+    /// (`None` when the episode is over).
+    fn act(&mut self) -> Result<Option<ActionData>, AgentError>;
+    /// What the agent believed and estimated at the step it last acted on.
+    fn report(&self) -> &StepReport;
+    /// The (episode, step) of the last observation taken, if any.
+    fn position(&self) -> Option<(u64, u32)>;
+    fn config(&self) -> &TrainConfig;
+    /// Whether this agent is told a private goal (the leader).
+    fn has_private_goal(&self) -> bool;
+    /// Write this agent's checkpoint.
+    fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError>;
+}
+
+impl<T: Agent + ?Sized> Agent for Box<T> {
+    fn id(&self) -> usize {
+        (**self).id()
+    }
+    fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
+        (**self).observe(obs)
+    }
+    fn wants_observer_beliefs(&self) -> bool {
+        (**self).wants_observer_beliefs()
+    }
+    fn observers(&self) -> &[usize] {
+        (**self).observers()
+    }
+    fn belief_about(&self, j: usize) -> Option<&Belief> {
+        (**self).belief_about(j)
+    }
+    fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError> {
+        (**self).receive_observer_beliefs(beliefs)
+    }
+    fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
+        (**self).act()
+    }
+    fn report(&self) -> &StepReport {
+        (**self).report()
+    }
+    fn position(&self) -> Option<(u64, u32)> {
+        (**self).position()
+    }
+    fn config(&self) -> &TrainConfig {
+        (**self).config()
+    }
+    fn has_private_goal(&self) -> bool {
+        (**self).has_private_goal()
+    }
+    fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError> {
+        (**self).save_checkpoint(path)
+    }
+}
+
+/// Agent `id` of a run on `spec`, fresh or from the checkpoint taken after `from.1` episodes.
+pub fn build(
+    id: usize,
+    spec: &EnvSpec,
+    config: &TrainConfig,
+    from: Option<(&RunDir, u64)>,
+) -> Result<Box<dyn Agent>, BuildError> {
+    Ok(match config.env.kind {
+        EnvKind::Maze => {
+            let maze = maal_env_server::lfm::load_maze(config)
+                .map_err(|e| BuildError::Agent(AgentError::Unsupported { agent: id, message: e.to_string() }))?;
+            Box::new(crate::agent::build_agent(id, spec, Box::new(maze), config, from)?)
+        }
+        EnvKind::SimpleNavigation => Box::new(crate::navigation::NavAgent::build(id, spec, config, from)?),
+    })
+}
