@@ -10,7 +10,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
-use maal_env_server::lfm::{load_maze, maze_spec};
 use maal_env_server::session::RunSummary;
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::{atomic_write, RunDir};
@@ -77,8 +76,7 @@ fn spawn(bin: &Path, args: &[String], name: &str) -> Result<Proc> {
 pub fn launch(plan: &LaunchPlan) -> Result<RunSummary> {
     validate_run_id(&plan.run_id)?;
     plan.config.validate()?;
-    let maze = load_maze(&plan.config)?;
-    let spec = maze_spec(&maze, &plan.config.rules);
+    let spec = maal_env_server::domains::build(&plan.config)?.spec().clone();
     let dir = RunDir::create(&plan.out)?;
     if !plan.resume {
         atomic_write(&dir.config(), plan.config.to_toml().as_bytes())?;

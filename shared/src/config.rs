@@ -421,6 +421,10 @@ impl TrainConfig {
             toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
         // beta defaults to 0 for the methods without the legibility reward
         let table: toml::Table = toml::from_str(&text).unwrap_or_default();
+        // Simple Navigation without a method runs the scripted agents
+        if cfg.env.kind == EnvKind::SimpleNavigation && !table.contains_key("method") {
+            cfg.method = Method::Scripted;
+        }
         if !cfg.method.is_maal() && !table.contains_key("beta") {
             cfg.beta = 0.0;
         }

@@ -1,0 +1,219 @@
+//! Simple Navigation end to end: scripted agents in process and across processes (the same
+//! `metrics.csv`, byte for byte), information hygiene of the observation chain, a killed agent
+//! named and resumed, and the legibility effect the domain must show.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::*;
+use maal_shared::transport::{remove_run_files, run_files, RunTransport};
+use maal_shared::wire::{ActionData, FLAG_SHUTDOWN, NO_GOAL};
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&read(&dir.join("summary.json"))).unwrap()
+}
+
+#[test]
+fn navigation_across_processes_equals_in_process() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let cont = tmp.path().join("continuous.toml");
+    std::fs::write(&cont, "[env]\nkind = \"simple-navigation\"\ncontinuous = true\n").unwrap();
+    let cases: [(&str, u64, Vec<&str>); 3] = [
+        ("c", 300, vec!["--env", "simple-navigation", "--beta", "0.1", "--pi", "centralized", "--episodes", "300"]),
+        (
+            "om",
+            300,
+            vec![
+                "--env",
+                "simple-navigation",
+                "--beta",
+                "0.1",
+                "--pi",
+                "observer-model",
+                "--episodes",
+                "300",
+                "--seed",
+                "3",
+            ],
+        ),
+        (
+            "cont",
+            200,
+            vec!["--config", cont.to_str().unwrap(), "--beta", "0.1", "--pi", "centralized", "--episodes", "200"],
+        ),
+    ];
+    for (tag, episodes, flags) in &cases {
+        let (mp, ip) = both(tmp.path(), tag, flags);
+        let m = read(&mp.join("metrics.csv"));
+        assert_eq!(m, read(&ip.join("metrics.csv")), "{tag}: metrics.csv differs across processes");
+        assert!(m.starts_with("episode,goal,") && m.lines().next().unwrap().ends_with("correct_agent3_on_agent2"));
+        assert_eq!(m.lines().count() as u64, episodes + 1);
+        if tag == &"c" || tag == &"cont" {
+            // agent1 asks agent2, agent2 asks agent3, at every step; agent3 asks nobody
+            let steps = summary(&ip)["all_episodes"]["mean_steps"].as_f64().unwrap();
+            let episodes = summary(&ip)["episodes"].as_u64().unwrap();
+            let per_run = (steps as u64 + 1) * episodes;
+            assert_eq!(stats(&mp, 0)["queries_sent"], per_run);
+            assert_eq!(stats(&mp, 1)["queries_sent"], per_run);
+            assert_eq!(stats(&mp, 2)["queries_sent"], 0);
+            assert_eq!(stats(&mp, 2)["queries_answered"], per_run);
+        }
+    }
+}
+
+#[test]
+fn observers_never_see_the_target_before_the_end() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let id = run_id("navhyg");
+    let dir = tmp.path().join("run");
+    let t = RunTransport::new(&id, 3, "eavesdropper").unwrap();
+    let svcs = [t.observations(0).unwrap(), t.observations(1).unwrap(), t.observations(2).unwrap()];
+    let subs: Vec<_> = svcs.iter().map(|s| s.subscriber_builder().create().unwrap()).collect();
+    let mut child = Command::new(bin("maal"))
+        .args(["launch", "--quiet", "--run-id", &id, "--env", "simple-navigation", "--episodes", "100"])
+        .args(["--beta", "0.1", "--out", dir.to_str().unwrap()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (mut seen, mut ends, mut leader_with_goal) = ([0u32; 3], 0, 0);
+    let t0 = Instant::now();
+    loop {
+        let mut idle = true;
+        for (k, sub) in subs.iter().enumerate() {
+            while let Some(o) = sub.receive().unwrap().map(|s| *s) {
+                idle = false;
+                if o.flags & FLAG_SHUTDOWN != 0 {
+                    continue;
+                }
+                seen[k] += 1;
+                if k == 0 {
+                    leader_with_goal += (o.goal != NO_GOAL) as u32;
+                    continue;
+                }
+                assert_eq!(o.goal, NO_GOAL, "agent{}'s observation carries the target: {o:?}", k + 1);
+                if o.done() {
+                    ends += 1;
+                    assert!(o.revealed_goals[..3].iter().all(|&g| g != NO_GOAL), "the target is revealed at the end");
+                } else {
+                    assert!(o.revealed_goals.iter().all(|&g| g == NO_GOAL), "target revealed early: {o:?}");
+                }
+                if k == 2 {
+                    // agent3 observes agent2 only: agent1's moves never reach it
+                    assert_eq!(o.last_actions[0], ActionData::NONE, "agent3 saw agent1's action");
+                }
+            }
+        }
+        if idle {
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "run did not finish");
+    }
+    let (status, _, err) = wait_exit(&mut child, Duration::from_secs(10));
+    assert!(status.success(), "{err}");
+    assert!(seen[1] > 1000 && seen[2] > 1000 && ends > 0, "saw {seen:?} observations, {ends} ends");
+    assert!(leader_with_goal > 1000, "the eavesdropper sees the target on agent1's own service");
+    assert_eq!(stats(&dir, 1)["foreign_goals_seen"], 0);
+    assert_eq!(stats(&dir, 2)["foreign_goals_seen"], 0);
+    drop((subs, svcs, t));
+    remove_run_files(&id);
+}
+
+#[test]
+fn a_killed_navigation_agent_is_named_and_the_run_resumes_equal() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let id = run_id("navkill");
+    let dir = tmp.path().join("run");
+    let flags = ["--env", "simple-navigation", "--beta", "0.1", "--pi", "centralized", "--episodes", "20000"];
+    let flags = [&flags[..], &["--checkpoint-every", "200", "--seed", "5"]].concat();
+    let mut launcher = Command::new(bin("maal"))
+        .args(["launch", "--quiet", "--run-id", &id, "--out", dir.to_str().unwrap()])
+        .args(&flags)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_checkpoint(&dir);
+    let pid = agent_pid(&id, 2).expect("agent 2's process");
+    // SAFETY: a process of this test's own run.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let (status, took, err) = wait_exit(&mut launcher, Duration::from_secs(30));
+    assert!(!status.success(), "{err}");
+    assert!(err.contains("agent 2 (agent3) died"), "{err}");
+    assert!(took < Duration::from_secs(5), "noticed after {took:?}");
+    assert_eq!(processes_of(&id), 0, "every process of the run stopped");
+    assert!(run_files(&id).is_empty(), "left behind: {:?}", run_files(&id));
+    let rows = read(&dir.join("metrics.csv")).lines().count() - 1;
+    assert!((200..20000).contains(&rows), "completed episodes are kept, the run was cut: {rows}");
+
+    let o = maal(&["launch", "--quiet", "--run-id", &format!("{id}-r"), "--resume", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let whole = tmp.path().join("whole");
+    let o = maal(&[&["train", "--quiet", "--out", whole.to_str().unwrap()][..], &flags].concat());
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(read(&dir.join("metrics.csv")), read(&whole.join("metrics.csv")));
+}
+
+/// The domain must show the paper's effect with scripted agents: the legibility term makes the
+/// leader readable (PCR up, PTR down, for the observer of agent1 and at the chain's end).
+#[test]
+fn legibility_raises_recognition_along_the_chain() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |beta: &str| {
+        let out = tmp.path().join(format!("b{beta}"));
+        let o = maal(&[
+            "train",
+            "--quiet",
+            "--env",
+            "simple-navigation",
+            "--beta",
+            beta,
+            "--pi",
+            "observer-model",
+            "--episodes",
+            "800",
+            "--seed",
+            "1",
+            "--force",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        summary(&out)["all_episodes"].clone()
+    };
+    let (plain, legible) = (run("0"), run("0.1"));
+    let f = |s: &serde_json::Value, k: &str| s[k].as_f64().unwrap();
+    let pair = |s: &serde_json::Value, k: &str, i: usize| s[k][i].as_f64().unwrap();
+    assert!(f(&legible, "pcr") > f(&plain, "pcr") + 0.2, "PCR {} -> {}", f(&plain, "pcr"), f(&legible, "pcr"));
+    assert!(f(&legible, "ptr") < f(&plain, "ptr") - 0.1, "PTR {} -> {}", f(&plain, "ptr"), f(&legible, "ptr"));
+    assert!(pair(&legible, "pair_pcr", 0) > pair(&plain, "pair_pcr", 0) + 0.2, "agent2 on agent1");
+    assert!(pair(&legible, "pair_pcr", 1) > pair(&plain, "pair_pcr", 1), "agent3 on agent2 (the chain's end)");
+    // the same seed gives the same run
+    let again = run("0.1");
+    assert_eq!(legible, again);
+}
+
+#[test]
+fn bad_navigation_configs_name_the_file_and_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("nav.toml");
+    std::fs::write(&p, "[env]\nkind = \"simple-navigation\"\nagent_radius = -1.0\n").unwrap();
+    let o = maal(&["train", "--config", p.to_str().unwrap(), "--episodes", "10"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("nav.toml:3: env.agent_radius: must be a positive number"), "{}", text(&o));
+    let o = maal(&["train", "--env", "simple-navigation", "--method", "ql", "--episodes", "10"]);
+    assert!(!o.status.success() && text(&o).contains("tabular"), "{}", text(&o));
+    let o = maal(&["train", "--env", "simple-navigation", "--pi", "action-inference", "--episodes", "10"]);
+    assert!(!o.status.success() && text(&o).contains("action-inference"), "{}", text(&o));
+}
