@@ -10,6 +10,7 @@ pub mod cli;
 pub mod launch;
 pub mod particle;
 pub mod render;
+pub mod render_navigation;
 pub mod report;
 pub mod runner;
 pub mod show;

@@ -75,15 +75,23 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
-    /// Draw the maze with the greedy trajectories for one goal, one panel per --run
+    /// Draw a run: the maze with the greedy trajectories for one goal (--goal, one panel per
+    /// --run), or one Simple Navigation episode (--episode, with --gif for an animation)
     Render {
-        /// Run directory (repeat to draw runs side by side)
+        /// Run directory (repeat to draw maze runs side by side)
         #[arg(long, required = true)]
         run: Vec<PathBuf>,
-        /// Exit letter of the leader's goal
+        /// Maze runs: exit letter of the leader's goal
+        #[arg(long, required_unless_present = "episode", conflicts_with = "episode")]
+        goal: Option<String>,
+        /// Simple Navigation runs: the episode to draw (reproduced from the run's config)
         #[arg(long)]
-        goal: String,
-        /// Output path without extension (default: <first run>/render_goal_<goal>)
+        episode: Option<u64>,
+        /// With --episode: also write an animated GIF of the episode
+        #[arg(long, requires = "episode")]
+        gif: bool,
+        /// Output path without extension (default: <first run>/render_goal_<goal> or
+        /// <run>/render_episode_<N>)
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -184,11 +192,22 @@ fn run() -> Result<()> {
             print!("{}", maal::sweep::report_lines(&out, &results));
             println!("{} runs in {}", results.len(), out.display());
         }
-        Command::Render { run, goal, out } => {
-            let out = out.unwrap_or_else(|| run[0].join(format!("render_goal_{goal}")));
-            let (svg, png) = maal::render::render(&run, &goal, &out)?;
-            println!("wrote {} and {}", svg.display(), png.display());
-        }
+        Command::Render { run, goal, episode, gif, out } => match (goal, episode) {
+            (_, Some(n)) => {
+                if run.len() != 1 {
+                    bail!("--episode draws one run: give a single --run");
+                }
+                let out = out.unwrap_or_else(|| run[0].join(format!("render_episode_{n}")));
+                let files = maal::render_navigation::render(&run[0], n, &out, gif)?;
+                println!("wrote {}", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "));
+            }
+            (Some(goal), None) => {
+                let out = out.unwrap_or_else(|| run[0].join(format!("render_goal_{goal}")));
+                let (svg, png) = maal::render::render(&run, &goal, &out)?;
+                println!("wrote {} and {}", svg.display(), png.display());
+            }
+            (None, None) => bail!("give --goal (maze) or --episode (simple-navigation)"),
+        },
         Command::Report { dir } => {
             let out = maal::report::report(&dir)?;
             print!("{}", std::fs::read_to_string(out.join("summary.md"))?);

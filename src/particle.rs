@@ -9,10 +9,14 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use rand::Rng as _;
 
+use maal_env_server::domains::navigation::SimpleNavigation;
 use maal_env_server::domains::particle::spread::SimpleSpread;
 use maal_env_server::domains::particle::trace::{replay, Trace, OBS_TOLERANCE, STATE_TOLERANCE};
 use maal_env_server::domains::particle::{discrete_control, World};
+use maal_env_server::env::{Environment, Observations, Outcome};
+use maal_shared::config::{EnvConfig, EnvKind};
 use maal_shared::seeding::env_rng;
+use maal_shared::wire::ActionData;
 
 /// Replay every trace; the report, and an error if any exceeds the tolerances.
 pub fn replay_traces(paths: &[PathBuf]) -> Result<String> {
@@ -74,6 +78,32 @@ fn spread_random(steps: u64) -> (f64, u64) {
         }
     }
     std::hint::black_box(sink);
+    (t0.elapsed().as_secs_f64(), steps)
+}
+
+/// Simple Navigation (3 agents, 6 landmarks, 3 obstacles) with uniformly random discrete
+/// actions through the `Environment` interface: placements, physics, rewards, observations.
+fn navigation_random(steps: u64) -> (f64, u64) {
+    let config = EnvConfig { kind: EnvKind::SimpleNavigation, ..Default::default() };
+    let mut env = SimpleNavigation::new(&config);
+    let mut rng = env_rng(2);
+    let mut obs = Observations::for_spec(env.spec());
+    let mut out = Outcome::default();
+    let mut acts = [ActionData::NONE; 3];
+    let t0 = Instant::now();
+    let mut done = 0;
+    while done < steps {
+        env.reset(&mut rng, &mut obs);
+        out.truncated = false;
+        while !out.truncated && done < steps {
+            for a in &mut acts {
+                *a = ActionData::discrete(rng.random_range(0..5));
+            }
+            env.step(&acts, &mut obs, &mut out).expect("valid actions");
+            done += 1;
+        }
+    }
+    std::hint::black_box(&obs);
     (t0.elapsed().as_secs_f64(), steps)
 }
 
@@ -146,6 +176,7 @@ pub fn bench(episodes: u64) -> Result<String> {
         let ratio = pz_rate.map_or("skipped".to_string(), |p| format!("{:.0}x", rate / p));
         writeln!(out, "{name:<52} {secs:>10.3} {rate:>14.0} {ratio:>12}").context("format")
     };
+    row("Simple Navigation 3 agents, random actions", navigation_random(steps))?;
     row("simple_spread N=3, random actions (rewards, 3 obs)", spread_random(steps))?;
     row("particle physics only, 3 agents 3 landmarks", physics_only(steps))?;
     match &pz {

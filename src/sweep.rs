@@ -106,7 +106,9 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut runs = Vec::new();
     for maze in &mazes {
-        let (maze_path, maze_tag) = if maze == "default" {
+        let (maze_path, maze_tag) = if base.env.kind == maal_shared::config::EnvKind::SimpleNavigation {
+            (None, base.env.kind.name().to_string())
+        } else if maze == "default" {
             (None, "default".to_string())
         } else {
             let p = dir.join(maze);

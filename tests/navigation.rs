@@ -217,3 +217,47 @@ fn bad_navigation_configs_name_the_file_and_line() {
     let o = maal(&["train", "--env", "simple-navigation", "--pi", "action-inference", "--episodes", "10"]);
     assert!(!o.status.success() && text(&o).contains("action-inference"), "{}", text(&o));
 }
+
+#[test]
+fn render_reproduces_an_episode_and_draws_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let o = maal(&[
+        "train",
+        "--quiet",
+        "--env",
+        "simple-navigation",
+        "--beta",
+        "0.1",
+        "--episodes",
+        "60",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = tmp.path().join("ep");
+    let o =
+        maal(&["render", "--run", run.to_str().unwrap(), "--episode", "41", "--gif", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let svg = read(&out.with_extension("svg"));
+    assert!(
+        svg.starts_with("<svg") && svg.contains("episode 41") && svg.contains("(target)"),
+        "{}",
+        &svg[..200.min(svg.len())]
+    );
+    let png = std::fs::read(out.with_extension("png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let gif = std::fs::read(out.with_extension("gif")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a");
+    // the picture is of the trained episode: its returns are checked against metrics.csv
+    let ep = maal::render_navigation::reproduce(&run, 41).unwrap();
+    let row = &maal_shared::rundir::read_metrics(&run.join("metrics.csv")).unwrap()[41];
+    assert_eq!(ep.returns, row.returns);
+    assert_eq!(ep.positions.len(), 26);
+    for (k, &(_, _, from)) in ep.recognised_from.iter().enumerate() {
+        let p = row.pairs[k];
+        assert_eq!(from, p.correct.then(|| (p.ptr * 25.0).round() as usize), "pair {k}: {p:?}");
+    }
+    let o = maal(&["render", "--run", run.to_str().unwrap(), "--episode", "60"]);
+    assert!(!o.status.success() && text(&o).contains("has 60 episodes"), "{}", text(&o));
+}

@@ -1,0 +1,267 @@
+//! `maal render --run DIR --episode N`: one Simple Navigation episode of a run as a picture
+//! (obstacles, landmarks with the target marked, the agents' trajectories, and the step at
+//! which each observer first predicted correctly, for good), SVG and PNG; `--gif` adds an
+//! animation.
+//!
+//! The episode is reproduced, not stored: a run is a function of its config and seed, so the
+//! same agents are driven through episodes `0..=N` in this process exactly as training drove
+//! them, and episode `N` is recorded. The recorded unshaped returns are checked against the
+//! run's `metrics.csv` row `N`, so a picture never shows an episode other than the one trained.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use maal_env_server::domains::navigation::SimpleNavigation;
+use maal_env_server::env::{Environment, Goals, Observations, Outcome};
+use maal_env_server::session::{write_wire_observations, AgentLink};
+use maal_shared::belief::Prediction;
+use maal_shared::config::{EnvKind, TrainConfig};
+use maal_shared::rundir::read_metrics_prefix;
+use maal_shared::seeding::env_rng;
+use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
+
+use crate::runner::InProcessLink;
+
+/// One recorded episode.
+#[derive(Debug, Clone)]
+pub struct NavEpisode {
+    pub episode: u64,
+    pub target: usize,
+    /// Agent positions at `t = 0..=T`.
+    pub positions: Vec<Vec<[f64; 2]>>,
+    pub landmarks: Vec<[f64; 2]>,
+    /// (position, radius) of every obstacle.
+    pub obstacles: Vec<([f64; 2], f64)>,
+    pub agent_radius: f64,
+    /// Per recognition pair (observer, target): the first step from which the prediction is
+    /// correct to the end, if it ends correct.
+    pub recognised_from: Vec<(usize, usize, Option<usize>)>,
+    pub success: bool,
+    pub names: Vec<String>,
+    pub returns: Vec<f64>,
+}
+
+/// Reproduce episode `n` of the run in `dir`.
+pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
+    let config: TrainConfig = crate::cli::config_of_run(dir)?;
+    if config.env.kind != EnvKind::SimpleNavigation {
+        bail!("{}: --episode draws a Simple Navigation run; for a maze run use --goal", dir.display());
+    }
+    let rows = read_metrics_prefix(&dir.join("metrics.csv"), n as usize + 1)?;
+    let Some(row) = rows.get(n as usize) else {
+        bail!("--episode {n}: {} has {} episodes", dir.join("metrics.csv").display(), rows.len());
+    };
+    let mut env = SimpleNavigation::new(&config.env);
+    let spec = env.spec().clone();
+    let k = spec.n_agents();
+    let agents = (0..k).map(|i| maal_agents::actor::build(i, &spec, &config, None)).collect::<Result<Vec<_>, _>>()?;
+    let mut link = InProcessLink { agents };
+    let mut rng = env_rng(config.seed);
+    let mut env_obs = Observations::for_spec(&spec);
+    let mut obs = [Observation::empty(0, k); MAX_AGENTS];
+    let mut actions = [ActionData::NONE; MAX_AGENTS];
+    let mut reports = [StepReport::empty(0); MAX_AGENTS];
+    let mut out;
+    let mut rec = None;
+    for e in 0..=n {
+        env.reset(&mut rng, &mut env_obs);
+        out = Outcome::default();
+        let record = e == n;
+        let mut ep = NavEpisode {
+            episode: e,
+            target: env.target(),
+            positions: Vec::new(),
+            landmarks: (0..config.env.landmarks).map(|l| env.landmark(l).pos).collect(),
+            obstacles: (0..config.env.obstacles).map(|o| (env.obstacle(o).pos, env.obstacle(o).size)).collect(),
+            agent_radius: config.env.agent_radius,
+            recognised_from: spec.recognition.iter().map(|&(o, t)| (o, t, None)).collect(),
+            success: false,
+            names: spec.agent_names(),
+            returns: vec![0.0; k],
+        };
+        let mut t = 0u32;
+        write_wire_observations(&env, e, 0, &env_obs, &out, &actions, &mut obs[..k]);
+        loop {
+            link.exchange(&obs[..k], &mut actions[..k], &mut reports[..k])?;
+            if record {
+                ep.positions.push(env.world.agents().iter().map(|b| b.pos).collect());
+                for (i, r) in ep.returns.iter_mut().enumerate() {
+                    *r += obs[i].reward;
+                }
+                for (o, tgt, from) in &mut ep.recognised_from {
+                    let b = reports[*o].beliefs[*tgt].decode()?;
+                    let correct = b
+                        .map(|b| b.predict(config.undecided_threshold))
+                        .is_some_and(|p| p == Prediction::Goal(env.true_goal(*tgt).unwrap_or(usize::MAX)));
+                    match (correct, *from) {
+                        (true, None) => *from = Some(t as usize),
+                        (false, _) => *from = None,
+                        _ => {}
+                    }
+                }
+            }
+            if obs[0].done() {
+                break;
+            }
+            env.step(&actions[..k], &mut env_obs, &mut out)?;
+            t += 1;
+            write_wire_observations(&env, e, t, &env_obs, &out, &actions, &mut obs[..k]);
+        }
+        if record {
+            ep.success = out.success;
+            rec = Some(ep);
+        }
+    }
+    let ep = rec.expect("episode n was played");
+    if ep.returns != row.returns || ep.success != row.success {
+        bail!(
+            "episode {n} of {} could not be reproduced (returns {:?}, metrics.csv {:?})",
+            dir.display(),
+            ep.returns,
+            row.returns
+        );
+    }
+    Ok(ep)
+}
+
+const COLORS: [RGBColor; 5] =
+    [RGBColor(30, 90, 200), RGBColor(230, 120, 0), RGBColor(150, 40, 160), RGBColor(0, 150, 150), RGBColor(120, 60, 0)];
+const PX: u32 = 640;
+
+/// Draw `ep` up to step `upto` (all of it for `None`).
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    ep: &NavEpisode,
+    title: &str,
+    upto: Option<usize>,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("{x:?}");
+    area.fill(&WHITE).map_err(e)?;
+    let lim = 1.25;
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 12))
+        .margin(10)
+        .build_cartesian_2d(-lim..lim, -lim..lim)
+        .map_err(e)?;
+    let plot_px = area.dim_in_pixel().0.saturating_sub(20) as f64;
+    let px = |r: f64| ((r / (2.0 * lim)) * plot_px).max(2.0) as i32;
+    let grey = RGBColor(110, 110, 120);
+    chart
+        .draw_series(ep.obstacles.iter().map(|&(p, r)| Circle::new((p[0], p[1]), px(r), grey.mix(0.8).filled())))
+        .map_err(e)?;
+    for (l, p) in ep.landmarks.iter().enumerate() {
+        let target = l == ep.target;
+        let color = if target { RGBColor(30, 160, 60) } else { RGBColor(60, 60, 60) };
+        chart
+            .draw_series(std::iter::once(Circle::new((p[0], p[1]), if target { 8 } else { 5 }, color.filled())))
+            .map_err(e)?;
+        let label = if target { format!("L{} (target)", l + 1) } else { format!("L{}", l + 1) };
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label,
+                (p[0] + 0.04, p[1] + 0.04),
+                ("sans-serif", 13).into_font().color(&color),
+            )))
+            .map_err(e)?;
+    }
+    let end = upto.map_or(ep.positions.len(), |u| (u + 1).min(ep.positions.len()));
+    for a in 0..ep.names.len() {
+        let color = COLORS[a % COLORS.len()];
+        let pts: Vec<(f64, f64)> = ep.positions[..end].iter().map(|p| (p[a][0], p[a][1])).collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+            .map_err(e)?
+            .label(ep.names[a].clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(3)));
+        chart.draw_series(pts.first().map(|&p| Cross::new(p, 5, color.stroke_width(2)))).map_err(e)?;
+        if let Some(&last) = pts.last() {
+            chart
+                .draw_series(std::iter::once(Circle::new(last, px(ep.agent_radius), color.mix(0.35).filled())))
+                .map_err(e)?;
+        }
+    }
+    // where each observer first predicted correctly, for good
+    for &(o, t, from) in &ep.recognised_from {
+        let Some(k) = from.filter(|&k| k < end) else { continue };
+        let p = ep.positions[k][o];
+        let color = COLORS[o % COLORS.len()];
+        chart.draw_series(std::iter::once(TriangleMarker::new((p[0], p[1]), 9, color.filled()))).map_err(e)?;
+        let label = format!("{} reads {} at t={k}", ep.names[o], ep.names[t]);
+        chart
+            .draw_series(std::iter::once(Text::new(label, (p[0] + 0.05, p[1] - 0.08), ("sans-serif", 12))))
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+fn title_of(dir: &Path, ep: &NavEpisode) -> Result<String> {
+    let config = crate::cli::config_of_run(dir)?;
+    let short = |s: &str| s.replace("agent", "a");
+    let reads: Vec<String> = ep
+        .recognised_from
+        .iter()
+        .map(|&(o, t, f)| match f {
+            Some(k) => format!("{} reads {} from t={k}", short(&ep.names[o]), short(&ep.names[t])),
+            None => format!("{} never reads {}", short(&ep.names[o]), short(&ep.names[t])),
+        })
+        .collect();
+    Ok(format!(
+        "{} episode {}: {}; {}",
+        crate::report::group_label(&config),
+        ep.episode,
+        if ep.success { "success" } else { "no success" },
+        reads.join(", ")
+    ))
+}
+
+/// Draw episode `n` of `dir` into `<out>.svg` and `<out>.png` (and `<out>.gif` with `gif`).
+pub fn render(dir: &Path, n: u64, out: &Path, gif: bool) -> Result<Vec<PathBuf>> {
+    let ep = reproduce(dir, n)?;
+    let title = title_of(dir, &ep)?;
+    crate::report::ensure_font()?;
+    let size = (PX, PX + 30);
+    let mut written = Vec::new();
+    let svg = out.with_extension("svg");
+    let png = out.with_extension("png");
+    let (tmp_svg, tmp_png) = (out.with_extension("svg.tmp"), out.with_extension("tmp.png"));
+    {
+        let root = SVGBackend::new(&tmp_svg, size).into_drawing_area();
+        panel(&root, &ep, &title, None)?;
+        root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    }
+    {
+        let root = BitMapBackend::new(&tmp_png, size).into_drawing_area();
+        panel(&root, &ep, &title, None)?;
+        root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    }
+    std::fs::rename(&tmp_svg, &svg).with_context(|| svg.display().to_string())?;
+    std::fs::rename(&tmp_png, &png).with_context(|| png.display().to_string())?;
+    written.extend([svg, png]);
+    if gif {
+        let path = out.with_extension("gif");
+        let tmp = out.with_extension("tmp.gif");
+        {
+            let root = BitMapBackend::gif(&tmp, size, 150).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
+            for t in 0..ep.positions.len() {
+                panel(&root, &ep, &format!("{title} (t={t})"), Some(t))?;
+                root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            }
+        }
+        std::fs::rename(&tmp, &path).with_context(|| path.display().to_string())?;
+        written.push(path);
+    }
+    Ok(written)
+}
