@@ -80,6 +80,15 @@ where
     Ok(())
 }
 
+/// `<out>.<suffix>`: the suffix is appended, never replacing a dot already in the name
+/// (`runs/beta0.1` gives `runs/beta0.1.svg`).
+pub fn with_suffix(out: &Path, suffix: &str) -> PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".");
+    s.push(suffix);
+    PathBuf::from(s)
+}
+
 /// Draw the greedy trajectories for `goal` of every run in `runs`, side by side, into
 /// `<out>.svg` and `<out>.png`. Returns the two paths.
 pub fn render(runs: &[PathBuf], goal: &str, out: &Path) -> Result<(PathBuf, PathBuf)> {
@@ -112,10 +121,10 @@ pub fn render(runs: &[PathBuf], goal: &str, out: &Path) -> Result<(PathBuf, Path
     crate::report::ensure_font()?;
     let (w, h) = (panels[0].0.cols as u32 * CELL_PX, panels[0].0.rows as u32 * CELL_PX + 40);
     let size = (w * panels.len() as u32, h);
-    let svg = out.with_extension("svg");
-    let png = out.with_extension("png");
-    let tmp_svg = out.with_extension("svg.tmp");
-    let tmp_png = out.with_extension("tmp.png");
+    let svg = crate::render::with_suffix(out, "svg");
+    let png = crate::render::with_suffix(out, "png");
+    let tmp_svg = crate::render::with_suffix(out, "svg.tmp");
+    let tmp_png = crate::render::with_suffix(out, "tmp.png");
     {
         let root = SVGBackend::new(&tmp_svg, size).into_drawing_area();
         for (area, (maze, t, title)) in root.split_evenly((1, panels.len())).iter().zip(&panels) {

@@ -234,9 +234,9 @@ pub fn render(dir: &Path, n: u64, out: &Path, gif: bool) -> Result<Vec<PathBuf>>
     crate::report::ensure_font()?;
     let size = (PX, PX + 30);
     let mut written = Vec::new();
-    let svg = out.with_extension("svg");
-    let png = out.with_extension("png");
-    let (tmp_svg, tmp_png) = (out.with_extension("svg.tmp"), out.with_extension("tmp.png"));
+    let svg = crate::render::with_suffix(out, "svg");
+    let png = crate::render::with_suffix(out, "png");
+    let (tmp_svg, tmp_png) = (crate::render::with_suffix(out, "svg.tmp"), crate::render::with_suffix(out, "tmp.png"));
     {
         let root = SVGBackend::new(&tmp_svg, size).into_drawing_area();
         panel(&root, &ep, &title, None)?;
@@ -251,8 +251,8 @@ pub fn render(dir: &Path, n: u64, out: &Path, gif: bool) -> Result<Vec<PathBuf>>
     std::fs::rename(&tmp_png, &png).with_context(|| png.display().to_string())?;
     written.extend([svg, png]);
     if gif {
-        let path = out.with_extension("gif");
-        let tmp = out.with_extension("tmp.gif");
+        let path = crate::render::with_suffix(out, "gif");
+        let tmp = crate::render::with_suffix(out, "tmp.gif");
         {
             let root = BitMapBackend::gif(&tmp, size, 150).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
             for t in 0..ep.positions.len() {

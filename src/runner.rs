@@ -35,7 +35,7 @@ impl<A: Agent> AgentLink for InProcessLink<A> {
             if !self.agents[i].wants_observer_beliefs() {
                 continue;
             }
-            // the query of DESIGN §3, answered directly: observer j's actual belief about i now
+            // the query of docs/design.md §3, answered directly: observer j's actual belief about i now
             let mut got = [Belief::uniform(1); MAX_AGENTS];
             let observers = self.agents[i].observers().to_vec();
             for (k, &j) in observers.iter().enumerate() {

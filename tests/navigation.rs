@@ -235,19 +235,19 @@ fn render_reproduces_an_episode_and_draws_it() {
         run.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    let out = tmp.path().join("ep");
+    let out = tmp.path().join("beta0.1_ep");
     let o =
         maal(&["render", "--run", run.to_str().unwrap(), "--episode", "41", "--gif", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
-    let svg = read(&out.with_extension("svg"));
+    let svg = read(&tmp.path().join("beta0.1_ep.svg"));
     assert!(
         svg.starts_with("<svg") && svg.contains("episode 41") && svg.contains("(target)"),
         "{}",
         &svg[..200.min(svg.len())]
     );
-    let png = std::fs::read(out.with_extension("png")).unwrap();
+    let png = std::fs::read(tmp.path().join("beta0.1_ep.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-    let gif = std::fs::read(out.with_extension("gif")).unwrap();
+    let gif = std::fs::read(tmp.path().join("beta0.1_ep.gif")).unwrap();
     assert_eq!(&gif[..6], b"GIF89a");
     // the picture is of the trained episode: its returns are checked against metrics.csv
     let ep = maal::render_navigation::reproduce(&run, 41).unwrap();

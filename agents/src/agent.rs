@@ -12,9 +12,9 @@
 //! 4. [`MaalAgent::report`] says what it believed and estimated, for the metrics.
 //!
 //! The agent knows nothing of transport; the in-process runner and the agent process drive this
-//! same type. Tabular policy inputs (DESIGN §1): the leader sees (its cell, its goal); a follower
-//! sees (its cell, the leader's cell, its predicted goal or `undecided`), and under `iql` only
-//! (its cell, the leader's cell).
+//! same type. Tabular policy inputs (docs/design.md §1): the joint cells of all agents, plus the
+//! leader's own goal (leader) or the follower's predicted goal or `undecided` (follower; under
+//! `iql` the joint cells only).
 
 use serde::{Deserialize, Serialize};
 

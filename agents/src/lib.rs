@@ -2,10 +2,11 @@
 //!
 //! The agent side of MAAL: tabular learners ([`q_learning`], [`sarsa`] over a [`tabular`]
 //! Q-table), plan recognition ([`recognizer`]), the decentralized `P^i` estimators
-//! ([`estimators`]), and the agent state machine that combines them with the legibility reward
-//! ([`agent`]); Simple Navigation's scripted agents with their Boltzmann recognizer
-//! ([`navigation`]); the [`actor::Agent`] seam every runtime drives. It knows no transport and no particular domain: an agent sees only the
-//! messages of `maal_shared::wire` and the declared `EnvSpec`.
+//! ([`estimators`]), the tabular MAAL agent ([`agent`]), Simple Navigation's scripted agents
+//! with their Boltzmann recognizer ([`navigation`]), and the [`actor::Agent`] seam every runtime
+//! drives. The state machines know no transport (the iceoryx2 event loop is [`process`]); an
+//! agent sees only the messages of `maal_shared::wire` and the declared `EnvSpec`. (Until the
+//! spec handshake exists, [`actor::build`] still makes the maze from `maal-env-server`.)
 
 pub mod actor;
 pub mod agent;

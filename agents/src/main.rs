@@ -24,7 +24,7 @@ struct Args {
     /// This agent's id (0 is the leader)
     #[arg(long)]
     id: usize,
-    /// leader or follower (checked against the maze)
+    /// leader or follower (checked against the domain)
     #[arg(long)]
     role: String,
     /// Run directory holding config.toml; this agent's checkpoints are written there

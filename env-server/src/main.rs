@@ -1,6 +1,7 @@
-//! `env-server`: the environment process of a multi-process MAAL run. It owns the maze and its
-//! generator, runs the lockstep with the agent processes over iceoryx2, and writes the run
-//! directory. Normally started by `maal launch` / `./launch.sh`, which writes `config.toml` first.
+//! `env-server`: the environment process of a multi-process MAAL run. It owns the domain (maze
+//! or Simple Navigation) and its generator, runs the lockstep with the agent processes over
+//! iceoryx2, and writes the run directory. Normally started by `maal launch` / `./launch.sh`,
+//! which writes `config.toml` first.
 
 use std::path::PathBuf;
 use std::process::ExitCode;

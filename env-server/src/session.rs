@@ -1,4 +1,4 @@
-//! The env-server's side of a training run: the lockstep loop of DESIGN §3, metrics, the run
+//! The env-server's side of a training run: the lockstep loop of docs/design.md §3, metrics, the run
 //! directory and checkpoints. Agents are reached only through an [`AgentLink`], so the same loop
 //! runs with the agents in this process (the in-process runner) or in their own processes.
 //!

@@ -1,4 +1,4 @@
-//! Per-episode and windowed metrics (see DESIGN §2): success, PCR, PTR, score, oracle gap and
+//! Per-episode and windowed metrics (see docs/design.md §2): success, PCR, PTR, score, oracle gap and
 //! the `P^i` estimator error, all computed from the agents' [`StepReport`]s so the in-process
 //! and the multi-process runtime measure the same thing.
 //!

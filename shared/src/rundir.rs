@@ -1,4 +1,4 @@
-//! The run directory (DESIGN §5): `config.toml`, `metrics.csv`, `summary.json` and
+//! The run directory (docs/design.md §5): `config.toml`, `metrics.csv`, `summary.json` and
 //! `checkpoints/`. Whole files are written to a temporary name and renamed, so a crash never
 //! leaves a half-written result; `metrics.csv` is appended episode by episode and flushed at
 //! every checkpoint, and a resume rewrites it to exactly the checkpoint's episodes.

@@ -83,7 +83,8 @@ pub struct Observation {
     pub n_features: u32,
     /// Reward of the addressee for its action at `t - 1` (0 at t = 0).
     pub reward: f64,
-    /// Every agent's action at `t - 1` (`ActionData::NONE` at t = 0).
+    /// The addressee's own action at `t - 1` and those of the agents it observes
+    /// (`EnvSpec::observes`); `ActionData::NONE` for the others and at t = 0.
     pub last_actions: [ActionData; MAX_AGENTS],
     /// Private goals of all agents, revealed in the episode's last observation only.
     pub revealed_goals: [u32; MAX_AGENTS],
