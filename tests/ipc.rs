@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use common::*;
 
 use maal_shared::transport::{remove_run_files, run_files, RunTransport};
-use maal_shared::wire::{ActionData, ActionMsg, MessageHeader, StepReport, WireBelief, FLAG_SHUTDOWN, NO_GOAL};
+use maal_shared::wire::{ActionData, AgentMsg, MessageHeader, StepReport, WireBelief, FLAG_SHUTDOWN, NO_GOAL};
 
 #[test]
 fn multi_process_runs_equal_in_process_runs() {
@@ -184,12 +184,12 @@ impl Rogue {
     /// Join as both agents, take observation 0, send `act`, and return the env-server's error.
     fn play(mut self, act: Play) -> String {
         let t = RunTransport::new(&self.id, 2, "rogue").unwrap();
-        let (a, r) = (t.actions().unwrap(), t.reports().unwrap());
+        let steps = t.steps().unwrap();
         let (o0, o1) = (t.observations(0).unwrap(), t.observations(1).unwrap());
         let subs = [o0.subscriber_builder().create().unwrap(), o1.subscriber_builder().create().unwrap()];
         // one publisher per agent it pretends to be, as real agents would have
-        let (ap, rp) = (a.publisher_builder().create().unwrap(), r.publisher_builder().create().unwrap());
-        let _second = (a.publisher_builder().create().unwrap(), r.publisher_builder().create().unwrap());
+        let p = steps.publisher_builder().create().unwrap();
+        let _second = steps.publisher_builder().create().unwrap();
         let t0 = Instant::now();
         for s in &subs {
             while s.receive().unwrap().is_none() {
@@ -197,14 +197,9 @@ impl Rogue {
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
-        act(
-            &|m| {
-                let _ = ap.send_copy(m);
-            },
-            &|m| {
-                let _ = rp.send_copy(m);
-            },
-        );
+        act(&|m| {
+            let _ = p.send_copy(m);
+        });
         let t0 = Instant::now();
         let status = loop {
             if let Some(s) = self.env.try_wait().unwrap() {
@@ -216,63 +211,75 @@ impl Rogue {
         let mut err = String::new();
         std::io::Read::read_to_string(self.env.stderr.as_mut().unwrap(), &mut err).unwrap();
         assert!(!status.success(), "{err}");
-        drop((subs, o0, o1, ap, rp, a, r, t));
+        drop((subs, o0, o1, p, _second, steps, t));
         remove_run_files(&self.id);
         err
     }
 }
 
-/// What the rogue does once it has observation 0: send actions, send reports.
-type Play = Box<dyn FnOnce(&dyn Fn(ActionMsg), &dyn Fn(StepReport))>;
+/// What the rogue does once it has observation 0: send step messages.
+type Play = Box<dyn FnOnce(&dyn Fn(AgentMsg))>;
 
-fn action(agent: u32, episode: u64, step: u32, a: usize) -> ActionMsg {
-    ActionMsg { header: MessageHeader { episode, step, agent }, action: ActionData::discrete(a) }
-}
-
-fn report(agent: u32, belief: WireBelief) -> StepReport {
+/// Agent `agent`'s step message: action `a` and a report carrying `belief`.
+fn message(agent: u32, episode: u64, step: u32, a: usize, belief: WireBelief) -> AgentMsg {
+    let header = MessageHeader { episode, step, agent };
     let mut r = StepReport::empty(agent as usize);
+    r.header = header;
     if agent == 1 {
         r.beliefs[0] = belief;
     } else {
         r.estimate = belief;
     }
-    r
+    AgentMsg { header, action: ActionData::discrete(a), report: r }
 }
 
 #[test]
 fn bad_messages_are_rejected_naming_the_sender() {
     let _serial = serial();
     let uniform = WireBelief { n_goals: 4, valid: 1, probs: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0] };
+    let absent = WireBelief::ABSENT;
     let cases: Vec<(&str, Play, &str)> = vec![
         (
             "step",
-            Box::new(|a, _| a(action(0, 0, 3, 0))),
-            "action from agent 0 (leader) for episode 0 step 3, expected episode 0 step 0",
+            Box::new(move |m| m(message(0, 0, 3, 0, absent))),
+            "message from agent 0 (leader) for episode 0 step 3, expected episode 0 step 0",
         ),
-        ("episode", Box::new(|a, _| a(action(1, 5, 0, 0))), "action from agent 1 (follower) for episode 5 step 0"),
-        ("unknown", Box::new(|a, _| a(action(9, 0, 0, 0))), "action from unknown agent id 9"),
-        ("range", Box::new(|a, _| a(action(1, 0, 0, 7))), "agent 1 (follower) sent action Some(7), outside 0..5"),
+        (
+            "episode",
+            Box::new(move |m| m(message(1, 5, 0, 0, absent))),
+            "message from agent 1 (follower) for episode 5 step 0",
+        ),
+        ("unknown", Box::new(move |m| m(message(9, 0, 0, 0, absent))), "message from unknown agent id 9"),
+        (
+            "range",
+            Box::new(move |m| m(message(1, 0, 0, 7, absent))),
+            "agent 1 (follower) sent action Some(7), outside 0..5",
+        ),
+        (
+            "twice",
+            Box::new(move |m| {
+                m(message(0, 0, 0, 4, uniform));
+                m(message(0, 0, 0, 4, uniform));
+            }),
+            "agent 0 (leader) sent a second message for this step",
+        ),
         (
             "nan",
-            Box::new(move |a, r| {
-                a(action(0, 0, 0, 4));
-                a(action(1, 0, 0, 4));
-                r(report(0, uniform));
+            Box::new(move |m| {
+                m(message(0, 0, 0, 4, uniform));
                 let mut b = uniform;
                 b.probs[0] = f64::NAN;
-                r(report(1, b));
+                m(message(1, 0, 0, 4, b));
             }),
             "report from agent 1 (follower): belief about agent 0: belief entry 0 is NaN",
         ),
         (
             "sum",
-            Box::new(move |a, r| {
-                a(action(0, 0, 0, 4));
-                a(action(1, 0, 0, 4));
+            Box::new(move |m| {
                 let mut b = uniform;
                 b.probs[0] = 0.55;
-                r(report(0, b));
-                r(report(1, uniform));
+                m(message(0, 0, 0, 4, b));
+                m(message(1, 0, 0, 4, uniform));
             }),
             "report from agent 0 (leader): estimate: belief sums to 1.3",
         ),

@@ -22,8 +22,8 @@ use maal_shared::transport::{
     agent_node, Ipc, PubSub, QueryService, RunTransport, WaitStrategy, Waiter, Waker, ENV_NODE,
 };
 use maal_shared::wire::{
-    ActionMsg, BeliefAnswer, BeliefQuery, MessageHeader, Observation, StepReport, WireBelief, FLAG_SHUTDOWN,
-    MAX_AGENTS, NO_GOAL,
+    ActionData, AgentMsg, BeliefAnswer, BeliefQuery, MessageHeader, Observation, WireBelief, FLAG_SHUTDOWN, MAX_AGENTS,
+    NO_GOAL,
 };
 
 use crate::actor::Agent;
@@ -56,11 +56,10 @@ pub struct AgentProcess {
     agent: Box<dyn Agent>,
     dir: RunDir,
     transport: RunTransport,
-    _services: (PubSub<Observation>, PubSub<ActionMsg>, PubSub<StepReport>, QueryService),
+    _services: (PubSub<Observation>, PubSub<AgentMsg>, QueryService),
     _peer_services: Vec<QueryService>,
     obs: Subscriber<Ipc, Observation, ()>,
-    actions: Publisher<Ipc, ActionMsg, ()>,
-    reports: Publisher<Ipc, StepReport, ()>,
+    steps: Publisher<Ipc, AgentMsg, ()>,
     server: Server<Ipc, BeliefQuery, (), BeliefAnswer, ()>,
     clients: Vec<(usize, QueryClient)>,
     deferred: Vec<Query>,
@@ -109,21 +108,18 @@ impl AgentProcess {
             .collect::<Result<Vec<_>, _>>()
             .map_err(|x| e(x.to_string()))?;
         let waiter = transport.waiter(wait, &agent_node(id)).map_err(|x| e(x.to_string()))?;
-        // publishers last: the env-server counts them to know this agent is ready
-        let actions_svc = transport.actions().map_err(|x| e(x.to_string()))?;
-        let reports_svc = transport.reports().map_err(|x| e(x.to_string()))?;
-        let actions = actions_svc.publisher_builder().create().map_err(|x| e(format!("actions publisher: {x:?}")))?;
-        let reports = reports_svc.publisher_builder().create().map_err(|x| e(format!("beliefs publisher: {x:?}")))?;
+        // the publisher last: the env-server counts them to know this agent is ready
+        let steps_svc = transport.steps().map_err(|x| e(x.to_string()))?;
+        let steps = steps_svc.publisher_builder().create().map_err(|x| e(format!("steps publisher: {x:?}")))?;
         Ok(AgentProcess {
             id,
             agent,
             dir,
             transport,
-            _services: (obs_svc, actions_svc, reports_svc, own_query),
+            _services: (obs_svc, steps_svc, own_query),
             _peer_services: peer_services,
             obs,
-            actions,
-            reports,
+            steps,
             server,
             clients,
             deferred: Vec::new(),
@@ -191,14 +187,13 @@ impl AgentProcess {
                     .map_err(|x| self.err(x.to_string()))?;
             }
         }
-        if let Some(a) = action {
-            let msg = ActionMsg {
-                header: MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 },
-                action: a,
-            };
-            self.actions.send_copy(msg).map_err(|x| self.err(format!("sending action: {x:?}")))?;
-        }
-        self.reports.send_copy(*self.agent.report()).map_err(|x| self.err(format!("sending beliefs: {x:?}")))?;
+        // one message: loaned from the shared memory and written in place
+        let mut sample = self.steps.loan().map_err(|x| self.err(format!("loaning a steps sample: {x:?}")))?;
+        let m = sample.payload_mut();
+        m.header = MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 };
+        m.action = action.unwrap_or(ActionData::NONE);
+        m.report = *self.agent.report();
+        sample.send().map_err(|x| self.err(format!("sending the step message: {x:?}")))?;
         self.env_waker.wake();
         Ok(())
     }

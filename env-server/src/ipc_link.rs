@@ -13,7 +13,7 @@ use iceoryx2::prelude::PortFactory as _;
 use maal_shared::rundir::RunDir;
 use maal_shared::spec::{EnvSpec, Space};
 use maal_shared::transport::{agent_node, Ipc, PubSub, RunTransport, WaitStrategy, Waiter, Waker, ENV_NODE};
-use maal_shared::wire::{ActionData, ActionMsg, Observation, StepReport, FLAG_SHUTDOWN, MAX_AGENTS};
+use maal_shared::wire::{ActionData, AgentMsg, Observation, StepReport, FLAG_SHUTDOWN, MAX_AGENTS};
 
 use crate::session::{AgentLink, LinkError};
 
@@ -29,9 +29,8 @@ pub struct IpcLink {
     spec: EnvSpec,
     _obs_services: Vec<PubSub<Observation>>,
     obs: Vec<Publisher<Ipc, Observation, ()>>,
-    actions: Subscriber<Ipc, ActionMsg, ()>,
-    reports: Subscriber<Ipc, StepReport, ()>,
-    _services: (PubSub<ActionMsg>, PubSub<StepReport>),
+    steps: Subscriber<Ipc, AgentMsg, ()>,
+    _steps_service: PubSub<AgentMsg>,
     wakers: Vec<Waker>,
     waiter: Waiter,
     last_check: Instant,
@@ -43,12 +42,9 @@ impl IpcLink {
     pub fn connect(run_id: &str, spec: &EnvSpec, wait: WaitStrategy, timeout: Duration) -> Result<Self, LinkError> {
         let n = spec.n_agents();
         let transport = RunTransport::new(run_id, n, ENV_NODE).map_err(link_err)?;
-        let actions_svc = transport.actions().map_err(link_err)?;
-        let reports_svc = transport.reports().map_err(link_err)?;
-        let actions =
-            actions_svc.subscriber_builder().create().map_err(|e| link_err(format!("actions subscriber: {e:?}")))?;
-        let reports =
-            reports_svc.subscriber_builder().create().map_err(|e| link_err(format!("beliefs subscriber: {e:?}")))?;
+        let steps_svc = transport.steps().map_err(link_err)?;
+        let steps =
+            steps_svc.subscriber_builder().create().map_err(|e| link_err(format!("steps subscriber: {e:?}")))?;
         let mut obs_services = Vec::new();
         let mut obs = Vec::new();
         let mut wakers = Vec::new();
@@ -59,14 +55,12 @@ impl IpcLink {
             wakers.push(transport.waker(wait, &agent_node(k)).map_err(link_err)?);
         }
         let waiter = transport.waiter(wait, ENV_NODE).map_err(link_err)?;
-        // an agent opens its observation subscriber first and its publishers last, so once every
-        // agent publishes on both `actions` and `beliefs`, every agent is ready (eavesdroppers on
-        // an observation service publish nothing and cannot fake this)
+        // an agent opens its observation subscriber first and its `steps` publisher last, so once
+        // every agent publishes on `steps`, every agent is ready (eavesdroppers on an observation
+        // service publish nothing and cannot fake this)
         let t0 = Instant::now();
-        let ready = |svc_a: &PubSub<ActionMsg>, svc_r: &PubSub<StepReport>| {
-            svc_a.dynamic_config().number_of_publishers() >= n && svc_r.dynamic_config().number_of_publishers() >= n
-        };
-        while !ready(&actions_svc, &reports_svc) {
+        let ready = |svc: &PubSub<AgentMsg>| svc.dynamic_config().number_of_publishers() >= n;
+        while !ready(&steps_svc) {
             if transport.termination_requested() {
                 return Err(link_err("interrupted while waiting for the agents to connect"));
             }
@@ -90,9 +84,8 @@ impl IpcLink {
             spec: spec.clone(),
             _obs_services: obs_services,
             obs,
-            actions,
-            reports,
-            _services: (actions_svc, reports_svc),
+            steps,
+            _steps_service: steps_svc,
             wakers,
             waiter,
             last_check: Instant::now(),
@@ -108,6 +101,30 @@ impl IpcLink {
             let _ = p.send_copy(o);
             self.wakers[k].wake();
         }
+    }
+
+    /// Agent `k`'s action must lie in its declared action space.
+    fn check_action(&self, k: usize, a: &ActionData) -> Result<(), LinkError> {
+        match &self.spec.agents[k].action {
+            Space::Discrete { n: n_actions } => {
+                if !matches!(a.discrete_index(), Some(i) if i < *n_actions) || a.dim != 0 {
+                    return Err(LinkError::agent(
+                        k,
+                        format!("{} sent action {:?}, outside 0..{n_actions}", self.name(k), a.discrete_index()),
+                    ));
+                }
+            }
+            Space::Box { low, high, shape } => {
+                let v = &a.continuous[..(a.dim as usize).min(a.continuous.len())];
+                if a.dim as usize != *shape || !v.iter().all(|x| (*low..=*high).contains(x)) {
+                    return Err(LinkError::agent(
+                        k,
+                        format!("{} sent action {v:?}, outside [{low}, {high}]^{shape}", self.name(k)),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     fn name(&self, k: usize) -> String {
@@ -180,67 +197,36 @@ impl AgentLink for IpcLink {
     ) -> Result<(), LinkError> {
         let n = self.spec.n_agents();
         for (k, (publisher, o)) in self.obs.iter().zip(obs).enumerate() {
-            publisher.send_copy(*o).map_err(|e| link_err(format!("sending obs/{k}: {e:?}")))?;
+            // loaned from the shared memory and written there
+            let mut sample = publisher.loan().map_err(|e| link_err(format!("loaning an obs/{k} sample: {e:?}")))?;
+            *sample.payload_mut() = *o;
+            sample.send().map_err(|e| link_err(format!("sending obs/{k}: {e:?}")))?;
             self.wakers[k].wake();
         }
         let expect_actions = !obs[0].done();
-        let mut got_action = [!expect_actions; MAX_AGENTS];
-        let mut got_report = [false; MAX_AGENTS];
-        let (mut n_act, mut n_rep) = (if expect_actions { 0 } else { n }, 0);
-        while n_act < n || n_rep < n {
+        let mut got = [false; MAX_AGENTS];
+        let mut n_got = 0;
+        while n_got < n {
             let mut progress = false;
-            while let Some(s) = self.actions.receive().map_err(|e| link_err(format!("receiving actions: {e:?}")))? {
+            while let Some(s) = self.steps.receive().map_err(|e| link_err(format!("receiving steps: {e:?}")))? {
                 progress = true;
-                let m = *s;
-                let k = self.check_header("action", m.header.agent, m.header.episode, m.header.step, obs)?;
-                if got_action[k] {
-                    let why = if expect_actions {
-                        "a second action for this step"
-                    } else {
-                        "an action after the episode ended"
-                    };
-                    return Err(LinkError::agent(k, format!("{} sent {why}", self.name(k))));
+                let m: &AgentMsg = &s;
+                let k = self.check_header("message", m.header.agent, m.header.episode, m.header.step, obs)?;
+                if got[k] {
+                    return Err(LinkError::agent(k, format!("{} sent a second message for this step", self.name(k))));
                 }
-                match &self.spec.agents[k].action {
-                    Space::Discrete { n: n_actions } => {
-                        if !matches!(m.action.discrete_index(), Some(a) if a < *n_actions) || m.action.dim != 0 {
-                            return Err(LinkError::agent(
-                                k,
-                                format!(
-                                    "{} sent action {:?}, outside 0..{n_actions}",
-                                    self.name(k),
-                                    m.action.discrete_index()
-                                ),
-                            ));
-                        }
-                    }
-                    Space::Box { low, high, shape } => {
-                        let v = &m.action.continuous[..(m.action.dim as usize).min(m.action.continuous.len())];
-                        if m.action.dim as usize != *shape || !v.iter().all(|x| (*low..=*high).contains(x)) {
-                            return Err(LinkError::agent(
-                                k,
-                                format!("{} sent action {v:?}, outside [{low}, {high}]^{shape}", self.name(k)),
-                            ));
-                        }
-                    }
-                }
-                actions[k] = m.action;
-                got_action[k] = true;
-                n_act += 1;
-            }
-            while let Some(s) = self.reports.receive().map_err(|e| link_err(format!("receiving beliefs: {e:?}")))? {
-                progress = true;
-                let r = *s;
-                let k = self.check_header("belief report", r.header.agent, r.header.episode, r.header.step, obs)?;
-                if got_report[k] {
+                if expect_actions {
+                    self.check_action(k, &m.action)?;
+                } else if m.action != ActionData::NONE {
                     return Err(LinkError::agent(
                         k,
-                        format!("{} sent a second belief report for this step", self.name(k)),
+                        format!("{} sent an action after the episode ended", self.name(k)),
                     ));
                 }
-                reports[k] = r;
-                got_report[k] = true;
-                n_rep += 1;
+                actions[k] = m.action;
+                reports[k] = m.report;
+                got[k] = true;
+                n_got += 1;
             }
             if !progress {
                 self.check_liveness()?;

@@ -4,8 +4,8 @@
 //!
 //! Services of run `R` (all under `maal/R/`):
 //! - `obs/<k>`: observations for agent `k` (publisher: env-server; subscriber: agent `k` only);
-//! - `actions`: one action per agent and step (publishers: the agents; subscriber: env-server);
-//! - `beliefs`: every agent's [`StepReport`] per step (its beliefs, `P^i` estimate, shaped reward);
+//! - `steps`: one [`AgentMsg`] per agent and step, its action and its report (beliefs, `P^i`
+//!   estimate, shaped reward) together (publishers: the agents; subscriber: env-server);
 //! - `query/<k>`: request-response, "agent k, what is your belief about agent i at step t"
 //!   (centralized `P^i` only);
 //! - `wake/<process>`: event services for the `event` waiting strategy.
@@ -22,7 +22,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 
-use crate::wire::{ActionMsg, BeliefAnswer, BeliefQuery, Observation, StepReport};
+use crate::wire::{AgentMsg, BeliefAnswer, BeliefQuery, Observation};
 
 /// The iceoryx2 service flavour (inter-process, single-threaded ports).
 pub type Ipc = ipc::Service;
@@ -168,14 +168,9 @@ impl RunTransport {
             .map_err(ipc_err(format!("open {service}")))
     }
 
-    /// `actions`.
-    pub fn actions(&self) -> Result<PubSub<ActionMsg>, TransportError> {
-        self.many_to_one("actions")
-    }
-
-    /// `beliefs`: the agents' step reports.
-    pub fn reports(&self) -> Result<PubSub<StepReport>, TransportError> {
-        self.many_to_one("beliefs")
+    /// `steps`: every agent's action and report, one message per agent per step.
+    pub fn steps(&self) -> Result<PubSub<AgentMsg>, TransportError> {
+        self.many_to_one("steps")
     }
 
     /// `query/<k>`: questions to agent `k` about its beliefs.

@@ -223,13 +223,31 @@ impl StepReport {
     }
 }
 
-/// An agent's action for step `header.step` (the action service).
+/// An agent's one message for step `header.step` (the `steps` service): its action
+/// (`ActionData::NONE` once the episode is over) and its report, together, so the lockstep
+/// costs one message per agent per step. The env-server checks `header` and the report's own
+/// header against the observation it answers.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("maal::ActionMsg")]
-pub struct ActionMsg {
+#[type_name("maal::AgentMsg")]
+pub struct AgentMsg {
     pub header: MessageHeader,
     pub action: ActionData,
+    pub report: StepReport,
+}
+
+impl Default for AgentMsg {
+    /// An empty message, for loaning a sample and writing it in place.
+    fn default() -> Self {
+        AgentMsg { header: MessageHeader::default(), action: ActionData::NONE, report: StepReport::empty(0) }
+    }
+}
+
+impl Default for Observation {
+    /// An empty observation, for loaning a sample and writing it in place.
+    fn default() -> Self {
+        Observation::empty(0, 0)
+    }
 }
 
 /// "What is your belief about agent `about` at (episode, step)?" `header.agent` is the asker.
