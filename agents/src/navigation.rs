@@ -137,7 +137,13 @@ impl NavAgent {
             .map(|t| (t, observes.iter().position(|&j| j == t).expect("a recognised agent is observed")))
             .collect();
         let observers = spec.observers_of(id);
-        let weights = (!observers.is_empty()).then(|| ObserverWeights::uniform(observers.len()));
+        // Eq. p's weights: the config's when it gives one per observer, equal otherwise
+        let weights = (!observers.is_empty()).then(|| {
+            ObserverWeights::new(&config.observer_weights, observers.len())
+                .ok()
+                .filter(|_| !config.observer_weights.is_empty())
+                .unwrap_or_else(|| ObserverWeights::uniform(observers.len()))
+        });
         let n_goals = spec.n_goals();
         Ok(NavAgent {
             state: NavState { id, next_episode: 0, rng: agent_rng(config.seed, id) },

@@ -289,7 +289,7 @@ pub fn run_session(
             spec.max_obs_dim()
         )));
     }
-    let mut recorder = EpisodeRecorder::new(&spec, config.undecided_threshold);
+    let mut recorder = EpisodeRecorder::with_weights(&spec, config.undecided_threshold, &config.observer_weights);
     let mut env_obs = Observations::for_spec(&spec);
     let mut outcome;
     let mut true_goals = [None; MAX_AGENTS];

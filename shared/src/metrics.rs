@@ -112,6 +112,13 @@ pub struct EpisodeRecorder {
 
 impl EpisodeRecorder {
     pub fn new(spec: &EnvSpec, threshold: f64) -> Self {
+        Self::with_weights(spec, threshold, &[])
+    }
+
+    /// As [`Self::new`], with the observer weights `w_ij` of Eq. p (`observer_weights` of the
+    /// config) for every recognised agent with that many observers, so the estimator error
+    /// compares `P^i` with the same weighted mean the agent forms; equal weights otherwise.
+    pub fn with_weights(spec: &EnvSpec, threshold: f64, observer_weights: &[f64]) -> Self {
         let n = spec.n_agents();
         let pairs = spec
             .recognition
@@ -125,7 +132,10 @@ impl EpisodeRecorder {
             .into_iter()
             .map(|t| {
                 let obs = spec.observers_of(t);
-                let w = ObserverWeights::uniform(obs.len());
+                let w = ObserverWeights::new(observer_weights, obs.len())
+                    .ok()
+                    .filter(|_| !observer_weights.is_empty())
+                    .unwrap_or_else(|| ObserverWeights::uniform(obs.len()));
                 (t, obs, w)
             })
             .collect();
@@ -434,6 +444,44 @@ mod tests {
                 assert!((m.estimator_error - err).abs() < 1e-12);
             }
         }
+    }
+
+    /// With observer weights set, the estimator error compares P^i with the weighted mean of
+    /// the observers' beliefs, the one the agent forms (Eq. p), not the equal-weight mean.
+    #[test]
+    fn estimator_error_uses_the_observer_weights() {
+        use crate::spec::{AgentSpec, Role, Space};
+        use crate::wire::WireBelief;
+        let agent = |name: &str, role| AgentSpec {
+            name: name.into(),
+            role,
+            observation: Space::Box { low: 0.0, high: 3.0, shape: 3 },
+            action: Space::Discrete { n: 5 },
+        };
+        let spec = EnvSpec {
+            domain: "maze".into(),
+            agents: vec![agent("leader", Role::Leader), agent("f1", Role::Follower), agent("f2", Role::Follower)],
+            goal_names: vec!["A".into(), "B".into()],
+            recognition: vec![(1, 0), (2, 0)],
+            observes: vec![vec![1, 2], vec![0, 2], vec![0, 1]],
+            n_cells: 4,
+            max_steps: 50,
+        };
+        let (b1, b2) = (Belief::from_probs(&[0.9, 0.1]).unwrap(), Belief::from_probs(&[0.1, 0.9]).unwrap());
+        // weights 3 : 1 -> the leader's centralized P^i is (0.7, 0.3)
+        let estimate = Belief::from_probs(&[0.7, 0.3]).unwrap();
+        let mut reports = [StepReport::empty(0), StepReport::empty(1), StepReport::empty(2)];
+        reports[0].estimate = WireBelief::from(&estimate);
+        reports[1].beliefs[0] = WireBelief::from(&b1);
+        reports[2].beliefs[0] = WireBelief::from(&b2);
+        let obs = [Observation::empty(0, 3), Observation::empty(1, 3), Observation::empty(2, 3)];
+        let error = |rec: &mut EpisodeRecorder| {
+            rec.begin(&[Some(0), None, None]);
+            rec.record_step(0, &obs, &reports);
+            rec.finish(0, 0, &obs[0], None).estimator_error
+        };
+        assert!(error(&mut EpisodeRecorder::with_weights(&spec, 0.5, &[3.0, 1.0])).abs() < 1e-12);
+        assert!(error(&mut EpisodeRecorder::new(&spec, 0.5)) > 0.05, "equal weights see a gap");
     }
 
     #[test]
