@@ -40,6 +40,49 @@ pub trait Agent: Send {
     fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError>;
 }
 
+/// Where an agent stands in the lockstep: the last observation it took, and whether it acted.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Progress {
+    pub observed: bool,
+    pub episode: u64,
+    pub step: u32,
+    /// The last observation ended its episode.
+    pub done: bool,
+    pub acted: bool,
+}
+
+/// The checks every agent makes before taking observation `obs`: it is addressed to agent
+/// `id`, it is the next (episode, step) of the lockstep after `last` (a new episode starts at
+/// `next_episode`), and it has as many values as the agent's observation space.
+pub fn check_observation(
+    id: usize,
+    spec: &EnvSpec,
+    obs: &Observation,
+    last: Progress,
+    next_episode: u64,
+) -> Result<(), AgentError> {
+    let h = obs.header;
+    if h.agent as usize != id {
+        return Err(AgentError::WrongAddressee { agent: id, addressee: h.agent as usize });
+    }
+    let (expected_episode, expected_step) =
+        if !last.observed || last.done { (next_episode, 0) } else { (last.episode, last.step + 1) };
+    if h.episode != expected_episode || h.step != expected_step || (h.step > 0 && !last.acted) {
+        return Err(AgentError::OutOfOrder {
+            agent: id,
+            expected_episode,
+            expected_step,
+            episode: h.episode,
+            step: h.step,
+        });
+    }
+    let dim = spec.agents[id].observation.dim();
+    if obs.n_features as usize != dim {
+        return Err(AgentError::BadObservation { agent: id, got: obs.n_features as usize, expected: dim });
+    }
+    Ok(())
+}
+
 impl<T: Agent + ?Sized> Agent for Box<T> {
     fn id(&self) -> usize {
         (**self).id()

@@ -302,29 +302,16 @@ impl MaalAgent {
     pub fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
         let id = self.state.id;
         let h = obs.header;
-        if h.agent as usize != id {
-            return Err(AgentError::WrongAddressee { agent: id, addressee: h.agent as usize });
-        }
-        let (expected_episode, expected_step) = if !self.ep.observed || self.ep.obs.done() {
-            (self.state.next_episode, 0)
-        } else {
-            (self.ep.episode, self.ep.step + 1)
+        let last = crate::actor::Progress {
+            observed: self.ep.observed,
+            episode: self.ep.episode,
+            step: self.ep.step,
+            done: self.ep.obs.done(),
+            acted: self.ep.acted,
         };
-        if h.episode != expected_episode || h.step != expected_step || (h.step > 0 && !self.ep.acted) {
-            return Err(AgentError::OutOfOrder {
-                agent: id,
-                expected_episode,
-                expected_step,
-                episode: h.episode,
-                step: h.step,
-            });
-        }
+        crate::actor::check_observation(id, &self.spec, obs, last, self.state.next_episode)?;
         let n = self.spec.n_agents();
         let n_actions = self.spec.n_actions();
-        let dim = self.spec.agents[id].observation.dim();
-        if obs.n_features as usize != dim {
-            return Err(AgentError::BadObservation { agent: id, got: obs.n_features as usize, expected: dim });
-        }
         if h.step == 0 {
             self.start_episode(obs);
         } else {

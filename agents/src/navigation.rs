@@ -282,27 +282,14 @@ impl Agent for NavAgent {
     fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
         let id = self.state.id;
         let h = obs.header;
-        if h.agent as usize != id {
-            return Err(AgentError::WrongAddressee { agent: id, addressee: h.agent as usize });
-        }
-        let (expected_episode, expected_step) = if !self.observed || self.obs.done() {
-            (self.state.next_episode, 0)
-        } else {
-            (self.episode, self.step + 1)
+        let last = crate::actor::Progress {
+            observed: self.observed,
+            episode: self.episode,
+            step: self.step,
+            done: self.obs.done(),
+            acted: self.acted,
         };
-        if h.episode != expected_episode || h.step != expected_step || (h.step > 0 && !self.acted) {
-            return Err(AgentError::OutOfOrder {
-                agent: id,
-                expected_episode,
-                expected_step,
-                episode: h.episode,
-                step: h.step,
-            });
-        }
-        let dim = self.spec.agents[id].observation.dim();
-        if obs.n_features as usize != dim {
-            return Err(AgentError::BadObservation { agent: id, got: obs.n_features as usize, expected: dim });
-        }
+        crate::actor::check_observation(id, &self.spec, obs, last, self.state.next_episode)?;
         let ng = self.n_landmarks;
         if h.step == 0 {
             self.episode = h.episode;
