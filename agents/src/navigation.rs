@@ -138,12 +138,8 @@ impl NavAgent {
             .collect();
         let observers = spec.observers_of(id);
         // Eq. p's weights: the config's when it gives one per observer, equal otherwise
-        let weights = (!observers.is_empty()).then(|| {
-            ObserverWeights::new(&config.observer_weights, observers.len())
-                .ok()
-                .filter(|_| !config.observer_weights.is_empty())
-                .unwrap_or_else(|| ObserverWeights::uniform(observers.len()))
-        });
+        let weights = (!observers.is_empty())
+            .then(|| ObserverWeights::configured_or_uniform(&config.observer_weights, observers.len()));
         let n_goals = spec.n_goals();
         Ok(NavAgent {
             state: NavState { id, next_episode: 0, rng: agent_rng(config.seed, id) },

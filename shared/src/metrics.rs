@@ -132,10 +132,7 @@ impl EpisodeRecorder {
             .into_iter()
             .map(|t| {
                 let obs = spec.observers_of(t);
-                let w = ObserverWeights::new(observer_weights, obs.len())
-                    .ok()
-                    .filter(|_| !observer_weights.is_empty())
-                    .unwrap_or_else(|| ObserverWeights::uniform(obs.len()));
+                let w = ObserverWeights::configured_or_uniform(observer_weights, obs.len());
                 (t, obs, w)
             })
             .collect();

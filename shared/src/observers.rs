@@ -50,6 +50,14 @@ impl ObserverWeights {
     }
 
     /// Eq. p: the weighted mixture of the observers' beliefs about agent `i`.
+    /// The config's weights when they are given and fit `observers`, equal weights otherwise.
+    pub fn configured_or_uniform(raw: &[f64], observers: usize) -> Self {
+        if raw.is_empty() {
+            return Self::uniform(observers);
+        }
+        Self::new(raw, observers).unwrap_or_else(|_| Self::uniform(observers))
+    }
+
     pub fn aggregate(&self, beliefs: &[Belief]) -> Belief {
         assert_eq!(beliefs.len(), self.0.len(), "one belief per observer");
         if beliefs.len() == 1 {

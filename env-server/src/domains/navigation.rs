@@ -246,7 +246,12 @@ impl Environment for SimpleNavigation {
         self.t += 1;
         *out = Outcome::default();
         let target = self.landmark(self.target).pos;
-        let dists: Vec<f64> = self.world.agents().iter().map(|a| distance(a.pos, target)).collect();
+        // no allocation on the step path
+        let mut dists = [0.0; MAX_AGENTS];
+        for (d, a) in dists.iter_mut().zip(self.world.agents()) {
+            *d = distance(a.pos, target);
+        }
+        let dists = &dists[..n];
         let r = -dists.iter().sum::<f64>() / n as f64;
         out.rewards[..n].fill(r);
         if self.t >= self.config.max_steps {
