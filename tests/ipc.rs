@@ -11,7 +11,10 @@ use std::time::{Duration, Instant};
 use common::*;
 
 use maal_shared::transport::{remove_run_files, run_files, RunTransport};
-use maal_shared::wire::{ActionData, AgentMsg, MessageHeader, StepReport, WireBelief, FLAG_SHUTDOWN, NO_GOAL};
+use maal_shared::wire::{
+    decode_spec, encode_step, step_len, ActionData, AgentMsg, MessageHeader, StepReport, WireBelief, FLAG_SHUTDOWN,
+    NO_GOAL,
+};
 
 #[test]
 fn multi_process_runs_equal_in_process_runs() {
@@ -128,7 +131,7 @@ fn a_follower_never_receives_the_leaders_goal_before_the_episode_ends() {
     let t0 = Instant::now();
     loop {
         let mut idle = true;
-        while let Some(o) = follower_sub.receive().unwrap().map(|s| *s) {
+        while let Some(o) = follower_sub.receive().unwrap().map(|s| decoded(s.user_header(), s.payload())) {
             idle = false;
             follower_seen += 1;
             assert_eq!(o.goal, NO_GOAL, "the follower's observation carries a goal: {o:?}");
@@ -139,7 +142,7 @@ fn a_follower_never_receives_the_leaders_goal_before_the_episode_ends() {
                 assert!(o.revealed_goals.iter().all(|&g| g == NO_GOAL), "goal revealed before the end: {o:?}");
             }
         }
-        while let Some(o) = leader_sub.receive().unwrap().map(|s| *s) {
+        while let Some(o) = leader_sub.receive().unwrap().map(|s| decoded(s.user_header(), s.payload())) {
             idle = false;
             leader_with_goal += (o.goal != NO_GOAL) as u32;
         }
@@ -187,9 +190,22 @@ impl Rogue {
         let steps = t.steps().unwrap();
         let (o0, o1) = (t.observations(0).unwrap(), t.observations(1).unwrap());
         let subs = [o0.subscriber_builder().create().unwrap(), o1.subscriber_builder().create().unwrap()];
+        // the env-server announced its domain, as every agent reads it at connect
+        let spec_sub = t.spec().unwrap().subscriber_builder().create().unwrap();
+        let t0 = Instant::now();
+        let spec = loop {
+            if let Some(s) = spec_sub.receive().unwrap() {
+                break decode_spec(s.payload()).unwrap();
+            }
+            assert!(t0.elapsed() < Duration::from_secs(20), "no spec from the env-server");
+            std::thread::sleep(Duration::from_millis(1));
+        };
+        assert_eq!((spec.domain.as_str(), spec.n_agents(), spec.n_goals()), ("maze", 2, 4));
+        assert!(spec.goal_values.as_ref().is_some_and(|g| g.is_consistent()), "the maze's goal table");
+        drop(spec_sub);
         // one publisher per agent it pretends to be, as real agents would have
-        let p = steps.publisher_builder().create().unwrap();
-        let _second = steps.publisher_builder().create().unwrap();
+        let p = steps.publisher_builder().initial_max_slice_len(64).create().unwrap();
+        let _second = steps.publisher_builder().initial_max_slice_len(64).create().unwrap();
         let t0 = Instant::now();
         for s in &subs {
             while s.receive().unwrap().is_none() {
@@ -197,8 +213,14 @@ impl Rogue {
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
-        act(&|m| {
-            let _ = p.send_copy(m);
+        act(&|m, payload| {
+            let mut full = vec![0.0; step_len(&m.action, &m.report, 4)];
+            let h = encode_step(m.header, &m.action, &m.report, 4, &mut full);
+            let body = payload.unwrap_or(&full);
+            let mut s = p.loan_slice(body.len()).unwrap();
+            s.payload_mut().copy_from_slice(body);
+            *s.user_header_mut() = h;
+            let _ = s.send();
         });
         let t0 = Instant::now();
         let status = loop {
@@ -217,8 +239,9 @@ impl Rogue {
     }
 }
 
-/// What the rogue does once it has observation 0: send step messages.
-type Play = Box<dyn FnOnce(&dyn Fn(AgentMsg))>;
+/// What the rogue does once it has observation 0: send step messages, each with the header
+/// `AgentMsg` gives and, when given, a payload of its own instead of the one it gives.
+type Play = Box<dyn FnOnce(&dyn Fn(AgentMsg, Option<&[f64]>))>;
 
 /// Agent `agent`'s step message: action `a` and a report carrying `belief`.
 fn message(agent: u32, episode: u64, step: u32, a: usize, belief: WireBelief) -> AgentMsg {
@@ -238,38 +261,38 @@ fn bad_messages_are_rejected_naming_the_sender() {
     let _serial = serial();
     let uniform = WireBelief { n_goals: 4, valid: 1, probs: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0] };
     let absent = WireBelief::ABSENT;
-    let cases: Vec<(&str, Play, &str)> = vec![
+    let mut cases: Vec<(&str, Play, &str)> = vec![
         (
             "step",
-            Box::new(move |m| m(message(0, 0, 3, 0, absent))),
+            Box::new(move |m| m(message(0, 0, 3, 0, absent), None)),
             "message from agent 0 (leader) for episode 0 step 3, expected episode 0 step 0",
         ),
         (
             "episode",
-            Box::new(move |m| m(message(1, 5, 0, 0, absent))),
+            Box::new(move |m| m(message(1, 5, 0, 0, absent), None)),
             "message from agent 1 (follower) for episode 5 step 0",
         ),
-        ("unknown", Box::new(move |m| m(message(9, 0, 0, 0, absent))), "message from unknown agent id 9"),
+        ("unknown", Box::new(move |m| m(message(9, 0, 0, 0, absent), None)), "message from unknown agent id 9"),
         (
             "range",
-            Box::new(move |m| m(message(1, 0, 0, 7, absent))),
+            Box::new(move |m| m(message(1, 0, 0, 7, absent), None)),
             "agent 1 (follower) sent action Some(7), outside 0..5",
         ),
         (
             "twice",
             Box::new(move |m| {
-                m(message(0, 0, 0, 4, uniform));
-                m(message(0, 0, 0, 4, uniform));
+                m(message(0, 0, 0, 4, uniform), None);
+                m(message(0, 0, 0, 4, uniform), None);
             }),
             "agent 0 (leader) sent a second message for this step",
         ),
         (
             "nan",
             Box::new(move |m| {
-                m(message(0, 0, 0, 4, uniform));
+                m(message(0, 0, 0, 4, uniform), None);
                 let mut b = uniform;
                 b.probs[0] = f64::NAN;
-                m(message(1, 0, 0, 4, b));
+                m(message(1, 0, 0, 4, b), None);
             }),
             "report from agent 1 (follower): belief about agent 0: belief entry 0 is NaN",
         ),
@@ -278,12 +301,21 @@ fn bad_messages_are_rejected_naming_the_sender() {
             Box::new(move |m| {
                 let mut b = uniform;
                 b.probs[0] = 0.55;
-                m(message(0, 0, 0, 4, b));
-                m(message(1, 0, 0, 4, uniform));
+                m(message(0, 0, 0, 4, b), None);
+                m(message(1, 0, 0, 4, uniform), None);
             }),
             "report from agent 0 (leader): estimate: belief sums to 1.3",
         ),
     ];
+    cases.push((
+        "short",
+        // a follower's report announces a belief (bit 0) but its payload holds 2 of 4 values
+        Box::new(move |m| {
+            m(message(0, 0, 0, 4, absent), None);
+            m(message(1, 0, 0, 4, uniform), Some(&[0.5, 0.5]));
+        }),
+        "agent 1 (follower) sent a malformed message: payload of 2 values, the header says 4",
+    ));
     for (tag, act, want) in cases {
         let err = Rogue::start(tag).play(act);
         assert!(err.contains(want), "{tag}: expected {want:?} in {err:?}");

@@ -87,7 +87,7 @@ fn observers_never_see_the_target_before_the_end() {
     loop {
         let mut idle = true;
         for (k, sub) in subs.iter().enumerate() {
-            while let Some(o) = sub.receive().unwrap().map(|s| *s) {
+            while let Some(o) = sub.receive().unwrap().map(|s| decoded(s.user_header(), s.payload())) {
                 idle = false;
                 if o.flags & FLAG_SHUTDOWN != 0 {
                     continue;

@@ -131,9 +131,14 @@ pub fn build(
 ) -> Result<Box<dyn Agent>, BuildError> {
     Ok(match config.env.kind {
         EnvKind::Maze => {
-            let maze = maal_env_server::lfm::load_maze(config)
-                .map_err(|e| BuildError::Agent(AgentError::Unsupported { agent: id, message: e.to_string() }))?;
-            Box::new(crate::agent::build_agent(id, spec, Box::new(maze), config, from)?)
+            // the maze's distances come with the spec the env-server announces
+            let table = spec.goal_values.clone().ok_or_else(|| {
+                BuildError::Agent(AgentError::Unsupported {
+                    agent: id,
+                    message: "the maze's spec carries no goal table".into(),
+                })
+            })?;
+            Box::new(crate::agent::build_agent(id, spec, Box::new(table), config, from)?)
         }
         EnvKind::SimpleNavigation => Box::new(crate::navigation::NavAgent::build(id, spec, config, from)?),
     })

@@ -666,6 +666,7 @@ mod tests {
             recognition: vec![(1, 0)],
             observes: vec![vec![1], vec![0]],
             n_cells: 3,
+            goal_values: None,
             max_steps: 10,
         }
     }

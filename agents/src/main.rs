@@ -9,11 +9,11 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 
-use maal_agents::process::AgentProcess;
+use maal_agents::process::{announced_spec, AgentProcess};
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::RunDir;
 use maal_shared::spec::Role;
-use maal_shared::transport::WaitStrategy;
+use maal_shared::transport::{agent_node, RunTransport, WaitStrategy};
 
 #[derive(Parser)]
 #[command(name = "agent", about = "One MAAL agent as its own process")]
@@ -43,7 +43,12 @@ struct Args {
 
 fn run(args: &Args) -> Result<()> {
     let config = TrainConfig::from_toml_file(&args.run_dir.join("config.toml"))?;
-    let spec = maal_env_server::domains::build(&config)?.spec().clone();
+    let mut transport = RunTransport::new(&args.run_id, 0, &agent_node(args.id))?;
+    // the domain is the env-server's: this process learns it from the announced spec
+    let spec = announced_spec(&mut transport, args.id, Duration::from_secs(args.connect_timeout))?;
+    if spec.domain != config.env.kind.name() {
+        bail!("the env-server runs {}, config.toml says {}", spec.domain, config.env.kind.name());
+    }
     let Some(me) = spec.agents.get(args.id) else {
         bail!("--id {}: this {} has agents 0..{}", args.id, spec.domain, spec.n_agents());
     };
@@ -64,14 +69,8 @@ fn run(args: &Args) -> Result<()> {
         None
     };
     let agent = maal_agents::actor::build(args.id, &spec, &config, from.map(|e| (&dir, e)))?;
-    let process = AgentProcess::connect(
-        &args.run_id,
-        agent,
-        dir,
-        spec.n_agents(),
-        args.wait,
-        Duration::from_secs(args.connect_timeout),
-    )?;
+    let process =
+        AgentProcess::connect(transport, &spec, agent, dir, args.wait, Duration::from_secs(args.connect_timeout))?;
     process.run()?;
     Ok(())
 }

@@ -1,4 +1,7 @@
-//! The agent process's event loop: one [`MaalAgent`] on the far side of iceoryx2.
+//! The agent process's event loop: one [`Agent`] on the far side of iceoryx2.
+//!
+//! At connect the process reads the spec the env-server announces ([`announced_spec`]) and
+//! builds its agent from it; the agents crate knows no domain's code.
 //!
 //! One loop, no blocking call: it answers belief queries from other agents, takes its own
 //! observations (only from its own `obs/<id>` service), and in centralized mode asks every
@@ -18,12 +21,13 @@ use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::Belief;
 use maal_shared::rundir::{atomic_write, RunDir};
+use maal_shared::spec::EnvSpec;
 use maal_shared::transport::{
-    agent_node, Ipc, PubSub, QueryService, RunTransport, WaitStrategy, Waiter, Waker, ENV_NODE,
+    agent_node, Ipc, ObsService, QueryService, RunTransport, StepService, WaitStrategy, Waiter, Waker, ENV_NODE,
 };
 use maal_shared::wire::{
-    ActionData, AgentMsg, BeliefAnswer, BeliefQuery, MessageHeader, Observation, WireBelief, FLAG_SHUTDOWN, MAX_AGENTS,
-    NO_GOAL,
+    decode_spec, encode_step, step_len, ActionData, BeliefAnswer, BeliefQuery, MessageHeader, ObsHeader, Observation,
+    StepHeader, WireBelief, WireLayout, FLAG_SHUTDOWN, MAX_AGENTS, NO_GOAL,
 };
 
 use crate::actor::Agent;
@@ -51,15 +55,39 @@ type Query = ActiveRequest<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
 type QueryClient = Client<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
 type Pending = PendingResponse<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
 
+/// Wait for the spec the env-server announces on `spec` (at most `timeout`), and size the
+/// transport for its agents.
+pub fn announced_spec(transport: &mut RunTransport, id: usize, timeout: Duration) -> Result<EnvSpec, ProcessError> {
+    let e = perr(id);
+    let svc = transport.spec().map_err(|x| e(x.to_string()))?;
+    let sub = svc.subscriber_builder().create().map_err(|x| e(format!("spec subscriber: {x:?}")))?;
+    let t0 = Instant::now();
+    let spec = loop {
+        if let Some(s) = sub.receive().map_err(|x| e(format!("receiving the spec: {x:?}")))? {
+            break decode_spec(s.payload()).map_err(|x| e(x.to_string()))?;
+        }
+        if transport.termination_requested() {
+            return Err(e("interrupted while waiting for the env-server's spec".into()));
+        }
+        if t0.elapsed() > timeout {
+            return Err(e(format!("no spec from the env-server within {} s", timeout.as_secs())));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    transport.set_n_agents(spec.n_agents());
+    Ok(spec)
+}
+
 pub struct AgentProcess {
     id: usize,
     agent: Box<dyn Agent>,
     dir: RunDir,
     transport: RunTransport,
-    _services: (PubSub<Observation>, PubSub<AgentMsg>, QueryService),
+    n_goals: usize,
+    _services: (ObsService, StepService, QueryService),
     _peer_services: Vec<QueryService>,
-    obs: Subscriber<Ipc, Observation, ()>,
-    steps: Publisher<Ipc, AgentMsg, ()>,
+    obs: Subscriber<Ipc, [f32], ObsHeader>,
+    steps: Publisher<Ipc, [f64], StepHeader>,
     server: Server<Ipc, BeliefQuery, (), BeliefAnswer, ()>,
     clients: Vec<(usize, QueryClient)>,
     deferred: Vec<Query>,
@@ -79,16 +107,17 @@ impl AgentProcess {
     /// Open this agent's ports: the observation subscriber first (so nothing sent to this agent
     /// is missed), the publishers last (the env-server counts them to know the agent is ready).
     pub fn connect(
-        run_id: &str,
+        transport: RunTransport,
+        spec: &EnvSpec,
         agent: Box<dyn Agent>,
         dir: RunDir,
-        n_agents: usize,
         wait: WaitStrategy,
         connect_timeout: Duration,
     ) -> Result<Self, ProcessError> {
         let id = agent.id();
         let e = perr(id);
-        let transport = RunTransport::new(run_id, n_agents, &agent_node(id)).map_err(|x| e(x.to_string()))?;
+        let n_agents = spec.n_agents();
+        let layout = WireLayout::of(spec);
         let obs_svc = transport.observations(id).map_err(|x| e(x.to_string()))?;
         let obs = obs_svc.subscriber_builder().create().map_err(|x| e(format!("obs/{id} subscriber: {x:?}")))?;
         let own_query = transport.queries(id).map_err(|x| e(x.to_string()))?;
@@ -110,12 +139,17 @@ impl AgentProcess {
         let waiter = transport.waiter(wait, &agent_node(id)).map_err(|x| e(x.to_string()))?;
         // the publisher last: the env-server counts them to know this agent is ready
         let steps_svc = transport.steps().map_err(|x| e(x.to_string()))?;
-        let steps = steps_svc.publisher_builder().create().map_err(|x| e(format!("steps publisher: {x:?}")))?;
+        let steps = steps_svc
+            .publisher_builder()
+            .initial_max_slice_len(layout.step_len[id])
+            .create()
+            .map_err(|x| e(format!("steps publisher: {x:?}")))?;
         Ok(AgentProcess {
             id,
             agent,
             dir,
             transport,
+            n_goals: spec.n_goals(),
             _services: (obs_svc, steps_svc, own_query),
             _peer_services: peer_services,
             obs,
@@ -164,7 +198,9 @@ impl AgentProcess {
                 belief: WireBelief::from(belief),
             };
             let req = self.deferred.swap_remove(i);
-            req.send_copy(answer).map_err(|x| self.err(format!("answering agent {}: {x:?}", q.header.agent)))?;
+            let fail = |x: String| self.err(format!("answering agent {}: {x}", q.header.agent));
+            let sample = req.loan_uninit().map_err(|x| fail(format!("{x:?}")))?;
+            sample.write_payload(answer).send().map_err(|x| fail(format!("{x:?}")))?;
             if let Some(w) = self.peer_wakers.get(q.header.agent as usize) {
                 w.wake();
             }
@@ -188,11 +224,12 @@ impl AgentProcess {
             }
         }
         // one message: loaned from the shared memory and written in place
-        let mut sample = self.steps.loan().map_err(|x| self.err(format!("loaning a steps sample: {x:?}")))?;
-        let m = sample.payload_mut();
-        m.header = MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 };
-        m.action = action.unwrap_or(ActionData::NONE);
-        m.report = *self.agent.report();
+        let action = action.unwrap_or(ActionData::NONE);
+        let report = self.agent.report();
+        let len = step_len(&action, report, self.n_goals);
+        let mut sample = self.steps.loan_slice(len).map_err(|x| self.err(format!("loaning a steps sample: {x:?}")))?;
+        let header = MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 };
+        *sample.user_header_mut() = encode_step(header, &action, report, self.n_goals, sample.payload_mut());
         sample.send().map_err(|x| self.err(format!("sending the step message: {x:?}")))?;
         self.env_waker.wake();
         Ok(())
@@ -208,9 +245,9 @@ impl AgentProcess {
                 header: MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 },
                 about: self.id as u32,
             };
-            let p = c
-                .send_copy(q)
-                .map_err(|x| ProcessError { agent: self.id, message: format!("asking agent {j}: {x:?}") })?;
+            let fail = |x: String| ProcessError { agent: self.id, message: format!("asking agent {j}: {x}") };
+            let sample = c.loan_uninit().map_err(|x| fail(format!("{x:?}")))?;
+            let p = sample.write_payload(q).send().map_err(|x| fail(format!("{x:?}")))?;
             self.peer_wakers[*j].wake();
             self.stats.queries_sent += 1;
             pending.push((*j, p));
@@ -282,8 +319,15 @@ impl AgentProcess {
         let mut last_check = Instant::now();
         loop {
             let mut progress = self.serve_queries()?;
-            let next =
-                self.obs.receive().map_err(|x| self.err(format!("receiving obs/{}: {x:?}", self.id)))?.map(|s| *s);
+            let next = match self.obs.receive().map_err(|x| self.err(format!("receiving obs/{}: {x:?}", self.id)))? {
+                None => None,
+                Some(s) => {
+                    let mut o = Observation::default();
+                    o.decode(s.user_header(), s.payload())
+                        .map_err(|x| self.err(format!("malformed observation from the env-server: {x}")))?;
+                    Some(o)
+                }
+            };
             if let Some(o) = next {
                 progress = true;
                 if o.flags & FLAG_SHUTDOWN != 0 {

@@ -1,19 +1,27 @@
-//! The env-server's [`AgentLink`] over iceoryx2: observation `t` goes to each agent's own
-//! `obs/<k>` service; exactly one action (unless the episode is over) and one report per agent
-//! come back on `actions` and `beliefs`. Every message is checked against (episode, step,
-//! agent id) and anything that does not match ends the run with an error naming the sender.
-//! While it waits, the link checks every 200 ms whether an agent process died.
+//! The env-server's [`AgentLink`] over iceoryx2. At connect it announces the spec on `spec`;
+//! then observation `t` goes to each agent's own `obs/<k>` service, written into a loaned
+//! sample of the length the spec gives, and exactly one message per agent comes back on
+//! `steps` (its action, unless the episode is over, and its report). Every message is checked
+//! against (episode, step, agent id) and its layout; anything that does not match ends the run
+//! with an error naming the sender. While it waits, the link checks every 200 ms whether an
+//! agent process died.
 
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::PortFactory as _;
 
 use maal_shared::rundir::RunDir;
 use maal_shared::spec::{EnvSpec, Space};
-use maal_shared::transport::{agent_node, Ipc, PubSub, RunTransport, WaitStrategy, Waiter, Waker, ENV_NODE};
-use maal_shared::wire::{ActionData, AgentMsg, Observation, StepReport, FLAG_SHUTDOWN, MAX_AGENTS};
+use maal_shared::transport::{
+    agent_node, Ipc, ObsService, RunTransport, SpecService, StepService, WaitStrategy, Waiter, Waker, ENV_NODE,
+};
+use maal_shared::wire::{
+    decode_step, encode_spec, ActionData, ObsHeader, Observation, StepHeader, StepReport, WireLayout, FLAG_SHUTDOWN,
+    MAX_AGENTS,
+};
 
 use crate::session::{AgentLink, LinkError};
 
@@ -27,10 +35,13 @@ fn link_err(e: impl std::fmt::Display) -> LinkError {
 pub struct IpcLink {
     transport: RunTransport,
     spec: EnvSpec,
-    _obs_services: Vec<PubSub<Observation>>,
-    obs: Vec<Publisher<Ipc, Observation, ()>>,
-    steps: Subscriber<Ipc, AgentMsg, ()>,
-    _steps_service: PubSub<AgentMsg>,
+    layout: WireLayout,
+    _spec_service: SpecService,
+    spec_publisher: Publisher<Ipc, [u8], ()>,
+    _obs_services: Vec<ObsService>,
+    obs: Vec<Publisher<Ipc, [f32], ObsHeader>>,
+    steps: Subscriber<Ipc, [f64], StepHeader>,
+    _steps_service: StepService,
     wakers: Vec<Waker>,
     waiter: Waiter,
     last_check: Instant,
@@ -38,10 +49,23 @@ pub struct IpcLink {
 }
 
 impl IpcLink {
-    /// Open the run's services and wait until every agent is connected.
+    /// Open the run's services, announce the spec, and wait until every agent is connected.
     pub fn connect(run_id: &str, spec: &EnvSpec, wait: WaitStrategy, timeout: Duration) -> Result<Self, LinkError> {
         let n = spec.n_agents();
+        WireLayout::check_bounds(spec).map_err(|e| link_err(format!("domain {}: {e}", spec.domain)))?;
+        let layout = WireLayout::of(spec);
         let transport = RunTransport::new(run_id, n, ENV_NODE).map_err(link_err)?;
+        let spec_svc = transport.spec().map_err(link_err)?;
+        let announced = encode_spec(spec);
+        let spec_publisher = spec_svc
+            .publisher_builder()
+            .initial_max_slice_len(announced.len())
+            .create()
+            .map_err(|e| link_err(format!("spec publisher: {e:?}")))?;
+        let mut sample =
+            spec_publisher.loan_slice(announced.len()).map_err(|e| link_err(format!("loaning the spec: {e:?}")))?;
+        sample.payload_mut().copy_from_slice(&announced);
+        sample.send().map_err(|e| link_err(format!("announcing the spec: {e:?}")))?;
         let steps_svc = transport.steps().map_err(link_err)?;
         let steps =
             steps_svc.subscriber_builder().create().map_err(|e| link_err(format!("steps subscriber: {e:?}")))?;
@@ -50,7 +74,12 @@ impl IpcLink {
         let mut wakers = Vec::new();
         for k in 0..n {
             let svc = transport.observations(k).map_err(link_err)?;
-            obs.push(svc.publisher_builder().create().map_err(|e| link_err(format!("obs/{k} publisher: {e:?}")))?);
+            let p = svc
+                .publisher_builder()
+                .initial_max_slice_len(layout.obs_len[k])
+                .create()
+                .map_err(|e| link_err(format!("obs/{k} publisher: {e:?}")))?;
+            obs.push(p);
             obs_services.push(svc);
             wakers.push(transport.waker(wait, &agent_node(k)).map_err(link_err)?);
         }
@@ -59,8 +88,10 @@ impl IpcLink {
         // every agent publishes on `steps`, every agent is ready (eavesdroppers on an observation
         // service publish nothing and cannot fake this)
         let t0 = Instant::now();
-        let ready = |svc: &PubSub<AgentMsg>| svc.dynamic_config().number_of_publishers() >= n;
+        let ready = |svc: &StepService| svc.dynamic_config().number_of_publishers() >= n;
         while !ready(&steps_svc) {
+            // hands the announcement (kept as history) to agents that subscribed since
+            let _ = spec_publisher.update_connections();
             if transport.termination_requested() {
                 return Err(link_err("interrupted while waiting for the agents to connect"));
             }
@@ -82,6 +113,9 @@ impl IpcLink {
         Ok(IpcLink {
             transport,
             spec: spec.clone(),
+            layout,
+            _spec_service: spec_svc,
+            spec_publisher,
             _obs_services: obs_services,
             obs,
             steps,
@@ -98,9 +132,13 @@ impl IpcLink {
         for (k, p) in self.obs.iter().enumerate() {
             let mut o = Observation::empty(k, self.spec.n_agents());
             o.flags = FLAG_SHUTDOWN;
-            let _ = p.send_copy(o);
+            if let Ok(mut sample) = p.loan_slice(o.encoded_len(&self.layout)) {
+                *sample.user_header_mut() = o.encode(&self.layout, sample.payload_mut());
+                let _ = sample.send();
+            }
             self.wakers[k].wake();
         }
+        let _ = self.spec_publisher.update_connections();
     }
 
     /// Agent `k`'s action must lie in its declared action space.
@@ -197,34 +235,51 @@ impl AgentLink for IpcLink {
     ) -> Result<(), LinkError> {
         let n = self.spec.n_agents();
         for (k, (publisher, o)) in self.obs.iter().zip(obs).enumerate() {
-            // loaned from the shared memory and written there
-            let mut sample = publisher.loan().map_err(|e| link_err(format!("loaning an obs/{k} sample: {e:?}")))?;
-            *sample.payload_mut() = *o;
+            // loaned from the shared memory, of the length the spec gives, and written there
+            let mut sample = publisher
+                .loan_slice(o.encoded_len(&self.layout))
+                .map_err(|e| link_err(format!("loaning an obs/{k} sample: {e:?}")))?;
+            *sample.user_header_mut() = o.encode(&self.layout, sample.payload_mut());
             sample.send().map_err(|e| link_err(format!("sending obs/{k}: {e:?}")))?;
             self.wakers[k].wake();
         }
         let expect_actions = !obs[0].done();
         let mut got = [false; MAX_AGENTS];
         let mut n_got = 0;
+        let mut action = ActionData::NONE;
         while n_got < n {
             let mut progress = false;
             while let Some(s) = self.steps.receive().map_err(|e| link_err(format!("receiving steps: {e:?}")))? {
                 progress = true;
-                let m: &AgentMsg = &s;
-                let k = self.check_header("message", m.header.agent, m.header.episode, m.header.step, obs)?;
+                let h = *s.user_header();
+                let k = self.check_header("message", h.header.agent, h.header.episode, h.header.step, obs)?;
                 if got[k] {
                     return Err(LinkError::agent(k, format!("{} sent a second message for this step", self.name(k))));
                 }
+                if h.n_goals as usize != self.layout.n_goals || s.payload().len() > self.layout.step_len[k] {
+                    return Err(LinkError::agent(
+                        k,
+                        format!(
+                            "{} sent a message for {} goals with {} values (this run: {} goals, at most {} values)",
+                            self.name(k),
+                            h.n_goals,
+                            s.payload().len(),
+                            self.layout.n_goals,
+                            self.layout.step_len[k]
+                        ),
+                    ));
+                }
+                decode_step(&h, s.payload(), &mut action, &mut reports[k])
+                    .map_err(|e| LinkError::agent(k, format!("{} sent a malformed message: {e}", self.name(k))))?;
                 if expect_actions {
-                    self.check_action(k, &m.action)?;
-                } else if m.action != ActionData::NONE {
+                    self.check_action(k, &action)?;
+                } else if action != ActionData::NONE {
                     return Err(LinkError::agent(
                         k,
                         format!("{} sent an action after the episode ended", self.name(k)),
                     ));
                 }
-                actions[k] = m.action;
-                reports[k] = m.report;
+                actions[k] = action;
                 got[k] = true;
                 n_got += 1;
             }

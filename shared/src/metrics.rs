@@ -407,6 +407,7 @@ mod tests {
             recognition: vec![(1, 0)],
             observes: vec![vec![1], vec![0]],
             n_cells: 4,
+            goal_values: None,
             max_steps: 50,
         };
         let mut rec = EpisodeRecorder::new(&spec, 0.5);
@@ -462,6 +463,7 @@ mod tests {
             recognition: vec![(1, 0), (2, 0)],
             observes: vec![vec![1, 2], vec![0, 2], vec![0, 1]],
             n_cells: 4,
+            goal_values: None,
             max_steps: 50,
         };
         let (b1, b2) = (Belief::from_probs(&[0.9, 0.1]).unwrap(), Belief::from_probs(&[0.1, 0.9]).unwrap());

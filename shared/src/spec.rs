@@ -76,6 +76,11 @@ pub struct EnvSpec {
     /// values); 0 if none.
     pub n_cells: usize,
     pub max_steps: u32,
+    /// The domain's goal-directed model of a move (the maze's distances), announced with the
+    /// spec so an agent process can run the `action-inference` estimator without knowing the
+    /// domain's code; `None` when the domain has none.
+    #[serde(default)]
+    pub goal_values: Option<GoalTable>,
 }
 
 impl EnvSpec {
@@ -118,6 +123,38 @@ impl EnvSpec {
     /// Largest observation length over the agents.
     pub fn max_obs_dim(&self) -> usize {
         self.agents.iter().map(|a| a.observation.dim()).max().unwrap_or(0)
+    }
+}
+
+/// [`GoalModel`] as a table: `values[(cell * n_goals + goal) * n_actions + a]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalTable {
+    pub n_cells: usize,
+    pub n_goals: usize,
+    pub n_actions: usize,
+    pub values: Vec<f64>,
+}
+
+impl GoalTable {
+    /// Tabulate `model` over every cell, goal and action.
+    pub fn of(model: &dyn GoalModel, n_cells: usize, n_goals: usize, n_actions: usize) -> Self {
+        let mut values = vec![0.0; n_cells * n_goals * n_actions];
+        for (k, chunk) in values.chunks_mut(n_actions.max(1)).enumerate() {
+            model.goal_action_values((k / n_goals.max(1)) as u32, k % n_goals.max(1), chunk);
+        }
+        GoalTable { n_cells, n_goals, n_actions, values }
+    }
+
+    /// Whether the table has the size its dimensions say (a check on an announced spec).
+    pub fn is_consistent(&self) -> bool {
+        self.n_cells.checked_mul(self.n_goals).and_then(|x| x.checked_mul(self.n_actions)) == Some(self.values.len())
+    }
+}
+
+impl GoalModel for GoalTable {
+    fn goal_action_values(&self, cell: u32, goal: usize, values: &mut [f64]) {
+        let at = (cell as usize * self.n_goals + goal) * self.n_actions;
+        values.copy_from_slice(&self.values[at..at + self.n_actions]);
     }
 }
 

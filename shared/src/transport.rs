@@ -3,9 +3,13 @@
 //! same settings (the creator's settings win in iceoryx2; an opener only checks them).
 //!
 //! Services of run `R` (all under `maal/R/`):
-//! - `obs/<k>`: observations for agent `k` (publisher: env-server; subscriber: agent `k` only);
-//! - `steps`: one [`AgentMsg`] per agent and step, its action and its report (beliefs, `P^i`
-//!   estimate, shaped reward) together (publishers: the agents; subscriber: env-server);
+//! - `spec`: the env-server's announcement of the domain's spec (bincode bytes, kept as history
+//!   so an agent that connects later still receives it); every agent builds itself from it;
+//! - `obs/<k>`: observations for agent `k`, an [`ObsHeader`] and an `[f32]` payload
+//!   (publisher: env-server; subscriber: agent `k` only);
+//! - `steps`: one message per agent and step, its action and its report (beliefs, `P^i`
+//!   estimate, shaped reward) together, a [`StepHeader`] and an `[f64]` payload (publishers:
+//!   the agents; subscriber: env-server);
 //! - `query/<k>`: request-response, "agent k, what is your belief about agent i at step t"
 //!   (centralized `P^i` only);
 //! - `wake/<process>`: event services for the `event` waiting strategy.
@@ -22,11 +26,17 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 
-use crate::wire::{AgentMsg, BeliefAnswer, BeliefQuery, Observation};
+use crate::wire::{BeliefAnswer, BeliefQuery, ObsHeader, StepHeader, MAX_AGENTS};
 
 /// The iceoryx2 service flavour (inter-process, single-threaded ports).
 pub type Ipc = ipc::Service;
-pub type PubSub<T> = publish_subscribe::PortFactory<Ipc, T, ()>;
+pub type PubSub<T, H = ()> = publish_subscribe::PortFactory<Ipc, T, H>;
+/// `obs/<k>`: an observation header and its values.
+pub type ObsService = PubSub<[f32], ObsHeader>;
+/// `steps`: an agent's step header and its payload.
+pub type StepService = PubSub<[f64], StepHeader>;
+/// `spec`: the announced spec.
+pub type SpecService = PubSub<[u8]>;
 pub type QueryService = request_response::PortFactory<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
 
 /// Node name of the env-server process.
@@ -123,6 +133,11 @@ pub struct RunTransport {
 }
 
 impl RunTransport {
+    /// The number of agents, once an agent has learnt it from the announced spec.
+    pub fn set_n_agents(&mut self, n_agents: usize) {
+        self.n_agents = n_agents;
+    }
+
     /// Join run `run_id` (with `n_agents` agents) as the process named `node_name`.
     pub fn new(run_id: &str, n_agents: usize, node_name: &str) -> Result<Self, TransportError> {
         validate_run_id(run_id)?;
@@ -144,10 +159,11 @@ impl RunTransport {
     }
 
     /// `obs/<k>`.
-    pub fn observations(&self, k: usize) -> Result<PubSub<Observation>, TransportError> {
+    pub fn observations(&self, k: usize) -> Result<ObsService, TransportError> {
         self.node
             .service_builder(&self.name(&format!("obs/{k}"))?)
-            .publish_subscribe::<Observation>()
+            .publish_subscribe::<[f32]>()
+            .user_header::<ObsHeader>()
             .max_publishers(4)
             .max_subscribers(4)
             .max_nodes(self.max_nodes())
@@ -156,21 +172,33 @@ impl RunTransport {
             .map_err(ipc_err(format!("open obs/{k}")))
     }
 
-    fn many_to_one<T: std::fmt::Debug + ZeroCopySend>(&self, service: &str) -> Result<PubSub<T>, TransportError> {
+    /// `steps`: every agent's action and report, one message per agent per step.
+    pub fn steps(&self) -> Result<StepService, TransportError> {
         self.node
-            .service_builder(&self.name(service)?)
-            .publish_subscribe::<T>()
+            .service_builder(&self.name("steps")?)
+            .publish_subscribe::<[f64]>()
+            .user_header::<StepHeader>()
             .max_publishers(self.n_agents + 4)
             .max_subscribers(4)
             .max_nodes(self.max_nodes())
             .subscriber_max_buffer_size(4 * self.n_agents + 8)
             .open_or_create()
-            .map_err(ipc_err(format!("open {service}")))
+            .map_err(ipc_err("open steps"))
     }
 
-    /// `steps`: every agent's action and report, one message per agent per step.
-    pub fn steps(&self) -> Result<PubSub<AgentMsg>, TransportError> {
-        self.many_to_one("steps")
+    /// `spec`: the env-server's announcement. Its limits do not depend on the number of agents
+    /// (an agent opens it before it knows that number).
+    pub fn spec(&self) -> Result<SpecService, TransportError> {
+        self.node
+            .service_builder(&self.name("spec")?)
+            .publish_subscribe::<[u8]>()
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .max_publishers(2)
+            .max_subscribers(MAX_AGENTS + 6)
+            .max_nodes(MAX_AGENTS + 8)
+            .open_or_create()
+            .map_err(ipc_err("open spec"))
     }
 
     /// `query/<k>`: questions to agent `k` about its beliefs.
@@ -360,12 +388,14 @@ mod tests {
             let t = RunTransport::new(&run, 2, "test").unwrap();
             let svc = t.observations(1).unwrap();
             let sub = svc.subscriber_builder().create().unwrap();
-            let publ = svc.publisher_builder().create().unwrap();
-            let mut o = Observation::empty(1, 2);
-            o.header.step = 7;
-            publ.send_copy(o).unwrap();
+            let publ = svc.publisher_builder().initial_max_slice_len(3).create().unwrap();
+            let mut sample = publ.loan_slice(3).unwrap();
+            sample.user_header_mut().header.step = 7;
+            sample.payload_mut().copy_from_slice(&[1.0, 2.0, 3.0]);
+            sample.send().unwrap();
             let got = sub.receive().unwrap().expect("a sample");
-            assert_eq!(got.header.step, 7);
+            assert_eq!(got.user_header().header.step, 7);
+            assert_eq!(got.payload(), &[1.0, 2.0, 3.0]);
             assert!(!run_files(&run).is_empty());
         }
         remove_run_files(&run);

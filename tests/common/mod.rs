@@ -103,3 +103,10 @@ pub fn wait_exit(child: &mut Child, limit: Duration) -> (std::process::ExitStatu
         std::thread::sleep(Duration::from_millis(5));
     }
 }
+
+/// A received observation sample, decoded (an eavesdropper's view of the wire).
+pub fn decoded(h: &maal_shared::wire::ObsHeader, payload: &[f32]) -> maal_shared::wire::Observation {
+    let mut o = maal_shared::wire::Observation::default();
+    o.decode(h, payload).expect("a well-formed observation");
+    o
+}

@@ -10,7 +10,7 @@
 
 use maal_shared::config::MazeRules;
 use maal_shared::seeding::Rng;
-use maal_shared::spec::{AgentSpec, EnvSpec, GoalModel, Role, Space};
+use maal_shared::spec::{AgentSpec, EnvSpec, GoalModel, GoalTable, Role, Space};
 use maal_shared::wire::{ActionData, MAX_AGENTS};
 use rand::Rng as _;
 
@@ -61,6 +61,7 @@ pub fn maze_spec(maze: &Maze, rules: &MazeRules) -> EnvSpec {
         observes: (0..=followers).map(|i| (0..=followers).filter(|&j| j != i).collect()).collect(),
         n_cells: maze.n_cells(),
         max_steps: rules.max_steps,
+        goal_values: Some(GoalTable::of(maze, maze.n_cells(), maze.exit_letters.len(), ACTIONS.len())),
     }
 }
 

@@ -64,6 +64,7 @@ pub fn navigation_spec(config: &EnvConfig) -> EnvSpec {
         recognition,
         observes: graph,
         n_cells: 0,
+        goal_values: None,
         max_steps: config.max_steps,
     }
 }
