@@ -59,7 +59,7 @@ pub fn run(episodes: u64) -> Result<String> {
     }
     let mut maal_seconds = None;
     for (method, beta, pi) in configs {
-        let c = TrainConfig { method, beta, pi, episodes, checkpoint_every: episodes, ..Default::default() };
+        let c = TrainConfig { beta, pi, episodes, checkpoint_every: episodes, ..TrainConfig::for_method(method) };
         let dir = tmp.join(format!("{}-{}", method.name(), pi.name()));
         let t0 = Instant::now();
         let s = train_in_process(&c, &dir, &SessionOptions { quiet: true, ..Default::default() })?;

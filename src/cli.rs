@@ -6,11 +6,23 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use maal_shared::config::{EnvKind, Method, PiMode, TrainConfig};
+use maal_shared::config::{Algorithm, EnvKind, Method, PiMode, RecognizerKind, TrainConfig};
 
 fn parse_method(s: &str) -> Result<Method, String> {
     Method::parse(s)
         .ok_or_else(|| format!("unknown method {s:?}; choose one of {}", Method::ALL.map(|m| m.name()).join(", ")))
+}
+
+fn parse_algorithm(s: &str) -> Result<Algorithm, String> {
+    Algorithm::parse(s).ok_or_else(|| {
+        format!("unknown algorithm {s:?}; choose one of {}", Algorithm::ALL.map(|m| m.name()).join(", "))
+    })
+}
+
+fn parse_recognizer(s: &str) -> Result<RecognizerKind, String> {
+    RecognizerKind::parse(s).ok_or_else(|| {
+        format!("unknown recognizer {s:?}; choose one of {}", RecognizerKind::ALL.map(|m| m.name()).join(", "))
+    })
 }
 
 fn parse_env(s: &str) -> Result<EnvKind, String> {
@@ -34,9 +46,19 @@ pub struct TrainArgs {
     /// Maze file (default: the paper's Lead-Follow Maze, embedded)
     #[arg(long)]
     pub maze: Option<PathBuf>,
-    /// iql, ql, ql-maal, sarsa-maal (maze) or scripted (simple-navigation)
+    /// Shorthand for --algorithm, --recognizer and the policy input: iql, ql, ql-maal,
+    /// sarsa-maal (maze) or scripted (simple-navigation)
     #[arg(long, value_parser = parse_method)]
     pub method: Option<Method>,
+    /// The learner: q-learning or sarsa (maze), scripted (simple-navigation); overrides --method
+    #[arg(long, value_parser = parse_algorithm)]
+    pub algorithm: Option<Algorithm>,
+    /// The plan recognizer: dirichlet (maze) or boltzmann (simple-navigation)
+    #[arg(long, value_parser = parse_recognizer)]
+    pub recognizer: Option<RecognizerKind>,
+    /// Keep the recognised goal out of a follower's policy input (what iql does)
+    #[arg(long)]
+    pub no_recognition_input: bool,
     /// Legibility weight beta (default 0.01 for the MAAL methods, 0 otherwise)
     #[arg(long)]
     pub beta: Option<f64>,
@@ -66,6 +88,9 @@ impl TrainArgs {
         self.maze.is_some()
             || self.env.is_some()
             || self.method.is_some()
+            || self.algorithm.is_some()
+            || self.recognizer.is_some()
+            || self.no_recognition_input
             || self.beta.is_some()
             || self.pi.is_some()
             || self.episodes.is_some()
@@ -83,14 +108,35 @@ impl TrainArgs {
         };
         if let Some(k) = self.env {
             c.env.kind = k;
-            if k == EnvKind::SimpleNavigation && self.method.is_none() && c.method.is_tabular() {
-                c.method = Method::Scripted;
+            let said = self.method.is_some() || self.algorithm.is_some();
+            if k == EnvKind::SimpleNavigation && !said && c.algorithm.is_tabular() {
+                c.apply_method(Method::Scripted);
+            }
+            if self.recognizer.is_none() && c.method.is_none() {
+                c.recognizer = k.default_recognizer();
             }
         }
         if let Some(m) = self.method {
-            c.method = m;
+            c.apply_method(m);
             if !m.is_maal() && self.beta.is_none() {
                 c.beta = 0.0;
+            }
+        }
+        // a choice made on its own replaces the shorthand, unless it is the shorthand's own
+        let before = c.clone();
+        if let Some(a) = self.algorithm {
+            c.algorithm = a;
+        }
+        if let Some(r) = self.recognizer {
+            c.recognizer = r;
+        }
+        if self.no_recognition_input {
+            c.recognition_in_policy = false;
+        }
+        if let Some(m) = c.method {
+            let parts = (c.algorithm, c.recognizer, c.recognition_in_policy);
+            if parts != (before.algorithm, before.recognizer, before.recognition_in_policy) && parts != m.parts() {
+                c.method = None;
             }
         }
         if let Some(b) = self.beta {
@@ -131,7 +177,7 @@ pub fn default_out(c: &TrainConfig) -> PathBuf {
         EnvKind::Maze => String::new(),
         k => format!("{}_", k.name()),
     };
-    PathBuf::from("runs").join(format!("{domain}{}_beta{}_{}_seed{}", c.method.name(), c.beta, c.pi.name(), c.seed))
+    PathBuf::from("runs").join(format!("{domain}{}_beta{}_{}_seed{}", c.method_name(), c.beta, c.pi.name(), c.seed))
 }
 
 /// Refuse to write over a finished or started run unless asked to.

@@ -36,10 +36,10 @@ pub fn group_label(c: &TrainConfig) -> String {
     let maze =
         c.maze.as_ref().and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
     let maze = if maze == "default" { String::new() } else { format!(" [{maze}]") };
-    if c.method.is_maal() {
-        format!("{} beta={} {}{maze}", c.method.name(), c.beta, c.pi.name())
+    if c.is_maal() {
+        format!("{} beta={} {}{maze}", c.method_name(), c.beta, c.pi.name())
     } else {
-        format!("{}{maze}", c.method.name())
+        format!("{}{maze}", c.method_name())
     }
 }
 
@@ -325,12 +325,12 @@ pub fn report(dir: &Path) -> Result<PathBuf> {
         let mut lines: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
         for (label, rs) in &g {
             let c = &rs[0].config;
-            if !c.method.is_maal() {
+            if !c.is_maal() {
                 continue;
             }
             let row = rows.iter().find(|r| &r.label == label).expect("a row per group");
             let v = if pick == 0 { row.pcr } else { row.ptr };
-            lines.entry(format!("{} {}", c.method.name(), c.pi.name())).or_default().push((c.beta, v.0, v.1));
+            lines.entry(format!("{} {}", c.method_name(), c.pi.name())).or_default().push((c.beta, v.0, v.1));
         }
         let series: Series = lines
             .into_iter()

@@ -124,7 +124,7 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
             for (beta, pi) in combos {
                 for &seed in &seeds {
                     let mut c = base.clone();
-                    c.method = method;
+                    c.apply_method(method);
                     c.beta = beta;
                     c.pi = pi;
                     c.seed = seed;

@@ -43,16 +43,15 @@ fn fixture(root: &Path, name: &str, c: &TrainConfig, last: EpisodeMetrics, wall:
 fn report_tables_match_a_hand_computation_and_pictures_are_valid() {
     let tmp = tempfile::tempdir().unwrap();
     let maal = |seed| TrainConfig {
-        method: Method::QlMaal,
         beta: 0.1,
         pi: PiMode::Centralized,
         episodes: 10,
         seed,
-        ..Default::default()
+        ..TrainConfig::for_method(Method::QlMaal)
     };
     fixture(tmp.path(), "a0", &maal(0), row(0, true, 1.0, 1.0, 0.25), 2.0);
     fixture(tmp.path(), "a1", &maal(1), row(0, false, 0.0, 0.0, 1.0), 4.0);
-    let iql = TrainConfig { method: Method::Iql, beta: 0.0, episodes: 10, ..Default::default() };
+    let iql = TrainConfig { episodes: 10, ..TrainConfig::for_method(Method::Iql) };
     fixture(tmp.path(), "b0", &iql, row(0, true, 0.5, 1.0, 0.5), 1.0);
     std::fs::create_dir_all(tmp.path().join("not-a-run")).unwrap();
 
@@ -97,7 +96,7 @@ fn render_draws_greedy_trajectories_side_by_side() {
     let maze = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny.maze");
     let mut dirs = Vec::new();
     for (name, method, beta) in [("ql", Method::Ql, 0.0), ("maal", Method::QlMaal, 0.1)] {
-        let c = TrainConfig { method, beta, episodes: 3000, maze: Some(maze.clone()), ..Default::default() };
+        let c = TrainConfig { beta, episodes: 3000, maze: Some(maze.clone()), ..TrainConfig::for_method(method) };
         let d = tmp.path().join(name);
         maal::runner::train_in_process(
             &c,

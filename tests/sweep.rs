@@ -19,8 +19,8 @@ fn the_bundled_quick_sweep_expands_to_the_papers_grid() {
     names.sort();
     names.dedup();
     assert_eq!(names.len(), runs.len(), "run names are unique");
-    assert!(runs.iter().filter(|r| !r.config.method.is_maal()).all(|r| r.config.beta == 0.0));
-    assert_eq!(runs.iter().filter(|r| r.config.method == Method::QlMaal && r.config.beta == 0.1).count(), 4);
+    assert!(runs.iter().filter(|r| !r.config.is_maal()).all(|r| r.config.beta == 0.0));
+    assert_eq!(runs.iter().filter(|r| r.config.method == Some(Method::QlMaal) && r.config.beta == 0.1).count(), 4);
     assert!(runs.iter().all(|r| r.config.episodes == 100_000));
     let lfm = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/lfm.toml")).unwrap();
     assert_eq!(lfm.len(), 5 * (1 + 1 + 6 + 6));

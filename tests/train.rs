@@ -10,14 +10,13 @@ use maal_shared::config::{Method, PiMode, TrainConfig};
 
 fn tiny(method: Method, beta: f64, pi: PiMode, episodes: u64) -> TrainConfig {
     TrainConfig {
-        method,
         beta,
         pi,
         episodes,
         seed: 3,
         maze: Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny.maze")),
         checkpoint_every: 500,
-        ..Default::default()
+        ..TrainConfig::for_method(method)
     }
 }
 
@@ -73,8 +72,7 @@ fn resumed_run_equals_uninterrupted_run() {
             checkpoint_every: 500,
             seed: 11,
             pi,
-            method: Method::SarsaMaal,
-            ..Default::default()
+            ..TrainConfig::for_method(Method::SarsaMaal)
         };
         let whole = tempfile::tempdir().unwrap();
         let full = train_in_process(&c, whole.path(), &quiet()).unwrap();
@@ -205,4 +203,32 @@ fn cli_train_then_show_then_refuse_to_overwrite() {
         out.to_str().unwrap(),
     ]);
     assert!(!ok && msg.contains("--resume"), "{msg}");
+}
+
+#[test]
+fn a_shorthand_and_its_three_choices_are_the_same_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let maze = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny.maze");
+    let run = |name: &str, flags: &[&str]| {
+        let out = dir.path().join(name);
+        let base = ["train", "--maze", maze.to_str().unwrap(), "--episodes", "300", "--quiet", "--out"];
+        let (ok, msg) = maal(&[&base[..], &[out.to_str().unwrap()], flags].concat());
+        assert!(ok, "{name}: {msg}");
+        let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+        (std::fs::read_to_string(out.join("metrics.csv")).unwrap(), summary)
+    };
+    let (short, s1) = run("short", &["--method", "sarsa-maal"]);
+    let (long, s2) = run("long", &["--algorithm", "sarsa", "--recognizer", "dirichlet"]);
+    assert_eq!(short, long);
+    assert!(s1.contains("\"method\": \"sarsa-maal\"") && s2.contains("\"method\": \"sarsa-maal\""), "{s2}");
+    let (iql, _) = run("iql", &["--method", "iql"]);
+    let (no_input, s) = run("no-input", &["--no-recognition-input", "--beta", "0"]);
+    assert_eq!(iql, no_input);
+    assert!(s.contains("\"method\": \"iql\""), "{s}");
+    let (ql, _) = run("ql", &["--method", "ql"]);
+    assert_ne!(ql, iql, "the recognised goal in the follower's input changes the run");
+    let (ok, msg) = maal(&["train", "--recognizer", "lstm"]);
+    assert!(!ok && msg.contains("unknown recognizer") && msg.contains("boltzmann"), "{msg}");
+    let (ok, msg) = maal(&["train", "--recognizer", "boltzmann", "--episodes", "5"]);
+    assert!(!ok && msg.contains("not available on the maze"), "{msg}");
 }

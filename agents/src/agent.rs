@@ -163,7 +163,7 @@ impl MaalAgent {
             })?;
         let states = if has_goal {
             joint * n_goals
-        } else if config.method.uses_recognition() {
+        } else if config.recognition_in_policy {
             joint * (n_goals + 1)
         } else {
             joint
@@ -191,7 +191,7 @@ impl MaalAgent {
                 message: "action-inference needs the domain's goal model".into(),
             });
         }
-        let learner = if config.method.is_sarsa() {
+        let learner = if config.algorithm == maal_shared::config::Algorithm::Sarsa {
             Learner::Sarsa(Sarsa::from(&config.learner))
         } else {
             Learner::Q(QLearning::from(&config.learner))
@@ -477,7 +477,7 @@ impl MaalAgent {
         if let Some(g) = self.ep.goal {
             return joint * ng + g;
         }
-        if !self.config.method.uses_recognition() {
+        if !self.config.recognition_in_policy {
             return joint;
         }
         let pred =

@@ -353,7 +353,7 @@ pub fn run_session(
     let wall = t0.elapsed().as_secs_f64();
     let ran = end - start;
     let summary = RunSummary {
-        method: config.method.name().into(),
+        method: config.method_name(),
         beta: config.beta,
         pi: config.pi.name().into(),
         seed: config.seed,

@@ -36,11 +36,73 @@ impl PiMode {
     }
 }
 
-/// The training method.
+/// The learner that trains an agent's policy: the first of a method's three choices (learner,
+/// recognizer, shaping).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algorithm {
+    /// Tabular Q-learning (the maze).
+    QLearning,
+    /// Tabular SARSA (the maze).
+    Sarsa,
+    /// No learner: Simple Navigation's one-step lookahead (see [`Method::Scripted`]).
+    Scripted,
+}
+
+impl Algorithm {
+    pub const ALL: [Algorithm; 3] = [Algorithm::QLearning, Algorithm::Sarsa, Algorithm::Scripted];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::QLearning => "q-learning",
+            Algorithm::Sarsa => "sarsa",
+            Algorithm::Scripted => "scripted",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == s)
+    }
+
+    /// Whether it learns a tabular Q-function (the maze's learners).
+    pub fn is_tabular(self) -> bool {
+        matches!(self, Algorithm::QLearning | Algorithm::Sarsa)
+    }
+}
+
+/// How an observer recognises another agent's goal: the second choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RecognizerKind {
+    /// Dirichlet counts of the observed agent's actions per (cell, goal), learnt from revealed
+    /// goals (the maze).
+    Dirichlet,
+    /// A goal-directed Boltzmann model of the observed agent's moves (Simple Navigation).
+    Boltzmann,
+}
+
+impl RecognizerKind {
+    pub const ALL: [RecognizerKind; 2] = [RecognizerKind::Dirichlet, RecognizerKind::Boltzmann];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            RecognizerKind::Dirichlet => "dirichlet",
+            RecognizerKind::Boltzmann => "boltzmann",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == s)
+    }
+}
+
+/// A method by its shorthand name (the `--method` flag and `method` key): each stands for a
+/// learner, a recognizer, whether the recognised goal enters the policy's input, and whether
+/// the legibility reward is on (the shaping's `beta` and `pi` are their own keys).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Independent Q-learners: the follower sees only the state, no plan recognition.
+    /// Independent Q-learners: the follower's policy sees only the state, no recognised goal.
     Iql,
     /// Q-learning with plan recognition, beta = 0.
     Ql,
@@ -76,18 +138,19 @@ impl Method {
         matches!(self, Method::QlMaal | Method::SarsaMaal | Method::Scripted)
     }
 
-    /// Whether the method learns a tabular Q-function (the maze's learners).
-    pub fn is_tabular(self) -> bool {
-        !matches!(self, Method::Scripted)
+    /// The shorthand for these choices, if there is one (`ql` and `ql-maal` differ by beta).
+    pub fn of_parts(parts: (Algorithm, RecognizerKind, bool), beta: f64) -> Option<Method> {
+        Self::ALL.into_iter().find(|m| m.parts() == parts && (*m == Method::Scripted || m.is_maal() == (beta > 0.0)))
     }
 
-    /// Whether followers see their predicted goal.
-    pub fn uses_recognition(self) -> bool {
-        !matches!(self, Method::Iql)
-    }
-
-    pub fn is_sarsa(self) -> bool {
-        matches!(self, Method::SarsaMaal)
+    /// The learner, the recognizer, and whether the recognised goal enters the policy's input.
+    pub fn parts(self) -> (Algorithm, RecognizerKind, bool) {
+        match self {
+            Method::Iql => (Algorithm::QLearning, RecognizerKind::Dirichlet, false),
+            Method::Ql | Method::QlMaal => (Algorithm::QLearning, RecognizerKind::Dirichlet, true),
+            Method::SarsaMaal => (Algorithm::Sarsa, RecognizerKind::Dirichlet, true),
+            Method::Scripted => (Algorithm::Scripted, RecognizerKind::Boltzmann, true),
+        }
     }
 }
 
@@ -157,6 +220,14 @@ pub enum EnvKind {
 }
 
 impl EnvKind {
+    /// The recognizer this domain offers.
+    pub fn default_recognizer(self) -> RecognizerKind {
+        match self {
+            EnvKind::Maze => RecognizerKind::Dirichlet,
+            EnvKind::SimpleNavigation => RecognizerKind::Boltzmann,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             EnvKind::Maze => "maze",
@@ -318,9 +389,19 @@ impl EnvConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
-    pub method: Method,
-    /// Legibility weight beta (0 for `iql` and `ql`).
+    /// Shorthand for `algorithm`, `recognizer` and `recognition_in_policy` (and whether the
+    /// legibility reward is on); absent when those were chosen one by one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub method: Option<Method>,
+    /// The learner: q-learning, sarsa (the maze) or scripted (Simple Navigation).
+    pub algorithm: Algorithm,
+    /// The plan recognizer: dirichlet (the maze) or boltzmann (Simple Navigation).
+    pub recognizer: RecognizerKind,
+    /// Whether a follower's policy sees its recognised goal (`false` is `iql`).
+    pub recognition_in_policy: bool,
+    /// Legibility weight beta, the shaping (0 for `iql` and `ql`).
     pub beta: f64,
+    /// How P^i is obtained, the shaping's other half.
     pub pi: PiMode,
     pub episodes: u64,
     pub seed: u64,
@@ -351,7 +432,10 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            method: Method::QlMaal,
+            method: Some(Method::QlMaal),
+            algorithm: Algorithm::QLearning,
+            recognizer: RecognizerKind::Dirichlet,
+            recognition_in_policy: true,
             beta: 0.01,
             pi: PiMode::ObserverModel,
             episodes: 250_000,
@@ -419,13 +503,40 @@ impl TrainConfig {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
         let mut cfg: TrainConfig =
             toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
-        // beta defaults to 0 for the methods without the legibility reward
         let table: toml::Table = toml::from_str(&text).unwrap_or_default();
-        // Simple Navigation without a method runs the scripted agents
-        if cfg.env.kind == EnvKind::SimpleNavigation && !table.contains_key("method") {
-            cfg.method = Method::Scripted;
+        let given = |k: &str| table.contains_key(k);
+        let parts_given = ["algorithm", "recognizer", "recognition_in_policy"].map(given);
+        match (given("method"), parts_given.iter().any(|&g| g)) {
+            // the shorthand fills the choices the file does not make itself
+            (true, _) => {
+                let m = cfg.method.expect("parsed");
+                let (a, r, p) = m.parts();
+                if !parts_given[0] {
+                    cfg.algorithm = a;
+                }
+                if !parts_given[1] {
+                    cfg.recognizer = r;
+                }
+                if !parts_given[2] {
+                    cfg.recognition_in_policy = p;
+                }
+            }
+            // the choices one by one: no shorthand; the domain's recognizer unless said
+            (false, true) => {
+                cfg.method = None;
+                if !parts_given[1] {
+                    cfg.recognizer = cfg.env.kind.default_recognizer();
+                }
+            }
+            // nothing said: the domain's default method (Simple Navigation: the scripted agents)
+            (false, false) => {
+                if cfg.env.kind == EnvKind::SimpleNavigation {
+                    cfg.apply_method(Method::Scripted);
+                }
+            }
         }
-        if !cfg.method.is_maal() && !table.contains_key("beta") {
+        // beta defaults to 0 for the methods without the legibility reward
+        if cfg.method.is_some_and(|m| !m.is_maal()) && !given("beta") {
             cfg.beta = 0.0;
         }
         cfg.validate().map_err(|e| match e {
@@ -438,6 +549,46 @@ impl TrainConfig {
         Ok(cfg)
     }
 
+    /// A default config running `method`.
+    pub fn for_method(method: Method) -> Self {
+        let mut c = TrainConfig::default();
+        c.apply_method(method);
+        if !method.is_maal() {
+            c.beta = 0.0;
+        }
+        c
+    }
+
+    /// Choose the learner, recognizer and policy input by their shorthand.
+    pub fn apply_method(&mut self, method: Method) {
+        let (a, r, p) = method.parts();
+        self.method = Some(method);
+        self.algorithm = a;
+        self.recognizer = r;
+        self.recognition_in_policy = p;
+    }
+
+    /// The method's name: its shorthand, or `<algorithm>+<recognizer>` (with `-iql` when the
+    /// recognised goal stays out of the policy, and `-maal` when beta > 0).
+    pub fn method_name(&self) -> String {
+        let parts = (self.algorithm, self.recognizer, self.recognition_in_policy);
+        match self.method.or_else(|| Method::of_parts(parts, self.beta)) {
+            Some(m) => m.name().to_string(),
+            None => format!(
+                "{}+{}{}{}",
+                self.algorithm.name(),
+                self.recognizer.name(),
+                if self.recognition_in_policy { "" } else { "-iql" },
+                if self.beta > 0.0 { "-maal" } else { "" }
+            ),
+        }
+    }
+
+    /// Whether the legibility reward is part of the method (so beta may be above 0).
+    pub fn is_maal(&self) -> bool {
+        self.method.is_none_or(|m| m.is_maal())
+    }
+
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a config always serialises")
     }
@@ -448,12 +599,31 @@ impl TrainConfig {
         if !(self.beta.is_finite() && self.beta >= 0.0) {
             return bad(format!("beta must be a non-negative number, got {}", self.beta));
         }
-        if !self.method.is_maal() && self.beta != 0.0 {
-            return bad(format!(
-                "method {} trains without the legibility reward (beta = 0), got beta {}; use ql-maal or sarsa-maal",
-                self.method.name(),
-                self.beta
-            ));
+        if let Some(m) = self.method {
+            if !m.is_maal() && self.beta != 0.0 {
+                return bad(format!(
+                    "method {} trains without the legibility reward (beta = 0), got beta {}; use ql-maal or sarsa-maal",
+                    m.name(),
+                    self.beta
+                ));
+            }
+            let (a, r, p) = m.parts();
+            let clash = |key: &str, said: String, means: String| ConfigError::Field {
+                key: key.into(),
+                message: format!(
+                    "{key} = {said} contradicts method {} (which means {means}); give one or the other",
+                    m.name()
+                ),
+            };
+            if self.algorithm != a {
+                return Err(clash("algorithm", self.algorithm.name().into(), a.name().into()));
+            }
+            if self.recognizer != r {
+                return Err(clash("recognizer", self.recognizer.name().into(), r.name().into()));
+            }
+            if self.recognition_in_policy != p {
+                return Err(clash("recognition_in_policy", self.recognition_in_policy.to_string(), p.to_string()));
+            }
         }
         if self.episodes == 0 {
             return bad("episodes must be at least 1".into());
@@ -499,20 +669,40 @@ impl TrainConfig {
             return bad(format!("summary_window must be in (0, 1], got {}", self.summary_window));
         }
         self.env.validate()?;
-        if self.env.kind == EnvKind::SimpleNavigation && self.method.is_tabular() {
-            return Err(ConfigError::Field {
-                key: "method".into(),
-                message: format!(
-                    "method {} is tabular (the maze's); Simple Navigation runs `scripted` (neural learners come later)",
-                    self.method.name()
-                ),
-            });
+        let field = |key: &str, message: String| Err(ConfigError::Field { key: key.into(), message });
+        let key = if self.method.is_some() { "method" } else { "algorithm" };
+        match (self.env.kind, self.algorithm) {
+            (EnvKind::SimpleNavigation, a) if a.is_tabular() => {
+                return field(
+                    key,
+                    format!(
+                        "{} is tabular (the maze's); Simple Navigation runs `scripted` (neural learners come later)",
+                        self.method_name()
+                    ),
+                )
+            }
+            (EnvKind::Maze, a) if !a.is_tabular() => {
+                return field(key, format!("{} runs on simple-navigation, not on the maze", self.method_name()))
+            }
+            _ => {}
         }
-        if self.env.kind == EnvKind::Maze && !self.method.is_tabular() {
-            return Err(ConfigError::Field {
-                key: "method".into(),
-                message: format!("method {} runs on simple-navigation, not on the maze", self.method.name()),
-            });
+        let key = if self.method.is_some() { "method" } else { "recognizer" };
+        if self.recognizer != self.env.kind.default_recognizer() {
+            return field(
+                key,
+                format!(
+                    "recognizer {} is not available on the {} (it has {})",
+                    self.recognizer.name(),
+                    self.env.kind.name(),
+                    self.env.kind.default_recognizer().name()
+                ),
+            );
+        }
+        if self.env.kind == EnvKind::SimpleNavigation && !self.recognition_in_policy {
+            return field(
+                "recognition_in_policy",
+                "the scripted agents always drive to their recognised target".into(),
+            );
         }
         if let Some(k) = self.followers {
             if k == 0 || k + 1 > crate::wire::MAX_AGENTS {
@@ -595,6 +785,50 @@ mod tests {
         std::fs::write(&p, "method = \"ql\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
         let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
         assert!(e.contains("nav.toml:1:") && e.contains("tabular"), "{e}");
+    }
+
+    #[test]
+    fn a_method_is_three_choices_and_the_shorthands_still_work() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.toml");
+        let read = |body: &str| {
+            std::fs::write(&p, body).unwrap();
+            TrainConfig::from_toml_file(&p)
+        };
+        // a shorthand sets the three choices
+        let c = read("method = \"iql\"\n").unwrap();
+        assert_eq!(
+            (c.algorithm, c.recognizer, c.recognition_in_policy, c.beta),
+            (Algorithm::QLearning, RecognizerKind::Dirichlet, false, 0.0)
+        );
+        assert_eq!(c.method_name(), "iql");
+        // the choices one by one; a combination with a shorthand is named by it
+        let c = read("algorithm = \"sarsa\"\nbeta = 0.1\n").unwrap();
+        assert_eq!((c.method, c.algorithm, c.method_name().as_str()), (None, Algorithm::Sarsa, "sarsa-maal"));
+        let c = read("algorithm = \"sarsa\"\nbeta = 0.0\n").unwrap();
+        assert_eq!(c.method_name(), "sarsa+dirichlet");
+        let c = read("recognition_in_policy = false\nbeta = 0.0\n").unwrap();
+        assert_eq!(c.method_name(), "iql");
+        // the written config reads back the same
+        std::fs::write(&p, c.to_toml()).unwrap();
+        assert_eq!(TrainConfig::from_toml_file(&p).unwrap(), c);
+        let c = TrainConfig::for_method(Method::SarsaMaal);
+        std::fs::write(&p, c.to_toml()).unwrap();
+        assert_eq!(TrainConfig::from_toml_file(&p).unwrap(), c);
+        // a choice that contradicts the shorthand, or that the domain lacks, names its line
+        let e = read("method = \"ql-maal\"\nalgorithm = \"sarsa\"\n").unwrap_err().to_string();
+        assert!(e.contains("m.toml:2:") && e.contains("contradicts method ql-maal"), "{e}");
+        let e = read("recognizer = \"boltzmann\"\n").unwrap_err().to_string();
+        assert!(e.contains("m.toml:1:") && e.contains("not available on the maze"), "{e}");
+        let e = read("algorithm = \"scripted\"\n").unwrap_err().to_string();
+        assert!(e.contains("m.toml:1:") && e.contains("not on the maze"), "{e}");
+        let e = read("algorithm = \"dqn\"\n").unwrap_err().to_string();
+        assert!(e.contains("m.toml") && e.contains("dqn"), "{e}");
+        // Simple Navigation's defaults
+        let c = read("[env]\nkind = \"simple-navigation\"\n").unwrap();
+        assert_eq!((c.method, c.recognizer), (Some(Method::Scripted), RecognizerKind::Boltzmann));
+        let c = read("algorithm = \"scripted\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
+        assert_eq!((c.recognizer, c.method_name().as_str()), (RecognizerKind::Boltzmann, "scripted"));
     }
 
     #[test]
