@@ -5,13 +5,14 @@
 //! ([`estimators`]), the tabular MAAL agent ([`agent`]), Simple Navigation's scripted agents
 //! with their Boltzmann recognizer ([`navigation`]), and the [`actor::Agent`] seam every runtime
 //! drives. The state machines know no transport (the iceoryx2 event loop is [`process`]); an
-//! agent sees only the messages of `maal_shared::wire` and the declared `EnvSpec`. (Until the
-//! spec handshake exists, [`actor::build`] still makes the maze from `maal-env-server`.)
+//! agent sees only the messages of `maal_shared::wire` and the `EnvSpec` the env-server
+//! announces. Neural networks (layers, losses, optimisers) are [`nn`].
 
 pub mod actor;
 pub mod agent;
 pub mod estimators;
 pub mod navigation;
+pub mod nn;
 pub mod process;
 pub mod q_learning;
 pub mod recognizer;

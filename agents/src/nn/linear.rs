@@ -1,0 +1,119 @@
+//! `y = x W^T + b`, PyTorch's `nn.Linear`.
+
+use ndarray::{Array1, Array2, Axis};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::optim::Parameters;
+use super::F;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Linear {
+    /// `(out, in)`.
+    pub w: Array2<F>,
+    pub b: Array1<F>,
+    #[serde(skip)]
+    pub gw: Array2<F>,
+    #[serde(skip)]
+    pub gb: Array1<F>,
+}
+
+/// `U(-bound, bound)` entries from `rng`.
+pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R, shape: (usize, usize), bound: F) -> Array2<F> {
+    Array2::from_shape_simple_fn(shape, || rng.random_range(-bound..=bound))
+}
+
+impl Linear {
+    /// PyTorch's default: weights by `kaiming_uniform_(a = sqrt(5))` and biases alike, which is
+    /// `U(-1/sqrt(in), 1/sqrt(in))` for both.
+    pub fn new<R: Rng + ?Sized>(inputs: usize, outputs: usize, rng: &mut R) -> Self {
+        let bound = 1.0 / (inputs.max(1) as F).sqrt();
+        let w = uniform(rng, (outputs, inputs), bound);
+        let b = uniform(rng, (1, outputs), bound).into_shape_with_order(outputs).expect("a row");
+        Self::from_weights(w, b)
+    }
+
+    pub fn from_weights(w: Array2<F>, b: Array1<F>) -> Self {
+        let (gw, gb) = (Array2::zeros(w.raw_dim()), Array1::zeros(b.raw_dim()));
+        Linear { w, b, gw, gb }
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.w.ncols()
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.w.nrows()
+    }
+
+    pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
+        let mut y = x.dot(&self.w.t());
+        y += &self.b;
+        y
+    }
+
+    /// Add `dL/dW`, `dL/db` for input `x` and output gradient `gy`; return `dL/dx`.
+    pub fn backward(&mut self, x: &Array2<F>, gy: &Array2<F>) -> Array2<F> {
+        self.ensure_grads();
+        self.gw += &gy.t().dot(x);
+        self.gb += &gy.sum_axis(Axis(0));
+        gy.dot(&self.w)
+    }
+
+    /// Gradients are not checkpointed; a restored layer gets zeroed ones.
+    pub(crate) fn ensure_grads(&mut self) {
+        if self.gw.raw_dim() != self.w.raw_dim() {
+            self.gw = Array2::zeros(self.w.raw_dim());
+            self.gb = Array1::zeros(self.b.raw_dim());
+        }
+    }
+}
+
+impl Parameters for Linear {
+    fn visit(&mut self, f: &mut dyn FnMut(&mut [F], &mut [F])) {
+        self.ensure_grads();
+        f(self.w.as_slice_mut().expect("standard layout"), self.gw.as_slice_mut().expect("standard layout"));
+        f(self.b.as_slice_mut().expect("standard layout"), self.gb.as_slice_mut().expect("standard layout"));
+    }
+
+    fn values(&self, f: &mut dyn FnMut(&[F])) {
+        f(self.w.as_slice().expect("standard layout"));
+        f(self.b.as_slice().expect("standard layout"));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::check::*;
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn pytorch_initialisation_bounds_and_seeded() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+        let l = Linear::new(16, 8, &mut rng);
+        assert_eq!((l.outputs(), l.inputs()), (8, 16));
+        assert!(l.w.iter().chain(&l.b).all(|x| x.abs() <= 0.25));
+        let spread = l.w.iter().fold(0.0 as F, |m, x| m.max(x.abs()));
+        assert!(spread > 0.2, "uses the whole range: {spread}");
+        let again = Linear::new(16, 8, &mut rand_pcg::Pcg64::seed_from_u64(1));
+        assert_eq!(l, again);
+    }
+
+    #[test]
+    fn backward_matches_finite_differences() {
+        let l = Linear::from_weights(matrix(3, 4, 1), matrix(1, 3, 2).row(0).to_owned());
+        let x = matrix(5, 4, 3);
+        let dir = matrix(5, 3, 4);
+        let mut a = l.clone();
+        let gx = a.backward(&x, &dir);
+        let num_x = numeric_grad(&x, 1e-2, |x| dot(&l.forward(x), &dir));
+        assert_close(gx.as_slice().unwrap(), num_x.as_slice().unwrap(), 2e-3, "dx");
+        let num_w = numeric_grad(&l.w, 1e-2, |w| dot(&Linear::from_weights(w.clone(), l.b.clone()).forward(&x), &dir));
+        assert_close(a.gw.as_slice().unwrap(), num_w.as_slice().unwrap(), 2e-3, "dW");
+        let b2 = l.b.clone().insert_axis(Axis(0));
+        let num_b =
+            numeric_grad(&b2, 1e-2, |b| dot(&Linear::from_weights(l.w.clone(), b.row(0).to_owned()).forward(&x), &dir));
+        assert_close(a.gb.as_slice().unwrap(), num_b.as_slice().unwrap(), 2e-3, "db");
+    }
+}

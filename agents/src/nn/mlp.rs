@@ -1,0 +1,156 @@
+//! A multilayer perceptron: `Linear` layers with one hidden activation between them and an
+//! output activation after the last (identity for Q-values, tanh for a DDPG actor).
+
+use ndarray::Array2;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::{Activation, Linear, Parameters, F};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+    pub hidden: Activation,
+    pub output: Activation,
+}
+
+/// What the backward pass needs: each layer's input, pre-activation and output.
+#[derive(Debug, Clone, Default)]
+pub struct MlpCache {
+    inputs: Vec<Array2<F>>,
+    pre: Vec<Array2<F>>,
+    /// The network's output.
+    pub out: Array2<F>,
+}
+
+impl Mlp {
+    /// `sizes = [in, hidden.., out]`.
+    pub fn new<R: Rng + ?Sized>(sizes: &[usize], hidden: Activation, output: Activation, rng: &mut R) -> Self {
+        assert!(sizes.len() >= 2, "an MLP needs an input and an output size");
+        let layers = sizes.windows(2).map(|w| Linear::new(w[0], w[1], rng)).collect();
+        Mlp { layers, hidden, output }
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.layers[0].inputs()
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.layers.last().expect("layers").outputs()
+    }
+
+    fn activation(&self, k: usize) -> Activation {
+        if k + 1 == self.layers.len() {
+            self.output
+        } else {
+            self.hidden
+        }
+    }
+
+    /// Inference.
+    pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
+        let mut h = x.clone();
+        for (k, l) in self.layers.iter().enumerate() {
+            h = l.forward(&h);
+            self.activation(k).apply(&mut h);
+        }
+        h
+    }
+
+    /// The forward pass, keeping what [`Mlp::backward`] needs.
+    pub fn forward_cached(&self, x: &Array2<F>) -> MlpCache {
+        let mut cache = MlpCache::default();
+        let mut h = x.clone();
+        for (k, l) in self.layers.iter().enumerate() {
+            let z = l.forward(&h);
+            cache.inputs.push(h);
+            let mut y = z.clone();
+            self.activation(k).apply(&mut y);
+            cache.pre.push(z);
+            h = y;
+        }
+        cache.out = h;
+        cache
+    }
+
+    /// Add the parameter gradients for output gradient `gy`; return the input's gradient.
+    pub fn backward(&mut self, cache: &MlpCache, gy: &Array2<F>) -> Array2<F> {
+        let mut g = gy.clone();
+        for k in (0..self.layers.len()).rev() {
+            let y = if k + 1 == self.layers.len() { &cache.out } else { &cache.inputs[k + 1] };
+            self.activation(k).backward(&cache.pre[k], y, &mut g);
+            g = self.layers[k].backward(&cache.inputs[k], &g);
+        }
+        g
+    }
+
+    /// Whether `other` has the same layer sizes (a checkpoint check).
+    pub fn same_shape(&self, other: &Mlp) -> bool {
+        self.layers.len() == other.layers.len()
+            && self.layers.iter().zip(&other.layers).all(|(a, b)| a.w.dim() == b.w.dim() && a.b.dim() == b.b.dim())
+    }
+
+    /// `in-h1-..-out`, for error messages.
+    pub fn shape_name(&self) -> String {
+        let mut v = vec![self.inputs().to_string()];
+        v.extend(self.layers.iter().map(|l| l.outputs().to_string()));
+        v.join("-")
+    }
+}
+
+impl Parameters for Mlp {
+    fn visit(&mut self, f: &mut dyn FnMut(&mut [F], &mut [F])) {
+        for l in &mut self.layers {
+            l.visit(f);
+        }
+    }
+
+    fn values(&self, f: &mut dyn FnMut(&[F])) {
+        for l in &self.layers {
+            l.values(f);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::check::*;
+    use super::*;
+    use rand::SeedableRng;
+
+    fn flat(m: &mut Mlp) -> Vec<F> {
+        let mut v = Vec::new();
+        m.visit(&mut |_, g| v.extend_from_slice(g));
+        v
+    }
+
+    #[test]
+    fn backward_matches_finite_differences_for_every_activation() {
+        for (hidden, output) in [
+            (Activation::Tanh, Activation::Identity),
+            (Activation::Elu, Activation::Tanh),
+            (Activation::Relu, Activation::Identity),
+        ] {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+            let net = Mlp::new(&[4, 6, 5, 3], hidden, output, &mut rng);
+            let x = matrix(5, 4, 1);
+            let dir = matrix(5, 3, 2);
+            let mut a = net.clone();
+            let cache = a.forward_cached(&x);
+            assert_eq!(cache.out, net.forward(&x));
+            let gx = a.backward(&cache, &dir);
+            // a smaller step for ReLU, whose kink a wide step may straddle
+            let h = if hidden == Activation::Relu { 1e-3 } else { 1e-2 };
+            let num = numeric_grad(&x, h, |x| dot(&net.forward(x), &dir));
+            assert_close(gx.as_slice().unwrap(), num.as_slice().unwrap(), 3e-3, &format!("{hidden:?} dx"));
+            // every weight of the first layer (the longest chain)
+            let num_w = numeric_grad(&net.layers[0].w, h, |w| {
+                let mut n = net.clone();
+                n.layers[0].w = w.clone();
+                dot(&n.forward(&x), &dir)
+            });
+            let gw = flat(&mut a);
+            assert_close(&gw[..num_w.len()], num_w.as_slice().unwrap(), 3e-3, &format!("{hidden:?} dW0"));
+        }
+    }
+}
