@@ -109,15 +109,19 @@ enum Command {
         #[arg(long)]
         run: Option<PathBuf>,
     },
-    /// Throughput against baselines run in the same command: `bench` (in-process), `bench ipc`
-    /// or `bench particle`
+    /// Throughput against baselines run in the same command: `bench` (in-process), `bench ipc`,
+    /// `bench particle` or `bench nn`
     Bench {
-        /// inprocess, ipc (the multi-process runtime) or particle (the particle world)
-        #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc", "particle"])]
+        /// inprocess, ipc (the multi-process runtime), particle (the particle world) or nn (the
+        /// network module against PyTorch)
+        #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc", "particle", "nn"])]
         target: String,
         /// Episodes per configuration (default 250000 in-process, 3000 ipc, 20000 particle)
         #[arg(long)]
         episodes: Option<u64>,
+        /// DQN updates to time (`bench nn`; default 2000, LSTM steps a twentieth of it)
+        #[arg(long)]
+        updates: Option<u32>,
     },
 }
 
@@ -217,7 +221,8 @@ fn run() -> Result<()> {
             print!("{}", maal::particle::replay_traces(&traces)?)
         }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
-        Command::Bench { target, episodes } => match target.as_str() {
+        Command::Bench { target, episodes, updates } => match target.as_str() {
+            "nn" => print!("{}", maal::bench_nn::bench(updates.unwrap_or(2000))?),
             "ipc" => print!("{}", maal::bench::run_ipc(episodes.unwrap_or(3000))?),
             "particle" => print!("{}", maal::particle::bench(episodes.unwrap_or(20_000))?),
             _ => print!("{}", maal::bench::run(episodes.unwrap_or(250_000))?),

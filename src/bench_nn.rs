@@ -1,0 +1,166 @@
+//! `maal bench nn`: our `nn` layers against PyTorch on the work the learners do, measured in the
+//! same command (PyTorch when `MAAL_PYTHON`, default `python3`, can import torch; "skipped"
+//! otherwise). Both sides run one thread.
+//! - a DQN update: a 2x64 MLP (ReLU) on a batch of 64, the target network's forward, Huber
+//!   loss on the taken actions, backward, Adam;
+//! - an LSTM(64) step of the recognizer: 25 steps, batch 32, a linear head with softmax
+//!   cross-entropy at every step, BPTT, Adam.
+
+use std::fmt::Write as _;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use ndarray::{Array2, Axis};
+use rand::{Rng, SeedableRng};
+
+use maal_agents::nn::{loss, Activation, Adam, Linear, Lstm, LstmState, Mlp, Parameters, F};
+
+const OBS: usize = 32;
+const ACTIONS: usize = 5;
+const BATCH: usize = 64;
+const SEQ: usize = 25;
+const SEQ_BATCH: usize = 32;
+const SEQ_IN: usize = 16;
+const HIDDEN: usize = 64;
+const GOALS: usize = 6;
+
+fn random(rng: &mut rand_pcg::Pcg64, r: usize, c: usize) -> Array2<F> {
+    Array2::from_shape_simple_fn((r, c), || rng.random_range(-1.0..1.0))
+}
+
+/// Seconds per DQN update, over `n` updates.
+fn dqn_updates(n: u32) -> f64 {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    let mut q = Mlp::new(&[OBS, 64, 64, ACTIONS], Activation::Relu, Activation::Identity, &mut rng);
+    let target = q.clone();
+    let mut opt = Adam::new(2.5e-4);
+    let (obs, next) = (random(&mut rng, BATCH, OBS), random(&mut rng, BATCH, OBS));
+    let actions: Vec<usize> = (0..BATCH).map(|_| rng.random_range(0..ACTIONS)).collect();
+    let rewards: Vec<F> = (0..BATCH).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let t0 = Instant::now();
+    for _ in 0..n {
+        let next_q = target.forward(&next);
+        let c = q.forward_cached(&obs);
+        // the TD target on the taken action, the other entries their own prediction (no gradient)
+        let mut goal = c.out.clone();
+        for (b, row) in next_q.axis_iter(Axis(0)).enumerate() {
+            let best = row.fold(F::NEG_INFINITY, |m, &x| m.max(x));
+            goal[[b, actions[b]]] = rewards[b] + 0.99 * best;
+        }
+        let (_, g) = loss::huber(&c.out, &goal);
+        q.zero_grad();
+        q.backward(&c, &g);
+        opt.step(&mut q);
+    }
+    std::hint::black_box(&q);
+    t0.elapsed().as_secs_f64() / n as f64
+}
+
+/// Seconds per LSTM recognizer step, over `n` steps.
+fn lstm_steps(n: u32) -> f64 {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(2);
+    let mut lstm = Lstm::new(SEQ_IN, HIDDEN, &mut rng);
+    let mut head = Linear::new(HIDDEN, GOALS, &mut rng);
+    let (mut opt_l, mut opt_h) = (Adam::new(1e-3), Adam::new(1e-3));
+    let xs: Vec<Array2<F>> = (0..SEQ).map(|_| random(&mut rng, SEQ_BATCH, SEQ_IN)).collect();
+    let targets: Vec<Option<usize>> = (0..SEQ_BATCH).map(|_| Some(rng.random_range(0..GOALS))).collect();
+    let t0 = Instant::now();
+    for _ in 0..n {
+        lstm.zero_grad();
+        head.zero_grad();
+        let cache = lstm.forward_seq(&xs, LstmState::zeros(SEQ_BATCH, HIDDEN));
+        let mut g_out = Vec::with_capacity(SEQ);
+        for h in &cache.outputs {
+            let logits = head.forward(h);
+            let (_, g) = loss::cross_entropy(&logits, &targets);
+            g_out.push(head.backward(h, &(g / SEQ as F)));
+        }
+        lstm.backward_seq(&cache, &g_out);
+        opt_l.step(&mut lstm);
+        opt_h.step(&mut head);
+    }
+    std::hint::black_box(&lstm);
+    t0.elapsed().as_secs_f64() / n as f64
+}
+
+const TORCH_BENCH: &str = r#"
+import sys, time, torch
+torch.set_num_threads(1)
+torch.manual_seed(0)
+n_dqn, n_lstm = int(sys.argv[1]), int(sys.argv[2])
+OBS, A, B = 32, 5, 64
+q = torch.nn.Sequential(torch.nn.Linear(OBS, 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(), torch.nn.Linear(64, A))
+tq = torch.nn.Sequential(torch.nn.Linear(OBS, 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(), torch.nn.Linear(64, A))
+opt = torch.optim.Adam(q.parameters(), lr=2.5e-4)
+obs, nxt = torch.rand(B, OBS) * 2 - 1, torch.rand(B, OBS) * 2 - 1
+acts, rew = torch.randint(0, A, (B,)), torch.rand(B) * 2 - 1
+def dqn():
+    with torch.no_grad():
+        target = rew + 0.99 * tq(nxt).max(1).values
+    pred = q(obs).gather(1, acts.unsqueeze(1)).squeeze(1)
+    loss = torch.nn.functional.huber_loss(pred, target)
+    opt.zero_grad(); loss.backward(); opt.step()
+for _ in range(20): dqn()
+t0 = time.perf_counter()
+for _ in range(n_dqn): dqn()
+t_dqn = (time.perf_counter() - t0) / n_dqn
+lstm, head = torch.nn.LSTM(16, 64), torch.nn.Linear(64, 6)
+opt2 = torch.optim.Adam(list(lstm.parameters()) + list(head.parameters()), lr=1e-3)
+xs, ys = torch.rand(25, 32, 16) * 2 - 1, torch.randint(0, 6, (32,))
+def rec():
+    out, _ = lstm(xs)
+    logits = head(out)
+    loss = torch.nn.functional.cross_entropy(logits.reshape(-1, 6), ys.repeat(25))
+    opt2.zero_grad(); loss.backward(); opt2.step()
+for _ in range(3): rec()
+t0 = time.perf_counter()
+for _ in range(n_lstm): rec()
+print(t_dqn, (time.perf_counter() - t0) / n_lstm)
+"#;
+
+/// PyTorch's seconds per DQN update and per LSTM step, or why it could not run.
+fn torch(n_dqn: u32, n_lstm: u32) -> std::result::Result<(f64, f64), String> {
+    let python = std::env::var("MAAL_PYTHON").unwrap_or_else(|_| "python3".into());
+    let out = std::process::Command::new(&python)
+        .args(["-c", TORCH_BENCH, &n_dqn.to_string(), &n_lstm.to_string()])
+        .output()
+        .map_err(|e| format!("{python} not found ({e})"))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(format!("{python}: {}", err.lines().last().unwrap_or("failed")));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: Vec<f64> = text.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    match v[..] {
+        [a, b] => Ok((a, b)),
+        _ => Err(format!("{python}: bad output {text:?}")),
+    }
+}
+
+/// `maal bench nn`.
+pub fn bench(updates: u32) -> Result<String> {
+    let n_lstm = (updates / 20).max(10);
+    let mut out =
+        format!("maal bench nn --updates {updates}   (one thread; DQN updates {updates}, LSTM steps {n_lstm})\n");
+    // warm up, then time
+    dqn_updates(20);
+    let ours = (dqn_updates(updates), lstm_steps(n_lstm));
+    let theirs = torch(updates, n_lstm);
+    writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "ours", "PyTorch", "speed-up")?;
+    let line = |name: &str, us: f64, them: Option<f64>| {
+        let (t, r) = match them {
+            Some(t) => (format!("{:.1} us", t * 1e6), format!("{:.1}x", t / us)),
+            None => ("skipped".into(), "-".into()),
+        };
+        format!("{name:<58} {:>12} {t:>12} {r:>12}\n", format!("{:.1} us", us * 1e6))
+    };
+    out += &line("DQN update: 2x64 MLP, batch 64, Huber, Adam", ours.0, theirs.as_ref().ok().map(|t| t.0));
+    out += &line("LSTM(64) recognizer: 25 steps, batch 32, CE, BPTT, Adam", ours.1, theirs.as_ref().ok().map(|t| t.1));
+    if let Err(e) = &theirs {
+        writeln!(out, "PyTorch skipped: {e}")?;
+    }
+    writeln!(out, "targets: DQN update >= 7x PyTorch, LSTM step >= 1x")?;
+    writeln!(out, "reproduce: maal bench nn --updates {updates}   (MAAL_PYTHON=path/to/python with torch)")
+        .context("format")?;
+    Ok(out)
+}
