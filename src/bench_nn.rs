@@ -64,17 +64,20 @@ fn lstm_steps(n: u32) -> f64 {
     let (mut opt_l, mut opt_h) = (Adam::new(1e-3), Adam::new(1e-3));
     let xs: Vec<Array2<F>> = (0..SEQ).map(|_| random(&mut rng, SEQ_BATCH, SEQ_IN)).collect();
     let targets: Vec<Option<usize>> = (0..SEQ_BATCH).map(|_| Some(rng.random_range(0..GOALS))).collect();
+    let all_targets: Vec<Option<usize>> = (0..SEQ).flat_map(|_| targets.iter().copied()).collect();
     let t0 = Instant::now();
     for _ in 0..n {
         lstm.zero_grad();
         head.zero_grad();
         let cache = lstm.forward_seq(&xs, LstmState::zeros(SEQ_BATCH, HIDDEN));
-        let mut g_out = Vec::with_capacity(SEQ);
-        for h in &cache.outputs {
-            let logits = head.forward(h);
-            let (_, g) = loss::cross_entropy(&logits, &targets);
-            g_out.push(head.backward(h, &(g / SEQ as F)));
-        }
+        // the head over every step at once, as PyTorch's line does
+        let views: Vec<_> = cache.outputs.iter().map(|h| h.view()).collect();
+        let h_all = ndarray::concatenate(Axis(0), &views).expect("one batch size");
+        let logits = head.forward(&h_all);
+        let (_, g) = loss::cross_entropy(&logits, &all_targets);
+        let g_h = head.backward(&h_all, &g);
+        let g_out: Vec<Array2<F>> =
+            (0..SEQ).map(|t| g_h.slice(ndarray::s![t * SEQ_BATCH..(t + 1) * SEQ_BATCH, ..]).to_owned()).collect();
         lstm.backward_seq(&cache, &g_out);
         opt_l.step(&mut lstm);
         opt_h.step(&mut head);

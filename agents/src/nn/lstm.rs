@@ -17,6 +17,21 @@ fn sigmoid(x: F) -> F {
     1.0 / (1.0 + (-x).exp())
 }
 
+/// `tanh` through one `exp` (libm's `tanhf` is several times slower), with a series near 0
+/// where the quotient would cancel: within 2e-7 of `tanh` everywhere.
+pub(crate) fn tanh(x: F) -> F {
+    let a = x.abs();
+    if a < 0.04 {
+        let x2 = x * x;
+        return x * (1.0 - x2 * (1.0 / 3.0 - x2 * (2.0 / 15.0)));
+    }
+    if a > 9.0 {
+        return x.signum();
+    }
+    let t = 1.0 - 2.0 / ((2.0 * a).exp() + 1.0);
+    t.copysign(x)
+}
+
 /// The weights of a recurrent layer with `k` gates: `w_ih (k H, in)`, `w_hh (k H, H)`, biases.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Gates {
@@ -131,11 +146,14 @@ impl LstmState {
 /// What BPTT needs from a forward pass over a sequence.
 #[derive(Debug, Clone)]
 pub struct LstmCache {
-    xs: Vec<Array2<F>>,
+    /// The inputs of every step, stacked: `(T batch, in)`.
+    x_all: Array2<F>,
     /// `states[t]` is the state before step `t` (`states[0]` the initial one).
     states: Vec<LstmState>,
     /// Gate activations `[i f g o]` of each step, `(batch, 4 H)`.
     acts: Vec<Array2<F>>,
+    /// `tanh(c_t)` of each step.
+    tcs: Vec<Array2<F>>,
     /// The outputs `h_1 .. h_T`.
     pub outputs: Vec<Array2<F>>,
 }
@@ -155,14 +173,15 @@ impl Lstm {
         self.gates.w_ih.ncols()
     }
 
-    /// One step: the gate activations and the next state.
-    fn cell(&self, x: &Array2<F>, s: &LstmState) -> (Array2<F>, LstmState) {
+    /// One step from the input side's pre-activation `a` (`x W_ih^T + b_ih`): the gate
+    /// activations, the next state and `tanh(c')`.
+    fn cell(&self, mut a: Array2<F>, s: &LstmState) -> (Array2<F>, LstmState, Array2<F>) {
         let hd = self.hidden;
-        let mut a = self.gates.input_part(x);
-        a += &self.gates.hidden_part(&s.h);
+        ndarray::linalg::general_mat_mul(1.0, &s.h, &self.gates.w_hh.t(), 1.0, &mut a);
+        a += &self.gates.b_hh;
         for (k, mut col) in a.axis_chunks_iter_mut(Axis(1), hd).enumerate() {
             if k == 2 {
-                col.mapv_inplace(F::tanh);
+                col.mapv_inplace(tanh);
             } else {
                 col.mapv_inplace(sigmoid);
             }
@@ -173,23 +192,37 @@ impl Lstm {
             a.slice(s![.., 2 * hd..3 * hd]),
             a.slice(s![.., 3 * hd..]),
         );
-        let c = &f * &s.c + &i * &g;
-        let h = &o * &c.mapv(F::tanh);
-        (a, LstmState { h, c })
+        let c = Zip::from(&f).and(&s.c).and(&i).and(&g).map_collect(|&f, &c, &i, &g| f * c + i * g);
+        let tc = c.mapv(tanh);
+        let h = &o * &tc;
+        (a, LstmState { h, c }, tc)
     }
 
     /// One step for inference.
     pub fn step(&self, x: &Array2<F>, s: &LstmState) -> LstmState {
-        self.cell(x, s).1
+        self.cell(self.gates.input_part(x), s).1
     }
 
-    /// Run over `xs` (each `(batch, in)`) from state `s0`, keeping what BPTT needs.
+    /// Run over `xs` (each `(batch, in)`) from state `s0`, keeping what BPTT needs. The input
+    /// side of every step is one matrix product over the whole sequence.
     pub fn forward_seq(&self, xs: &[Array2<F>], s0: LstmState) -> LstmCache {
-        let mut cache = LstmCache { xs: xs.to_vec(), states: vec![s0], acts: Vec::new(), outputs: Vec::new() };
-        for x in xs {
-            let (a, s) = self.cell(x, cache.states.last().expect("a state"));
+        let batch = s0.h.nrows();
+        let views: Vec<_> = xs.iter().map(|x| x.view()).collect();
+        let x_all = ndarray::concatenate(Axis(0), &views).expect("steps of one batch size");
+        let pre = self.gates.input_part(&x_all);
+        let mut cache = LstmCache {
+            x_all,
+            states: vec![s0],
+            acts: Vec::with_capacity(xs.len()),
+            tcs: Vec::with_capacity(xs.len()),
+            outputs: Vec::with_capacity(xs.len()),
+        };
+        for t in 0..xs.len() {
+            let a = pre.slice(s![t * batch..(t + 1) * batch, ..]).to_owned();
+            let (a, s, tc) = self.cell(a, cache.states.last().expect("a state"));
             cache.outputs.push(s.h.clone());
             cache.acts.push(a);
+            cache.tcs.push(tc);
             cache.states.push(s);
         }
         cache
@@ -199,25 +232,26 @@ impl Lstm {
     /// Adds the weight gradients; returns the inputs' gradients.
     pub fn backward_seq(&mut self, cache: &LstmCache, g_out: &[Array2<F>]) -> Vec<Array2<F>> {
         let hd = self.hidden;
-        let t_len = cache.xs.len();
+        let t_len = cache.acts.len();
         let batch = cache.states[0].h.nrows();
         let mut dh = Array2::<F>::zeros((batch, hd));
         let mut dc = Array2::<F>::zeros((batch, hd));
-        let mut dxs = vec![Array2::zeros((0, 0)); t_len];
+        // the gates' pre-activation gradients of every step, stacked like the inputs
+        let mut da_all = Array2::<F>::zeros((t_len * batch, 4 * hd));
         for t in (0..t_len).rev() {
             dh += &g_out[t];
             let a = &cache.acts[t];
-            let (prev, next) = (&cache.states[t], &cache.states[t + 1]);
+            let prev = &cache.states[t];
+            let tc = &cache.tcs[t];
             let (i, f, g, o) = (
                 a.slice(s![.., ..hd]),
                 a.slice(s![.., hd..2 * hd]),
                 a.slice(s![.., 2 * hd..3 * hd]),
                 a.slice(s![.., 3 * hd..]),
             );
-            let tc = next.c.mapv(F::tanh);
             // dc_t = dc_{t+1} f_{t+1} (carried in dc) + dh o (1 - tanh^2 c)
-            Zip::from(&mut dc).and(&dh).and(&o).and(&tc).for_each(|dc, &dh, &o, &tc| *dc += dh * o * (1.0 - tc * tc));
-            let mut da = Array2::<F>::zeros((batch, 4 * hd));
+            Zip::from(&mut dc).and(&dh).and(&o).and(tc).for_each(|dc, &dh, &o, &tc| *dc += dh * o * (1.0 - tc * tc));
+            let mut da = da_all.slice_mut(s![t * batch..(t + 1) * batch, ..]);
             Zip::from(da.slice_mut(s![.., ..hd]))
                 .and(&dc)
                 .and(&g)
@@ -235,15 +269,24 @@ impl Lstm {
                 .for_each(|d, &dc, &i, &g| *d = dc * i * (1.0 - g * g));
             Zip::from(da.slice_mut(s![.., 3 * hd..]))
                 .and(&dh)
-                .and(&tc)
+                .and(tc)
                 .and(&o)
                 .for_each(|d, &dh, &tc, &o| *d = dh * tc * o * (1.0 - o));
-            let (dx, dh_prev) = self.gates.backward(&cache.xs[t], &prev.h, &da, &da);
-            dxs[t] = dx;
-            dh = dh_prev;
-            dc = &dc * &f;
+            dh = da.dot(&self.gates.w_hh);
+            Zip::from(&mut dc).and(&f).for_each(|dc, &f| *dc *= f);
         }
-        dxs
+        // the weights' gradients and the inputs' gradients, one product each over all steps
+        let h_views: Vec<_> = cache.states[..t_len].iter().map(|s| s.h.view()).collect();
+        let h_all = ndarray::concatenate(Axis(0), &h_views).expect("states of one batch size");
+        let gates = &mut self.gates;
+        gates.ensure_grads();
+        ndarray::linalg::general_mat_mul(1.0, &da_all.t(), &cache.x_all, 1.0, &mut gates.g_w_ih);
+        ndarray::linalg::general_mat_mul(1.0, &da_all.t(), &h_all, 1.0, &mut gates.g_w_hh);
+        let db = da_all.sum_axis(Axis(0));
+        gates.g_b_ih += &db;
+        gates.g_b_hh += &db;
+        let dx_all = da_all.dot(&gates.w_ih);
+        (0..t_len).map(|t| dx_all.slice(s![t * batch..(t + 1) * batch, ..]).to_owned()).collect()
     }
 }
 
@@ -294,7 +337,7 @@ impl GruCell {
         let r = (&ai.slice(s![.., ..hd]) + &ah.slice(s![.., ..hd])).mapv(sigmoid);
         let z = (&ai.slice(s![.., hd..2 * hd]) + &ah.slice(s![.., hd..2 * hd])).mapv(sigmoid);
         let hn = ah.slice(s![.., 2 * hd..]).to_owned();
-        let n = (&ai.slice(s![.., 2 * hd..]) + &(&r * &hn)).mapv(F::tanh);
+        let n = (&ai.slice(s![.., 2 * hd..]) + &(&r * &hn)).mapv(tanh);
         let out = &(&n * &z.mapv(|z| 1.0 - z)) + &(&z * h);
         GruCache { x: x.clone(), h: h.clone(), r, z, n, hn, out }
     }
@@ -345,6 +388,17 @@ mod tests {
     use super::super::check::*;
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn fast_tanh_is_tanh() {
+        let mut worst: F = 0.0;
+        for i in -200_000..=200_000 {
+            let x = i as F * 1e-4;
+            worst = worst.max((tanh(x) - x.tanh()).abs());
+        }
+        assert!(worst < 2e-7, "{worst}");
+        assert_eq!((tanh(30.0), tanh(-30.0), tanh(0.0)), (1.0, -1.0, 0.0));
+    }
 
     fn seq_loss(l: &Lstm, xs: &[Array2<F>], dirs: &[Array2<F>]) -> f64 {
         let c = l.forward_seq(xs, LstmState::zeros(xs[0].nrows(), l.hidden));
