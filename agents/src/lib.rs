@@ -10,6 +10,7 @@
 
 pub mod actor;
 pub mod agent;
+pub mod dqn;
 pub mod estimators;
 pub mod navigation;
 pub mod nn;

@@ -1,0 +1,362 @@
+//! DQN (Mnih et al. 2015) for one agent with discrete actions, CleanRL-style: the
+//! hyperparameters in one struct with their sources, a replay buffer, a target network, and the
+//! update in the order of the pseudocode. Double DQN (van Hasselt et al. 2016) is an option.
+//!
+//! Defaults follow CleanRL's `dqn.py` (learning rate 2.5e-4, buffer 10,000, gamma 0.99, tau 1,
+//! target update every 500 steps, batch 128, epsilon 1 -> 0.05 over half the run, learning
+//! from step 10,000, an update every 10 steps, a 120-84 ReLU network). Two departures, both
+//! asked for by the MAAL issue: the Huber loss instead of MSE, and gradients clipped at a global
+//! norm of 10. Truncation is not terminal: the target bootstraps unless the episode terminated.
+//!
+//! Not yet wired into the agents (`algorithm = "dqn"` comes with the neural MAAL agent).
+
+use ndarray::{Array2, Axis};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::nn::{clip_grad_norm, loss, soft_update, Activation, Adam, Mlp, Parameters, F};
+
+/// DQN's hyperparameters (see the module docs for where each default comes from).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DqnConfig {
+    pub learning_rate: f64,
+    pub buffer_size: usize,
+    pub gamma: f64,
+    /// Target update weight (1 is a hard copy).
+    pub tau: f64,
+    /// Environment steps between target updates.
+    pub target_network_frequency: u64,
+    pub batch_size: usize,
+    pub start_e: f64,
+    pub end_e: f64,
+    /// Fraction of the run's steps over which epsilon falls from `start_e` to `end_e`.
+    pub exploration_fraction: f64,
+    /// Environment steps before the first update.
+    pub learning_starts: u64,
+    /// Environment steps between updates.
+    pub train_frequency: u64,
+    pub hidden: Vec<usize>,
+    /// Double DQN: the online network picks the next action, the target network values it.
+    pub double: bool,
+    /// Global gradient-norm limit (0: no clipping).
+    pub max_grad_norm: f64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            learning_rate: 2.5e-4,
+            buffer_size: 10_000,
+            gamma: 0.99,
+            tau: 1.0,
+            target_network_frequency: 500,
+            batch_size: 128,
+            start_e: 1.0,
+            end_e: 0.05,
+            exploration_fraction: 0.5,
+            learning_starts: 10_000,
+            train_frequency: 10,
+            hidden: vec![120, 84],
+            double: false,
+            max_grad_norm: 10.0,
+        }
+    }
+}
+
+impl DqnConfig {
+    /// CleanRL's `linear_schedule`: epsilon at environment step `t` of `total` steps.
+    pub fn epsilon(&self, t: u64, total: u64) -> f64 {
+        let duration = (self.exploration_fraction * total as f64).max(1.0);
+        let slope = (self.end_e - self.start_e) / duration;
+        (slope * t as f64 + self.start_e).max(self.end_e.min(self.start_e))
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DqnError {
+    #[error("DQN loss is not finite ({loss}) at update {update}: the network diverged")]
+    NonFinite { update: u64, loss: f64 },
+    #[error("observation of {got} values, the network takes {expected}")]
+    Shape { got: usize, expected: usize },
+}
+
+/// A ring buffer of transitions `(o, a, r, o', terminated)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayBuffer {
+    dim: usize,
+    capacity: usize,
+    obs: Vec<F>,
+    next_obs: Vec<F>,
+    actions: Vec<u32>,
+    rewards: Vec<F>,
+    terminated: Vec<bool>,
+    len: usize,
+    pos: usize,
+}
+
+impl ReplayBuffer {
+    pub fn new(dim: usize, capacity: usize) -> Self {
+        let capacity = capacity.max(1);
+        ReplayBuffer {
+            dim,
+            capacity,
+            obs: vec![0.0; capacity * dim],
+            next_obs: vec![0.0; capacity * dim],
+            actions: vec![0; capacity],
+            rewards: vec![0.0; capacity],
+            terminated: vec![false; capacity],
+            len: 0,
+            pos: 0,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn push(&mut self, obs: &[F], action: usize, reward: F, next_obs: &[F], terminated: bool) {
+        let (d, p) = (self.dim, self.pos);
+        self.obs[p * d..(p + 1) * d].copy_from_slice(obs);
+        self.next_obs[p * d..(p + 1) * d].copy_from_slice(next_obs);
+        self.actions[p] = action as u32;
+        self.rewards[p] = reward;
+        self.terminated[p] = terminated;
+        self.pos = (p + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// `n` transitions drawn uniformly with replacement: `(obs, actions, rewards, next_obs,
+    /// terminated)`.
+    #[allow(clippy::type_complexity)]
+    fn sample<R: Rng + ?Sized>(&self, n: usize, rng: &mut R) -> (Array2<F>, Vec<usize>, Vec<F>, Array2<F>, Vec<bool>) {
+        let d = self.dim;
+        let idx: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
+        let rows = |src: &[F]| Array2::from_shape_fn((n, d), |(b, j)| src[idx[b] * d + j]);
+        (
+            rows(&self.obs),
+            idx.iter().map(|&i| self.actions[i] as usize).collect(),
+            idx.iter().map(|&i| self.rewards[i]).collect(),
+            rows(&self.next_obs),
+            idx.iter().map(|&i| self.terminated[i]).collect(),
+        )
+    }
+}
+
+/// A DQN learner: online and target networks, optimiser and replay buffer, all checkpointable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dqn {
+    pub config: DqnConfig,
+    pub q: Mlp,
+    pub target: Mlp,
+    opt: Adam,
+    buffer: ReplayBuffer,
+    /// Environment steps recorded.
+    pub steps: u64,
+    /// Updates made.
+    pub updates: u64,
+}
+
+impl Dqn {
+    pub fn new<R: Rng + ?Sized>(obs_dim: usize, n_actions: usize, config: DqnConfig, rng: &mut R) -> Self {
+        let mut sizes = vec![obs_dim];
+        sizes.extend(&config.hidden);
+        sizes.push(n_actions);
+        let q = Mlp::new(&sizes, Activation::Relu, Activation::Identity, rng);
+        let target = q.clone();
+        let opt = Adam::new(config.learning_rate as F);
+        let buffer = ReplayBuffer::new(obs_dim, config.buffer_size);
+        Dqn { config, q, target, opt, buffer, steps: 0, updates: 0 }
+    }
+
+    /// `Q(o, .)`.
+    pub fn q_values(&self, obs: &[F]) -> Result<Vec<F>, DqnError> {
+        if obs.len() != self.q.inputs() {
+            return Err(DqnError::Shape { got: obs.len(), expected: self.q.inputs() });
+        }
+        let x = Array2::from_shape_vec((1, obs.len()), obs.to_vec()).expect("one row");
+        Ok(self.q.forward(&x).into_raw_vec_and_offset().0)
+    }
+
+    /// Epsilon-greedy: a uniform action with probability `epsilon`, else the first best.
+    pub fn act<R: Rng + ?Sized>(&self, obs: &[F], epsilon: f64, rng: &mut R) -> Result<usize, DqnError> {
+        let q = self.q_values(obs)?;
+        if rng.random::<f64>() < epsilon {
+            return Ok(rng.random_range(0..q.len()));
+        }
+        Ok(argmax(&q))
+    }
+
+    /// Record one environment step, and learn when the schedule says so. Returns the loss of
+    /// the update made, if any.
+    pub fn record<R: Rng + ?Sized>(
+        &mut self,
+        obs: &[F],
+        action: usize,
+        reward: f64,
+        next_obs: &[F],
+        terminated: bool,
+        rng: &mut R,
+    ) -> Result<Option<f64>, DqnError> {
+        for o in [obs, next_obs] {
+            if o.len() != self.q.inputs() {
+                return Err(DqnError::Shape { got: o.len(), expected: self.q.inputs() });
+            }
+        }
+        self.buffer.push(obs, action, reward as F, next_obs, terminated);
+        self.steps += 1;
+        let c = &self.config;
+        let mut out = None;
+        if self.steps > c.learning_starts && self.steps.is_multiple_of(c.train_frequency.max(1)) {
+            out = Some(self.update(rng)?);
+        }
+        if self.steps > self.config.learning_starts
+            && self.steps.is_multiple_of(self.config.target_network_frequency.max(1))
+        {
+            soft_update(&mut self.target, &self.q, self.config.tau as F);
+        }
+        Ok(out)
+    }
+
+    /// One gradient step on a sampled batch: Huber loss between `Q(o, a)` and
+    /// `r + gamma (1 - terminated) max_a' Q_target(o', a')` (Double DQN: `Q_target(o', argmax Q(o', .))`).
+    fn update<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<f64, DqnError> {
+        let n = self.config.batch_size.min(self.buffer.len()).max(1);
+        let (obs, actions, rewards, next_obs, terminated) = self.buffer.sample(n, rng);
+        let next_target = self.target.forward(&next_obs);
+        let next_online = self.config.double.then(|| self.q.forward(&next_obs));
+        let gamma = self.config.gamma as F;
+        let cache = self.q.forward_cached(&obs);
+        // only the taken action's entry has a gradient: its target is the TD target, the
+        // others their own prediction
+        let mut goal = cache.out.clone();
+        for (b, row) in next_target.axis_iter(Axis(0)).enumerate() {
+            let next = match &next_online {
+                Some(on) => row[argmax(on.row(b).as_slice().expect("row"))],
+                None => row.fold(F::NEG_INFINITY, |m, &x| m.max(x)),
+            };
+            let bootstrap = if terminated[b] { 0.0 } else { gamma * next };
+            goal[[b, actions[b]]] = rewards[b] + bootstrap;
+        }
+        // the mean over the taken actions only, as CleanRL's gather does
+        let (l, mut g) = loss::huber(&cache.out, &goal);
+        let scale = self.q.outputs() as F;
+        g.mapv_inplace(|x| x * scale);
+        let l = l * scale as f64;
+        self.updates += 1;
+        if !l.is_finite() {
+            return Err(DqnError::NonFinite { update: self.updates, loss: l });
+        }
+        self.q.zero_grad();
+        self.q.backward(&cache, &g);
+        if self.config.max_grad_norm > 0.0 {
+            clip_grad_norm(&mut self.q, self.config.max_grad_norm as F);
+        }
+        self.opt.step(&mut self.q);
+        Ok(l)
+    }
+}
+
+/// The first index of the largest value.
+pub fn argmax(v: &[F]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// A corridor of `N` cells: start in the middle, actions left/right, +1 and the end at the
+    /// right wall, -0.05 a step, truncated after 20 steps.
+    const N: usize = 7;
+
+    fn one_hot(c: usize) -> Vec<F> {
+        let mut v = vec![0.0; N];
+        v[c] = 1.0;
+        v
+    }
+
+    fn train(seed: u64, double: bool) -> Dqn {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        let cfg = DqnConfig {
+            learning_rate: 5e-3,
+            buffer_size: 2000,
+            learning_starts: 200,
+            train_frequency: 1,
+            target_network_frequency: 50,
+            batch_size: 32,
+            hidden: vec![32],
+            double,
+            ..Default::default()
+        };
+        let mut dqn = Dqn::new(N, 2, cfg, &mut rng);
+        let total = 6000;
+        let mut cell = N / 2;
+        let mut t = 0;
+        for step in 0..total {
+            let eps = dqn.config.epsilon(step, total);
+            let a = dqn.act(&one_hot(cell), eps, &mut rng).unwrap();
+            let next = if a == 0 { cell.saturating_sub(1) } else { (cell + 1).min(N - 1) };
+            let terminated = next == N - 1;
+            let r = if terminated { 1.0 } else { -0.05 };
+            dqn.record(&one_hot(cell), a, r, &one_hot(next), terminated, &mut rng).unwrap();
+            t += 1;
+            if terminated || t == 20 {
+                cell = N / 2;
+                t = 0;
+            } else {
+                cell = next;
+            }
+        }
+        dqn
+    }
+
+    #[test]
+    fn learns_to_walk_right_and_is_a_function_of_its_seed() {
+        for double in [false, true] {
+            let dqn = train(1, double);
+            assert!(dqn.updates > 5000);
+            for c in 0..N - 1 {
+                let q = dqn.q_values(&one_hot(c)).unwrap();
+                assert_eq!(argmax(&q), 1, "double {double}: cell {c} Q {q:?}");
+            }
+            // the value next to the goal is about its reward
+            let q = dqn.q_values(&one_hot(N - 2)).unwrap();
+            assert!((q[1] - 1.0).abs() < 0.2, "{q:?}");
+        }
+        assert_eq!(train(3, false), train(3, false));
+        assert_ne!(train(3, false).q, train(4, false).q);
+    }
+
+    #[test]
+    fn checkpoint_round_trip_and_bad_input() {
+        let dqn = train(2, true);
+        let back: Dqn = serde_json::from_str(&serde_json::to_string(&dqn).unwrap()).unwrap();
+        assert_eq!(back.q_values(&one_hot(1)).unwrap(), dqn.q_values(&one_hot(1)).unwrap());
+        assert_eq!(dqn.q_values(&[0.0; 3]), Err(DqnError::Shape { got: 3, expected: N }));
+        let cfg = DqnConfig::default();
+        assert_eq!(cfg.epsilon(0, 100), 1.0);
+        assert!((cfg.epsilon(25, 100) - 0.525).abs() < 1e-12);
+        assert_eq!(cfg.epsilon(100, 100), 0.05);
+    }
+
+    #[test]
+    fn a_diverging_update_is_an_error_not_a_panic() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
+        let cfg = DqnConfig { learning_starts: 0, train_frequency: 1, batch_size: 1, ..Default::default() };
+        let mut dqn = Dqn::new(2, 2, cfg, &mut rng);
+        let e = dqn.record(&[0.0, 1.0], 0, f64::NAN, &[1.0, 0.0], false, &mut rng).unwrap_err();
+        assert!(matches!(e, DqnError::NonFinite { update: 1, .. }), "{e}");
+    }
+}
