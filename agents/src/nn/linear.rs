@@ -55,8 +55,10 @@ impl Linear {
     /// Add `dL/dW`, `dL/db` for input `x` and output gradient `gy`; return `dL/dx`.
     pub fn backward(&mut self, x: &Array2<F>, gy: &Array2<F>) -> Array2<F> {
         self.ensure_grads();
-        self.gw += &gy.t().dot(x);
-        self.gb += &gy.sum_axis(Axis(0));
+        ndarray::linalg::general_mat_mul(1.0, &gy.t(), x, 1.0, &mut self.gw);
+        for row in gy.axis_iter(Axis(0)) {
+            self.gb += &row;
+        }
         gy.dot(&self.w)
     }
 
