@@ -10,6 +10,7 @@
 
 pub mod actor;
 pub mod agent;
+pub mod ddpg;
 pub mod dqn;
 pub mod estimators;
 pub mod navigation;
@@ -19,3 +20,4 @@ pub mod q_learning;
 pub mod recognizer;
 pub mod sarsa;
 pub mod tabular;
+pub mod td3;
