@@ -112,9 +112,6 @@ impl TrainArgs {
             if k == EnvKind::SimpleNavigation && !said && c.algorithm.is_tabular() {
                 c.apply_method(Method::Scripted);
             }
-            if self.recognizer.is_none() && c.method.is_none() {
-                c.recognizer = k.default_recognizer();
-            }
         }
         if let Some(m) = self.method {
             c.apply_method(m);
@@ -138,6 +135,10 @@ impl TrainArgs {
             if parts != (before.algorithm, before.recognizer, before.recognition_in_policy) && parts != m.parts() {
                 c.method = None;
             }
+        }
+        // without a shorthand, the recognizer not named is the domain's own
+        if self.recognizer.is_none() && c.method.is_none() {
+            c.recognizer = c.env.kind.default_recognizer();
         }
         if let Some(b) = self.beta {
             c.beta = b;

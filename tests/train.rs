@@ -231,4 +231,21 @@ fn a_shorthand_and_its_three_choices_are_the_same_run() {
     assert!(!ok && msg.contains("unknown recognizer") && msg.contains("boltzmann"), "{msg}");
     let (ok, msg) = maal(&["train", "--recognizer", "boltzmann", "--episodes", "5"]);
     assert!(!ok && msg.contains("not available on the maze"), "{msg}");
+    // a learner named on its own gets the domain's recognizer
+    let out = dir.path().join("nav");
+    let (ok, msg) = maal(&[
+        "train",
+        "--env",
+        "simple-navigation",
+        "--algorithm",
+        "scripted",
+        "--episodes",
+        "5",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{msg}");
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("recognizer = \"boltzmann\""), "{config}");
 }
