@@ -47,13 +47,15 @@ pub struct TrainArgs {
     #[arg(long)]
     pub maze: Option<PathBuf>,
     /// Shorthand for --algorithm, --recognizer and the policy input: iql, ql, ql-maal,
-    /// sarsa-maal (maze) or scripted (simple-navigation)
+    /// sarsa-maal, dqn, dqn-maal (maze); scripted, dqn, dqn-maal, ddpg, ddpg-maal, td3,
+    /// td3-maal (simple-navigation)
     #[arg(long, value_parser = parse_method)]
     pub method: Option<Method>,
-    /// The learner: q-learning or sarsa (maze), scripted (simple-navigation); overrides --method
+    /// The learner: q-learning, sarsa or dqn (maze); scripted, dqn, ddpg or td3
+    /// (simple-navigation); overrides --method
     #[arg(long, value_parser = parse_algorithm)]
     pub algorithm: Option<Algorithm>,
-    /// The plan recognizer: dirichlet (maze) or boltzmann (simple-navigation)
+    /// The plan recognizer: dirichlet (maze); boltzmann or lstm (simple-navigation)
     #[arg(long, value_parser = parse_recognizer)]
     pub recognizer: Option<RecognizerKind>,
     /// Keep the recognised goal out of a follower's policy input (what iql does)
@@ -132,13 +134,23 @@ impl TrainArgs {
         }
         if let Some(m) = c.method {
             let parts = (c.algorithm, c.recognizer, c.recognition_in_policy);
-            if parts != (before.algorithm, before.recognizer, before.recognition_in_policy) && parts != m.parts() {
+            if parts != (before.algorithm, before.recognizer, before.recognition_in_policy)
+                && parts != m.parts(c.env.kind)
+            {
                 c.method = None;
             }
         }
         // without a shorthand, the recognizer not named is the domain's own
         if self.recognizer.is_none() && c.method.is_none() {
-            c.recognizer = c.env.kind.default_recognizer();
+            c.recognizer = c.env.kind.default_recognizer(c.algorithm);
+        }
+        // the action space follows the learner, unless the config file fixed it
+        let file_fixes = self
+            .config
+            .as_ref()
+            .is_some_and(|p| std::fs::read_to_string(p).is_ok_and(|t| maal_shared::config::gives_continuous(&t)));
+        if !file_fixes {
+            c.fit_action_space();
         }
         if let Some(b) = self.beta {
             c.beta = b;

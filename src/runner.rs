@@ -54,6 +54,16 @@ impl<A: Agent> AgentLink for InProcessLink<A> {
         Ok(())
     }
 
+    fn learner_note(&self) -> Option<String> {
+        let losses: Vec<String> = self
+            .agents
+            .iter()
+            .filter_map(|a| a.learner_progress())
+            .map(|(_, l)| l.map_or("-".into(), |l| format!("{l:.4}")))
+            .collect();
+        (!losses.is_empty()).then(|| format!("loss {}", losses.join(" ")))
+    }
+
     fn checkpoint(&mut self, dir: &RunDir, episodes: u64) -> Result<(), LinkError> {
         for a in &self.agents {
             a.save_checkpoint(&dir.agent_checkpoint(episodes, a.id()))

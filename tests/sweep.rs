@@ -58,9 +58,9 @@ fn an_interrupted_sweep_finishes_with_the_same_results() {
 fn bad_sweep_files_name_the_line() {
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("bad.toml");
-    std::fs::write(&file, "# a sweep\nmethods = [\"ql\",\n  \"dqn\"]\n").unwrap();
+    std::fs::write(&file, "# a sweep\nmethods = [\"ql\",\n  \"dqn-plus\"]\n").unwrap();
     let e = format!("{:#}", expand(&file).unwrap_err());
-    assert!(e.contains("bad.toml, line 3") && e.contains("unknown method \"dqn\""), "{e}");
+    assert!(e.contains("bad.toml, line 3") && e.contains("unknown method \"dqn-plus\""), "{e}");
     std::fs::write(&file, "methods = [\"ql-maal\"]\n\nbetas = [0.01, -0.5]\n").unwrap();
     let e = format!("{:#}", expand(&file).unwrap_err());
     assert!(e.contains("bad.toml, line 3") && e.contains("beta -0.5"), "{e}");

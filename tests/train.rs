@@ -163,7 +163,7 @@ fn cli_reports_bad_input_clearly() {
         dir.path().join("r").to_str().unwrap(),
     ]);
     assert!(!ok && msg.contains("bad.maze:3:5: ragged row"), "{msg}");
-    let (ok, msg) = maal(&["train", "--method", "dqn"]);
+    let (ok, msg) = maal(&["train", "--method", "dqn-plus"]);
     assert!(!ok && msg.contains("unknown method") && msg.contains("ql-maal"), "{msg}");
     let (ok, msg) = maal(&["train", "--method", "ql", "--beta", "0.1"]);
     assert!(!ok && msg.contains("beta = 0"), "{msg}");
@@ -227,8 +227,10 @@ fn a_shorthand_and_its_three_choices_are_the_same_run() {
     assert!(s.contains("\"method\": \"iql\""), "{s}");
     let (ql, _) = run("ql", &["--method", "ql"]);
     assert_ne!(ql, iql, "the recognised goal in the follower's input changes the run");
-    let (ok, msg) = maal(&["train", "--recognizer", "lstm"]);
-    assert!(!ok && msg.contains("unknown recognizer") && msg.contains("boltzmann"), "{msg}");
+    let (ok, msg) = maal(&["train", "--recognizer", "gru"]);
+    assert!(!ok && msg.contains("unknown recognizer") && msg.contains("lstm"), "{msg}");
+    let (ok, msg) = maal(&["train", "--recognizer", "lstm", "--episodes", "5"]);
+    assert!(!ok && msg.contains("not available on the maze") && msg.contains("dirichlet"), "{msg}");
     let (ok, msg) = maal(&["train", "--recognizer", "boltzmann", "--episodes", "5"]);
     assert!(!ok && msg.contains("not available on the maze"), "{msg}");
     // a learner named on its own gets the domain's recognizer

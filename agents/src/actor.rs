@@ -38,6 +38,10 @@ pub trait Agent: Send {
     fn has_private_goal(&self) -> bool;
     /// Write this agent's checkpoint.
     fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError>;
+    /// A neural learner's update count and last loss (for progress lines).
+    fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
+        None
+    }
 }
 
 /// Where an agent stands in the lockstep: the last observation it took, and whether it acted.
@@ -119,6 +123,9 @@ impl<T: Agent + ?Sized> Agent for Box<T> {
     }
     fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError> {
         (**self).save_checkpoint(path)
+    }
+    fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
+        (**self).learner_progress()
     }
 }
 

@@ -14,7 +14,10 @@
 //! The agent knows nothing of transport; the in-process runner and the agent process drive this
 //! same type. Tabular policy inputs (docs/design.md §1): the joint cells of all agents, plus the
 //! leader's own goal (leader) or the follower's predicted goal or `undecided` (follower; under
-//! `iql` the joint cells only).
+//! `iql` the joint cells only). DQN (`dqn-maal` on the maze) sees the same state as one-hot
+//! vectors: each agent's cell, then the goal part (the leader's goal, or the follower's
+//! prediction with a last entry for `undecided`); its `observer-model` estimate uses the
+//! softmax of the network's Q-values in place of the table's.
 
 use serde::{Deserialize, Serialize};
 
@@ -29,7 +32,9 @@ use maal_shared::wire::{
     MAX_GOALS, NO_GOAL,
 };
 
+use crate::dqn::Dqn;
 use crate::estimators::action_inference_update;
+use crate::nn::F;
 use crate::q_learning::QLearning;
 use crate::recognizer::Recognizer;
 use crate::sarsa::Sarsa;
@@ -55,13 +60,18 @@ pub enum AgentError {
     Unsupported { agent: usize, message: String },
     #[error("agent {agent}: observer weights: {message}")]
     Weights { agent: usize, message: String },
+    #[error("agent {agent}, episode {episode}: {message}")]
+    Learner { agent: usize, episode: u64, message: String },
+    #[error("agent {agent}: the checkpoint has {found}, this run {expected}")]
+    CheckpointShape { agent: usize, found: String, expected: String },
 }
 
-/// The learner of a tabular agent.
+/// The learner of a maze agent (DQN's network lives in [`AgentState::dqn`]).
 #[derive(Debug, Clone, Copy)]
 enum Learner {
     Q(QLearning),
     Sarsa(Sarsa),
+    Dqn,
 }
 
 /// What survives episodes (and goes into checkpoints).
@@ -74,6 +84,8 @@ pub struct AgentState {
     /// `recognizers[j]`: the model of agent `j`'s goal-conditioned policy (agents with goals).
     pub recognizers: Vec<Option<Recognizer>>,
     pub rng: Rng,
+    /// DQN's networks, optimiser and replay buffer (`dqn-maal`; the table is then empty).
+    pub dqn: Option<Box<Dqn>>,
 }
 
 /// Per-episode working state, rebuilt at every step 0.
@@ -96,6 +108,9 @@ struct Episode {
     prev_estimate: Option<Belief>,
     /// (state, action) taken at `t - 1`.
     prev: Option<(usize, usize)>,
+    /// DQN: the input at `t - 1`, and scratch for the input at `t`.
+    prev_input: Vec<F>,
+    input: Vec<F>,
     report: StepReport,
 }
 
@@ -191,18 +206,31 @@ impl MaalAgent {
                 message: "action-inference needs the domain's goal model".into(),
             });
         }
-        let learner = if config.algorithm == maal_shared::config::Algorithm::Sarsa {
-            Learner::Sarsa(Sarsa::from(&config.learner))
-        } else {
-            Learner::Q(QLearning::from(&config.learner))
+        let mut rng = agent_rng(config.seed, id);
+        let (learner, dqn) = match config.algorithm {
+            maal_shared::config::Algorithm::Sarsa => (Learner::Sarsa(Sarsa::from(&config.learner)), None),
+            maal_shared::config::Algorithm::Dqn => {
+                let goal_part = if has_goal {
+                    n_goals
+                } else if config.recognition_in_policy {
+                    n_goals + 1
+                } else {
+                    0
+                };
+                let dim = n * n_cells + goal_part;
+                (Learner::Dqn, Some(Box::new(Dqn::new(dim, n_actions, config.dqn.clone(), &mut rng))))
+            }
+            _ => (Learner::Q(QLearning::from(&config.learner)), None),
         };
+        let states = if dqn.is_some() { 0 } else { states };
         Ok(MaalAgent {
             state: AgentState {
                 id,
                 next_episode: 0,
                 q: QTable::filled(states, n_actions, config.learner.initial_q),
                 recognizers,
-                rng: agent_rng(config.seed, id),
+                rng,
+                dqn,
             },
             spec: spec.clone(),
             config: config.clone(),
@@ -227,6 +255,8 @@ impl MaalAgent {
                 estimate: None,
                 prev_estimate: None,
                 prev: None,
+                prev_input: Vec::new(),
+                input: Vec::new(),
                 report: StepReport::empty(id),
             },
         })
@@ -240,11 +270,13 @@ impl MaalAgent {
         state: AgentState,
     ) -> Result<Self, AgentError> {
         let mut a = MaalAgent::new(state.id, spec, config, goal_model)?;
-        if a.state.q.states() != state.q.states() || a.state.q.actions() != state.q.actions() {
-            return Err(AgentError::Unsupported {
-                agent: state.id,
-                message: "checkpoint does not match this maze and method".into(),
-            });
+        let shape = |s: &AgentState| {
+            let net = s.dqn.as_ref().map_or(String::new(), |d| format!(", network q {}", d.q.shape_name()));
+            format!("{} states x {} actions{net}", s.q.states(), s.q.actions())
+        };
+        let (found, expected) = (shape(&state), shape(&a.state));
+        if found != expected {
+            return Err(AgentError::CheckpointShape { agent: state.id, found, expected });
         }
         a.state = state;
         a.state.q.after_load();
@@ -377,6 +409,19 @@ impl MaalAgent {
                 let action = obs.last_actions[id].discrete as usize;
                 let joint = self.joint_index(&prev_cells);
                 let mut lik = [0.0; MAX_GOALS];
+                if self.state.dqn.is_some() {
+                    let tau = self.config.observer_model_temperature;
+                    for (g, l) in lik.iter_mut().enumerate().take(n_goals) {
+                        self.fill_input(&prev_cells, Some(g));
+                        let q = self.state.dqn.as_ref().expect("checked").q_values(&self.ep.input).expect("sized");
+                        let q: Vec<f64> = q.iter().map(|&v| v as f64).collect();
+                        let mut p = vec![0.0; q.len()];
+                        softmax(&q, tau, &mut p);
+                        *l = p[action];
+                    }
+                    self.ep.estimates[0].update(|g| lik[g]);
+                    return;
+                }
                 for (g, l) in lik.iter_mut().enumerate().take(n_goals) {
                     *l = self.observer_policy(joint * n_goals + g)[action];
                 }
@@ -488,6 +533,65 @@ impl MaalAgent {
         joint * (ng + 1) + pred
     }
 
+    /// DQN's input for `cells` into `self.ep.input`: one-hot cells, then the goal part; `slot`
+    /// is the goal (leader) or the prediction, `n_goals` for undecided (follower).
+    fn fill_input(&mut self, cells: &[u32; MAX_AGENTS], slot: Option<usize>) {
+        let (n, nc, ng) = (self.spec.n_agents(), self.spec.n_cells, self.spec.n_goals());
+        let part = if self.has_goal() {
+            ng
+        } else if self.config.recognition_in_policy {
+            ng + 1
+        } else {
+            0
+        };
+        let x = &mut self.ep.input;
+        x.clear();
+        x.resize(n * nc + part, 0.0);
+        for (i, &c) in cells[..n].iter().enumerate() {
+            x[i * nc + c as usize] = 1.0;
+        }
+        if let (Some(s), true) = (slot, part > 0) {
+            x[n * nc + s] = 1.0;
+        }
+    }
+
+    /// The goal slot of DQN's input at the current observation (see [`Self::fill_input`]).
+    fn goal_slot(&self) -> Option<usize> {
+        if let Some(g) = self.ep.goal {
+            return Some(g);
+        }
+        if !self.config.recognition_in_policy {
+            return None;
+        }
+        let ng = self.spec.n_goals();
+        Some(match self.leader.and_then(|l| self.ep.beliefs[l]).map(|b| b.predict(self.config.undecided_threshold)) {
+            Some(Prediction::Goal(g)) => g,
+            _ => ng,
+        })
+    }
+
+    /// DQN's step: record the transition ending at `t`, then pick the action (unless done).
+    fn dqn_step(&mut self, r_tilde: f64, status: &ObsStatus) -> Result<Option<usize>, AgentError> {
+        let id = self.state.id;
+        let episode = status.header.episode;
+        let cells = cells_of(&self.ep.obs);
+        let slot = self.goal_slot();
+        self.fill_input(&cells, slot);
+        let dqn = self.state.dqn.as_mut().expect("a DQN agent");
+        let failed = |e: crate::dqn::DqnError| AgentError::Learner { agent: id, episode, message: e.to_string() };
+        if let (Some((_, a0)), false) = (self.ep.prev, self.evaluation) {
+            dqn.record(&self.ep.prev_input, a0, r_tilde, &self.ep.input, status.terminated(), &mut self.state.rng)
+                .map_err(failed)?;
+        }
+        if status.done() {
+            return Ok(None);
+        }
+        let eps = if self.evaluation { 0.0 } else { dqn.config.epsilon(episode, self.config.episodes) };
+        let a = dqn.act(&self.ep.input, eps, &mut self.state.rng).map_err(failed)?;
+        std::mem::swap(&mut self.ep.prev_input, &mut self.ep.input);
+        Ok(Some(a))
+    }
+
     /// Learn from the transition ending at observation `t` and choose the action for `t`
     /// (`None` when the episode is over).
     pub fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
@@ -503,6 +607,14 @@ impl MaalAgent {
         let (header, reward, flags) = (self.ep.obs.header, self.ep.obs.reward, self.ep.obs.flags);
         let obs = ObsStatus { header, flags };
         let r_tilde = if header.step == 0 { 0.0 } else { shaped_reward(reward, self.config.beta, klg) };
+        if matches!(self.learner, Learner::Dqn) {
+            if header.step == 0 {
+                self.ep.prev = None;
+            }
+            let action = self.dqn_step(r_tilde, &obs)?;
+            self.ep.prev = action.map(|a| (0, a));
+            return Ok(self.finish_act(&obs, r_tilde, klg, estimate, action));
+        }
         let s = self.encode_state();
         let epsilon = if self.evaluation { 0.0 } else { self.config.epsilon(obs.header.episode) };
         let done = obs.done();
@@ -525,9 +637,24 @@ impl MaalAgent {
                     r_tilde,
                     if obs.terminated() { None } else { Some((s, action.expect("chosen above"))) },
                 ),
+                Learner::Dqn => unreachable!("DQN steps in dqn_step"),
             }
         }
         self.ep.prev = action.map(|a| (s, a));
+        Ok(self.finish_act(&obs, r_tilde, klg, estimate, action))
+    }
+
+    /// The bookkeeping after the action is chosen: the report, and the episode's end.
+    fn finish_act(
+        &mut self,
+        obs: &ObsStatus,
+        r_tilde: f64,
+        klg: f64,
+        estimate: Option<Belief>,
+        action: Option<usize>,
+    ) -> Option<ActionData> {
+        let id = self.state.id;
+        let done = obs.done();
         self.ep.prev_estimate = estimate;
         self.ep.estimate = estimate;
         self.ep.acted = true;
@@ -542,24 +669,14 @@ impl MaalAgent {
         r.estimate = WireBelief::from(estimate.as_ref());
         if done {
             self.state.next_episode = obs.header.episode + 1;
-            return Ok(None);
+            return None;
         }
-        Ok(action.map(ActionData::discrete))
+        action.map(ActionData::discrete)
     }
 
     /// What the agent believed and estimated at the step it last acted on.
     pub fn report(&self) -> &StepReport {
         &self.ep.report
-    }
-
-    /// The Q-values of the current observation's state (for displays and debugging).
-    pub fn q_values(&self) -> &[f64] {
-        self.state.q.row(self.encode_state())
-    }
-
-    /// The greedy action in the current observation without randomness (for displays).
-    pub fn greedy_action(&self) -> usize {
-        self.state.q.greedy_deterministic(self.encode_state())
     }
 }
 
@@ -600,6 +717,9 @@ impl crate::actor::Agent for MaalAgent {
     fn save_checkpoint(&self, path: &std::path::Path) -> Result<(), maal_shared::rundir::RunDirError> {
         maal_shared::rundir::save_checkpoint(path, self.state())
     }
+    fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
+        self.state.dqn.as_ref().map(|d| (d.updates, d.last_loss))
+    }
 }
 
 /// The maze's observation: the cell of every agent, as `f32`s.
@@ -620,6 +740,8 @@ pub enum BuildError {
     Checkpoint(#[from] maal_shared::rundir::RunDirError),
     #[error("{path}: agent checkpoint is at episode {found}, the run's at {expected}")]
     Mismatch { path: String, found: u64, expected: u64 },
+    #[error("{path}: the checkpoint has {found}, this run {expected}; it belongs to another configuration")]
+    Shape { path: String, found: String, expected: String },
 }
 
 /// Agent `id` of a run, fresh or from the checkpoint taken after `from.1` episodes in `from.0`.
@@ -642,7 +764,12 @@ pub fn build_agent(
                     expected: episodes,
                 });
             }
-            MaalAgent::restore(spec, config, Some(model), state)?
+            MaalAgent::restore(spec, config, Some(model), state).map_err(|e| match e {
+                AgentError::CheckpointShape { found, expected, .. } => {
+                    BuildError::Shape { path: path.display().to_string(), found, expected }
+                }
+                e => e.into(),
+            })?
         }
     })
 }

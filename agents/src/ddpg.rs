@@ -8,13 +8,8 @@ use rand::Rng;
 
 use crate::td3::{Td3, Td3Config};
 
-/// CleanRL's DDPG defaults.
-pub fn ddpg_config() -> Td3Config {
-    Td3Config { twin_critics: false, policy_noise: 0.0, ..Td3Config::default() }
-}
-
 /// A DDPG learner for observations of `obs_dim` and actions in `[-1, 1]^act_dim`, with `config`
-/// (start from [`ddpg_config`]; its twin critics and smoothing are switched off here).
+/// (start from [`Td3Config::ddpg`]; its twin critics and smoothing are switched off here).
 pub fn ddpg<R: Rng + ?Sized>(obs_dim: usize, act_dim: usize, config: Td3Config, rng: &mut R) -> Td3 {
     Td3::new(obs_dim, act_dim, Td3Config { twin_critics: false, policy_noise: 0.0, ..config }, rng)
 }
@@ -27,7 +22,7 @@ mod tests {
 
     #[test]
     fn ddpg_finds_the_best_action_with_one_critic() {
-        let d = ddpg_config();
+        let d = Td3Config::ddpg();
         assert!(!d.twin_critics && d.policy_noise == 0.0 && d.tau == 0.005 && d.exploration_noise == 0.1);
         let mut rng = rand_pcg::Pcg64::seed_from_u64(2);
         let (learner, mu) = bandit(ddpg(1, 1, small(), &mut rng), 2);

@@ -2,13 +2,14 @@
 //! hyperparameters in one struct with their sources, a replay buffer, a target network, and the
 //! update in the order of the pseudocode. Double DQN (van Hasselt et al. 2016) is an option.
 //!
-//! Defaults follow CleanRL's `dqn.py` (learning rate 2.5e-4, buffer 10,000, gamma 0.99, tau 1,
-//! target update every 500 steps, batch 128, epsilon 1 -> 0.05 over half the run, learning
-//! from step 10,000, an update every 10 steps, a 120-84 ReLU network). Two departures, both
-//! asked for by the MAAL issue: the Huber loss instead of MSE, and gradients clipped at a global
-//! norm of 10. Truncation is not terminal: the target bootstraps unless the episode terminated.
-//!
-//! Not yet wired into the agents (`algorithm = "dqn"` comes with the neural MAAL agent).
+//! The hyperparameters are [`DqnConfig`] (`maal_shared::neural`, the `[dqn]` table of a run's
+//! config), each default with its source: CleanRL's `dqn.py` (gamma 0.99, tau 1, epsilon
+//! 1 -> 0.05 over half the run, a 120-84 ReLU network), with the departures said and measured
+//! there (a buffer of 100,000, double DQN, learning rate 1e-3, batch 32, target every 200
+//! steps, an update every 4 steps from step 1,000). Two more, asked for by the MAAL issue: the
+//! Huber loss instead of MSE, and gradients clipped at a global norm of 10. Truncation is not
+//! terminal: the target bootstraps unless the episode terminated. The MAAL agents that drive
+//! it are `crate::navigation` (Simple Navigation) and `crate::agent` (the maze).
 
 use ndarray::{Array2, Axis};
 use rand::Rng;
@@ -16,62 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::nn::{clip_grad_norm, loss, soft_update, Activation, Adam, Mlp, Parameters, F};
 
-/// DQN's hyperparameters (see the module docs for where each default comes from).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DqnConfig {
-    pub learning_rate: f64,
-    pub buffer_size: usize,
-    pub gamma: f64,
-    /// Target update weight (1 is a hard copy).
-    pub tau: f64,
-    /// Environment steps between target updates.
-    pub target_network_frequency: u64,
-    pub batch_size: usize,
-    pub start_e: f64,
-    pub end_e: f64,
-    /// Fraction of the run's steps over which epsilon falls from `start_e` to `end_e`.
-    pub exploration_fraction: f64,
-    /// Environment steps before the first update.
-    pub learning_starts: u64,
-    /// Environment steps between updates.
-    pub train_frequency: u64,
-    pub hidden: Vec<usize>,
-    /// Double DQN: the online network picks the next action, the target network values it.
-    pub double: bool,
-    /// Global gradient-norm limit (0: no clipping).
-    pub max_grad_norm: f64,
-}
-
-impl Default for DqnConfig {
-    fn default() -> Self {
-        DqnConfig {
-            learning_rate: 2.5e-4,
-            buffer_size: 10_000,
-            gamma: 0.99,
-            tau: 1.0,
-            target_network_frequency: 500,
-            batch_size: 128,
-            start_e: 1.0,
-            end_e: 0.05,
-            exploration_fraction: 0.5,
-            learning_starts: 10_000,
-            train_frequency: 10,
-            hidden: vec![120, 84],
-            double: false,
-            max_grad_norm: 10.0,
-        }
-    }
-}
-
-impl DqnConfig {
-    /// CleanRL's `linear_schedule`: epsilon at environment step `t` of `total` steps.
-    pub fn epsilon(&self, t: u64, total: u64) -> f64 {
-        let duration = (self.exploration_fraction * total as f64).max(1.0);
-        let slope = (self.end_e - self.start_e) / duration;
-        (slope * t as f64 + self.start_e).max(self.end_e.min(self.start_e))
-    }
-}
+pub use maal_shared::neural::DqnConfig;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum DqnError {
@@ -159,6 +105,8 @@ pub struct Dqn {
     pub steps: u64,
     /// Updates made.
     pub updates: u64,
+    /// The loss of the last update.
+    pub last_loss: Option<f64>,
 }
 
 impl Dqn {
@@ -170,7 +118,7 @@ impl Dqn {
         let target = q.clone();
         let opt = Adam::new(config.learning_rate as F);
         let buffer = ReplayBuffer::new(obs_dim, config.buffer_size);
-        Dqn { config, q, target, opt, buffer, steps: 0, updates: 0 }
+        Dqn { config, q, target, opt, buffer, steps: 0, updates: 0, last_loss: None }
     }
 
     /// `Q(o, .)`.
@@ -257,6 +205,7 @@ impl Dqn {
             clip_grad_norm(&mut self.q, self.config.max_grad_norm as F);
         }
         self.opt.step(&mut self.q);
+        self.last_loss = Some(l);
         Ok(l)
     }
 }
@@ -337,6 +286,54 @@ mod tests {
         }
         assert_eq!(train(3, false), train(3, false));
         assert_ne!(train(3, false).q, train(4, false).q);
+    }
+
+    /// Two goals at the corridor's ends, the goal one-hot in the input, the wrong end
+    /// terminal with 0, each step -0.01: the greedy policy walks to the goal from every cell.
+    #[test]
+    fn learns_a_goal_conditioned_corridor() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let cfg = DqnConfig {
+            learning_rate: 1e-3,
+            learning_starts: 1000,
+            train_frequency: 4,
+            batch_size: 32,
+            target_network_frequency: 200,
+            ..Default::default()
+        };
+        let input = |c: usize, g: usize| {
+            let mut v = one_hot(c);
+            v.extend([(g == 0) as u8 as F, (g == 1) as u8 as F]);
+            v
+        };
+        let mut dqn = Dqn::new(N + 2, 3, cfg, &mut rng);
+        let episodes = 2000;
+        for e in 0..episodes {
+            let g = e as usize % 2;
+            let mut cell = N / 2;
+            let eps = dqn.config.epsilon(e, episodes);
+            for t in 0..30 {
+                let a = dqn.act(&input(cell, g), eps, &mut rng).unwrap();
+                let next = match a {
+                    0 => cell.saturating_sub(1),
+                    1 => (cell + 1).min(N - 1),
+                    _ => cell,
+                };
+                let end = next == 0 || next == N - 1;
+                let r = if end && (next == 0) == (g == 0) { 1.0 } else { -0.01 };
+                dqn.record(&input(cell, g), a, r, &input(next, g), end, &mut rng).unwrap();
+                cell = next;
+                if end || t == 29 {
+                    break;
+                }
+            }
+        }
+        for g in 0..2 {
+            for c in 1..N - 1 {
+                let q = dqn.q_values(&input(c, g)).unwrap();
+                assert_eq!(argmax(&q), g, "goal {g} cell {c}: Q {q:?}");
+            }
+        }
     }
 
     #[test]

@@ -1,7 +1,7 @@
-//! Simple Navigation's agents before any learner exists (`--method scripted`): plan
-//! recognition with a goal-directed Boltzmann model, `P^i` (centralized or `observer-model`),
-//! the legibility gain, and a one-step lookahead policy. It exercises every MAAL piece on the
-//! particle domain.
+//! Simple Navigation's agents: plan recognition with a goal-directed Boltzmann model, `P^i`
+//! (centralized or `observer-model`), the legibility gain, and a policy: the scripted one-step
+//! lookahead (`--method scripted`) or a neural learner (DQN, DDPG, TD3) trained on the shaped
+//! reward.
 //!
 //! **Recognition** (Eq. update_belief with the floor of `maal_shared::belief`): observer `o`
 //! models target `t` as heading for landmark `g` with
@@ -25,23 +25,41 @@
 //! old velocity first, so a move shows two steps on: `p + v dt + (v (1 - damping) + 5 u dt)
 //! dt`), plus `beta` times the KLG that the agent's `P^i` predicts for that move. A follower's
 //! goal is its predicted target; undecided, it holds still. Ties go to the lower index.
+//!
+//! **Neural policies** (DQN, DDPG, TD3): the input is the paper's `[o^i, onehot(g)]`, `g` the
+//! leader's target or an observer's predicted target (zeros while undecided; with
+//! `policy_input = "belief"` an observer gets its belief vector instead; under
+//! `recognition_in_policy = false` an observer gets nothing after `o^i`). Each step the agent
+//! records the transition `(x_{t-1}, a_{t-1}, r_tilde_t, x_t)` that ends at observation `t`,
+//! terminal only if the episode terminated (truncation bootstraps), and learns on its
+//! learner's schedule. DQN's epsilon falls over episodes ([`maal_shared::neural::DqnConfig`]).
+//! DDPG and TD3 act in `[-1, 1]^2`, a force `(f_x, f_y)`, which becomes MPE's five numbers
+//! `[0, max(-f_x, 0), max(f_x, 0), max(-f_y, 0), max(f_y, 0)]` here, in
+//! [`maal_shared::particle::continuous_action_of`]; MPE's `_set_action` turns them back into
+//! `u = (a2 - a1, a4 - a3) = (f_x, f_y)`.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::{Belief, Prediction};
-use maal_shared::config::{PiMode, TrainConfig};
+use maal_shared::config::{Algorithm, PiMode, PolicyInput, RecognizerKind, TrainConfig};
 use maal_shared::legibility::{legibility_gain, shaped_reward};
 use maal_shared::observers::ObserverWeights;
 use maal_shared::particle::{self as mpe, continuous_action_of, continuous_control, discrete_control};
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
-use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport, WireBelief, MAX_AGENTS, MAX_GOALS};
+use maal_shared::wire::{
+    ActionData, MessageHeader, Observation, StepReport, WireBelief, MAX_AGENTS, MAX_GOALS, NO_GOAL,
+};
 
 use crate::actor::Agent;
 use crate::agent::{AgentError, BuildError};
+use crate::dqn::Dqn;
+use crate::lstm_recognizer::{LstmRecognizer, Track};
+use crate::nn::F;
+use crate::td3::Td3;
 
 /// The goal-directed Boltzmann model of a particle agent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -89,12 +107,71 @@ fn control_of(a: &ActionData) -> Option<[f64; 2]> {
     }
 }
 
-/// What survives episodes (the scripted agent learns nothing).
+/// A neural agent's learner (DDPG is [`Td3`] with DDPG's config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum NavLearner {
+    Dqn(Box<Dqn>),
+    Td3(Box<Td3>),
+}
+
+impl NavLearner {
+    /// The networks' shapes by name (`q 40-120-84-5`), to refuse a checkpoint of another shape.
+    pub fn shape(&self) -> String {
+        match self {
+            NavLearner::Dqn(d) => format!("network q {}", d.q.shape_name()),
+            NavLearner::Td3(t) => format!(
+                "networks actor {}, critics {} x {}",
+                t.actor.shape_name(),
+                t.critics.len(),
+                t.critics[0].shape_name()
+            ),
+        }
+    }
+
+    /// The learner's update count and its last loss, for progress lines.
+    pub fn progress(&self) -> (u64, Option<f64>) {
+        match self {
+            NavLearner::Dqn(d) => (d.updates, d.last_loss),
+            NavLearner::Td3(t) => (t.updates, t.last_loss),
+        }
+    }
+}
+
+/// What survives episodes: the generator and, for a neural agent, its learner (networks,
+/// optimiser moments, replay buffer), so that a resume continues bit for bit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NavState {
     pub id: usize,
     pub next_episode: u64,
     pub rng: Rng,
+    pub learner: Option<NavLearner>,
+    /// `lstm[j]`: the LSTM recognizer of agent `j`'s target (`recognizer = "lstm"`).
+    pub lstm: Vec<Option<LstmRecognizer>>,
+    /// `observer-model` with the LSTM: this agent's own copy of its observers' recognizer.
+    pub self_lstm: Option<LstmRecognizer>,
+}
+
+impl NavState {
+    /// The learner's and the recognizers' network shapes, to refuse a checkpoint of another.
+    pub fn shape(&self) -> String {
+        let mut parts = vec![self.learner.as_ref().map_or("no learner".to_string(), NavLearner::shape)];
+        for (j, r) in self.lstm.iter().enumerate() {
+            if let Some(r) = r {
+                parts.push(format!("recognizer of agent {j}: {}", r.shape()));
+            }
+        }
+        if let Some(r) = &self.self_lstm {
+            parts.push(format!("own recognizer copy: {}", r.shape()));
+        }
+        parts.join("; ")
+    }
+}
+
+/// The action taken at `t - 1`, kept with its input to record the transition at `t`.
+#[derive(Debug, Clone)]
+enum Taken {
+    Discrete(usize),
+    Continuous([F; 2]),
 }
 
 pub struct NavAgent {
@@ -120,6 +197,13 @@ pub struct NavAgent {
     received: Option<Belief>,
     prev_estimate: Option<Belief>,
     report: StepReport,
+    /// The policy input and action of `t - 1` (neural agents).
+    prev: Option<(Vec<F>, Taken)>,
+    /// Scratch for the policy input of `t`.
+    input: Vec<F>,
+    /// The LSTM recognizers' running states this episode (by target; and the own copy's).
+    tracks: Vec<Option<Track>>,
+    self_track: Option<Track>,
 }
 
 impl NavAgent {
@@ -131,6 +215,7 @@ impl NavAgent {
             ));
         }
         let observes = &spec.observes[id];
+        let targets_of = spec.targets_of(id);
         let targets = spec
             .targets_of(id)
             .into_iter()
@@ -141,8 +226,38 @@ impl NavAgent {
         let weights = (!observers.is_empty())
             .then(|| ObserverWeights::configured_or_uniform(&config.observer_weights, observers.len()));
         let n_goals = spec.n_goals();
+        let mut rng = agent_rng(config.seed, id);
+        let continuous = matches!(spec.agents[id].action, Space::Box { .. });
+        let obs_dim = spec.agents[id].observation.dim();
+        let has_goal_input = spec.has_private_goal(id) || config.recognition_in_policy;
+        let input_dim = obs_dim + if has_goal_input { n_goals } else { 0 };
+        let learner = match config.algorithm {
+            Algorithm::Dqn if continuous => {
+                return Err(unsupported("dqn needs discrete actions (env.continuous = false)"));
+            }
+            Algorithm::Ddpg | Algorithm::Td3 if !continuous => {
+                return Err(unsupported("ddpg and td3 need continuous actions (env.continuous = true)"));
+            }
+            Algorithm::Dqn => {
+                let n_actions = spec.agents[id].action.n();
+                Some(NavLearner::Dqn(Box::new(Dqn::new(input_dim, n_actions, config.dqn.clone(), &mut rng))))
+            }
+            Algorithm::Ddpg => {
+                Some(NavLearner::Td3(Box::new(crate::ddpg::ddpg(input_dim, 2, config.ddpg.clone(), &mut rng))))
+            }
+            Algorithm::Td3 => Some(NavLearner::Td3(Box::new(Td3::new(input_dim, 2, config.td3.clone(), &mut rng)))),
+            Algorithm::Scripted => None,
+            a => return Err(unsupported(&format!("{} is a tabular learner (the maze's)", a.name()))),
+        };
+        let lstm_dim = 2 * n_goals + 4;
+        let lstm_of = |rng: &mut Rng| LstmRecognizer::new(lstm_dim, n_goals, config.lstm.clone(), rng);
+        let use_lstm = config.recognizer == RecognizerKind::Lstm;
+        let lstm: Vec<Option<LstmRecognizer>> =
+            (0..spec.n_agents()).map(|j| (use_lstm && targets_of.contains(&j)).then(|| lstm_of(&mut rng))).collect();
+        let self_lstm =
+            (use_lstm && !observers.is_empty() && config.pi == PiMode::ObserverModel).then(|| lstm_of(&mut rng));
         Ok(NavAgent {
-            state: NavState { id, next_episode: 0, rng: agent_rng(config.seed, id) },
+            state: NavState { id, next_episode: 0, rng, learner, lstm, self_lstm },
             spec: spec.clone(),
             config: config.clone(),
             recognizer: BoltzmannRecognizer {
@@ -164,6 +279,10 @@ impl NavAgent {
             received: None,
             prev_estimate: None,
             report: StepReport::empty(id),
+            prev: None,
+            input: Vec::with_capacity(input_dim),
+            tracks: vec![None; spec.n_agents()],
+            self_track: None,
         })
     }
 
@@ -183,6 +302,10 @@ impl NavAgent {
                     found: state.next_episode,
                     expected: episodes,
                 });
+            }
+            let (found, want) = (state.shape(), a.state.shape());
+            if found != want {
+                return Err(BuildError::Shape { path: path.display().to_string(), found, expected: want });
             }
             a.state = state;
         }
@@ -209,6 +332,24 @@ impl NavAgent {
             let l = Self::landmark(o, g);
             *d = [l[0] - from[0], l[1] - from[1]];
         }
+    }
+
+    /// The LSTM recognizer's input for an agent at `from` (relative to the observation's
+    /// owner) with velocity `vel` and control `u`: every landmark relative to it, `vel`, `u`.
+    fn lstm_input(&self, o: &Observation, from: [f64; 2], vel: [f64; 2], u: [f64; 2]) -> Vec<F> {
+        let mut x = Vec::with_capacity(2 * self.n_landmarks + 4);
+        for g in 0..self.n_landmarks {
+            let l = Self::landmark(o, g);
+            x.extend([(l[0] - from[0]) as F, (l[1] - from[1]) as F]);
+        }
+        x.extend([vel[0] as F, vel[1] as F, u[0] as F, u[1] as F]);
+        x
+    }
+
+    /// The observed agent in `slot`: its velocity.
+    fn observed_vel(&self, o: &Observation, slot: usize) -> [f64; 2] {
+        let base = 4 + 2 * (self.n_landmarks + self.n_obstacles) + 6 * slot;
+        [Self::value(o, base + 2), Self::value(o, base + 3)]
     }
 
     fn update(&self, belief: &mut Belief, u: [f64; 2], directions: &[[f64; 2]]) {
@@ -240,6 +381,70 @@ impl NavAgent {
             }
             _ => self.self_model,
         }))
+    }
+
+    /// The neural policy's input `[o^i, goal part]` into `self.input` (see the module docs).
+    fn fill_input(&mut self, goal: Option<usize>) {
+        let ng = self.n_landmarks;
+        self.input.clear();
+        self.input.extend_from_slice(self.obs.values());
+        let id = self.state.id;
+        if self.spec.has_private_goal(id) || self.config.recognition_in_policy {
+            let start = self.input.len();
+            self.input.resize(start + ng, 0.0);
+            let belief = self.targets.first().and_then(|&(t, _)| self.beliefs[t]);
+            match (self.obs.own_goal(), self.config.policy_input, belief) {
+                (None, PolicyInput::Belief, Some(b)) => {
+                    for g in 0..ng {
+                        self.input[start + g] = b.prob(g) as F;
+                    }
+                }
+                _ => {
+                    if let Some(g) = goal {
+                        self.input[start + g] = 1.0;
+                    }
+                }
+            }
+        }
+    }
+
+    /// A neural agent's step: record the transition ending at `t`, then act (unless done).
+    fn learn_and_act(&mut self, goal: Option<usize>, r_tilde: f64) -> Result<Option<ActionData>, AgentError> {
+        let id = self.state.id;
+        let h = self.obs.header;
+        let (done, terminated) = (self.obs.done(), self.obs.terminated());
+        self.fill_input(goal);
+        let learner = self.state.learner.as_mut().expect("a neural agent");
+        let rng = &mut self.state.rng;
+        let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
+        if let Some((x0, a0)) = self.prev.take() {
+            match (learner.as_mut_ref(), a0) {
+                (LearnerRef::Dqn(d), Taken::Discrete(a)) => {
+                    d.record(&x0, a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
+                }
+                (LearnerRef::Td3(t), Taken::Continuous(a)) => {
+                    t.record(&x0, &a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
+                }
+                _ => unreachable!("an agent keeps its learner"),
+            }
+        }
+        if done {
+            return Ok(None);
+        }
+        let (taken, action) = match learner.as_mut_ref() {
+            LearnerRef::Dqn(d) => {
+                let eps = d.config.epsilon(h.episode, self.config.episodes);
+                let a = d.act(&self.input, eps, rng).map_err(|e| failed(e.to_string()))?;
+                (Taken::Discrete(a), ActionData::discrete(a))
+            }
+            LearnerRef::Td3(t) => {
+                let a = t.act(&self.input, rng).map_err(|e| failed(e.to_string()))?;
+                let f = [a[0], a[1]];
+                (Taken::Continuous(f), ActionData::continuous(&continuous_action_of([f[0] as f64, f[1] as f64])))
+            }
+        };
+        self.prev = Some((self.input.clone(), taken));
+        Ok(Some(action))
     }
 
     /// The lookahead policy: the discrete move with the best one-step objective.
@@ -292,7 +497,9 @@ impl Agent for NavAgent {
             self.beliefs = [None; MAX_AGENTS];
             for &(t, _) in &self.targets {
                 self.beliefs[t] = Some(Belief::uniform(ng));
+                self.tracks[t] = self.state.lstm[t].as_ref().map(LstmRecognizer::begin);
             }
+            self.self_track = self.state.self_lstm.as_ref().map(LstmRecognizer::begin);
             self.self_model = Belief::uniform(ng);
             self.prev_estimate = None;
         } else {
@@ -306,6 +513,16 @@ impl Agent for NavAgent {
                     });
                 };
                 let from = self.observed_pos(&prev, slot);
+                if self.tracks[t].is_some() {
+                    let x = self.lstm_input(&prev, from, self.observed_vel(&prev, slot), u);
+                    let (rec, track) = (
+                        self.state.lstm[t].as_ref().expect("a track has its recognizer"),
+                        self.tracks[t].as_mut().expect("checked"),
+                    );
+                    let b = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
+                    self.beliefs[t] = Some(b);
+                    continue;
+                }
                 self.directions_from(&prev, from, &mut directions);
                 let mut b = self.beliefs[t].expect("set at step 0");
                 self.update(&mut b, u, &directions);
@@ -313,10 +530,34 @@ impl Agent for NavAgent {
             }
             if !self.observers.is_empty() && self.config.pi == PiMode::ObserverModel {
                 if let Some(u) = control_of(&obs.last_actions[id]) {
-                    self.directions_from(&prev, [0.0, 0.0], &mut directions);
-                    let mut b = self.self_model;
-                    self.update(&mut b, u, &directions);
-                    self.self_model = b;
+                    let vel = [Self::value(&prev, 0), Self::value(&prev, 1)];
+                    let x = self.lstm_input(&prev, [0.0, 0.0], vel, u);
+                    if let (Some(rec), Some(track)) = (self.state.self_lstm.as_ref(), self.self_track.as_mut()) {
+                        self.self_model = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
+                    } else {
+                        self.directions_from(&prev, [0.0, 0.0], &mut directions);
+                        let mut b = self.self_model;
+                        self.update(&mut b, u, &directions);
+                        self.self_model = b;
+                    }
+                }
+            }
+        }
+        if obs.done() {
+            // the target is revealed: every LSTM recognizer keeps the episode and trains
+            let rng = &mut self.state.rng;
+            for (t, rec) in self.state.lstm.iter_mut().enumerate() {
+                if let (Some(rec), Some(track)) = (rec.as_mut(), self.tracks[t].take()) {
+                    if obs.revealed_goals[t] != NO_GOAL {
+                        rec.reveal(track, obs.revealed_goals[t] as usize, rng)
+                            .map_err(|e| lstm_failed(id, h.episode, e))?;
+                    }
+                }
+            }
+            if let (Some(rec), Some(track)) = (self.state.self_lstm.as_mut(), self.self_track.take()) {
+                if obs.revealed_goals[id] != NO_GOAL {
+                    rec.reveal(track, obs.revealed_goals[id] as usize, rng)
+                        .map_err(|e| lstm_failed(id, h.episode, e))?;
                 }
             }
         }
@@ -368,7 +609,11 @@ impl Agent for NavAgent {
         let h = self.obs.header;
         let r_tilde = if h.step == 0 { 0.0 } else { shaped_reward(self.obs.reward, self.config.beta, klg) };
         let done = self.obs.done();
-        let action = (!done).then(|| self.choose(goal, estimate.as_ref()));
+        if h.step == 0 {
+            self.prev = None;
+        }
+        let neural = if self.state.learner.is_some() { Some(self.learn_and_act(goal, r_tilde)?) } else { None };
+        let action = (!done && neural.is_none()).then(|| self.choose(goal, estimate.as_ref()));
         self.prev_estimate = estimate;
         self.acted = true;
         let r = &mut self.report;
@@ -382,6 +627,9 @@ impl Agent for NavAgent {
         if done {
             self.state.next_episode = h.episode + 1;
             return Ok(None);
+        }
+        if let Some(a) = neural {
+            return Ok(a);
         }
         let a = action.expect("not done");
         Ok(Some(if self.recognizer.continuous {
@@ -409,6 +657,29 @@ impl Agent for NavAgent {
 
     fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError> {
         save_checkpoint(path, &self.state)
+    }
+
+    fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
+        self.state.learner.as_ref().map(NavLearner::progress)
+    }
+}
+
+fn lstm_failed(agent: usize, episode: u64, e: crate::lstm_recognizer::LstmError) -> AgentError {
+    AgentError::Learner { agent, episode, message: e.to_string() }
+}
+
+/// A mutable view of the learner (DQN, or TD3 which also is DDPG).
+enum LearnerRef<'a> {
+    Dqn(&'a mut Dqn),
+    Td3(&'a mut Td3),
+}
+
+impl NavLearner {
+    fn as_mut_ref(&mut self) -> LearnerRef<'_> {
+        match self {
+            NavLearner::Dqn(d) => LearnerRef::Dqn(d),
+            NavLearner::Td3(t) => LearnerRef::Td3(t),
+        }
     }
 }
 

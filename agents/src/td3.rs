@@ -4,12 +4,12 @@
 //! ([`crate::ddpg`]) is this learner with one critic and no target smoothing, which is how
 //! CleanRL's `ddpg_continuous_action.py` differs from its TD3.
 //!
-//! Defaults from CleanRL's TD3: learning rate 3e-4 (both networks), buffer 1e6, gamma 0.99,
-//! tau 0.005, batch 256, exploration noise 0.1, learning from step 25,000, policy frequency
-//! 2, 256-256 ReLU networks. The actor ends in `tanh`; how an action in `[-1, 1]^2` becomes
-//! MPE's five numbers is the agent's business, not this module's.
-//!
-//! Not yet wired into the agents (`algorithm = "ddpg" | "td3"` comes with the neural MAAL agent).
+//! The hyperparameters are [`Td3Config`] (`maal_shared::neural`, the `[td3]` and `[ddpg]`
+//! tables of a run's config), each default with its source: CleanRL's TD3 (learning rate 3e-4
+//! for both networks, gamma 0.99, tau 0.005, batch 256, exploration noise 0.1, learning from
+//! step 25,000, policy frequency 2), with three departures said there (a buffer of 100,000, an
+//! update every 4 steps, 64-64 networks). The actor ends in `tanh`; how an action in
+//! `[-1, 1]^2` becomes MPE's five numbers is the agent's business (`crate::navigation`).
 
 use ndarray::{concatenate, s, Array2, Axis};
 use rand::Rng;
@@ -17,45 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::nn::{loss, soft_update, Activation, Adam, Mlp, Parameters, F};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Td3Config {
-    pub learning_rate: f64,
-    pub buffer_size: usize,
-    pub gamma: f64,
-    pub tau: f64,
-    pub batch_size: usize,
-    /// Standard deviation of the Gaussian exploration noise.
-    pub exploration_noise: f64,
-    pub learning_starts: u64,
-    /// Critic updates per actor (and target) update.
-    pub policy_frequency: u64,
-    /// Target policy smoothing: noise standard deviation and clip (0: no smoothing).
-    pub policy_noise: f64,
-    pub noise_clip: f64,
-    /// Two critics and the smaller of their targets (TD3), or one (DDPG).
-    pub twin_critics: bool,
-    pub hidden: Vec<usize>,
-}
-
-impl Default for Td3Config {
-    fn default() -> Self {
-        Td3Config {
-            learning_rate: 3e-4,
-            buffer_size: 1_000_000,
-            gamma: 0.99,
-            tau: 0.005,
-            batch_size: 256,
-            exploration_noise: 0.1,
-            learning_starts: 25_000,
-            policy_frequency: 2,
-            policy_noise: 0.2,
-            noise_clip: 0.5,
-            twin_critics: true,
-            hidden: vec![256, 256],
-        }
-    }
-}
+pub use maal_shared::neural::Td3Config;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum Td3Error {
@@ -157,6 +119,8 @@ pub struct Td3 {
     replay: Replay,
     pub steps: u64,
     pub updates: u64,
+    /// The critic loss of the last update.
+    pub last_loss: Option<f64>,
 }
 
 impl Td3 {
@@ -184,6 +148,7 @@ impl Td3 {
             config,
             steps: 0,
             updates: 0,
+            last_loss: None,
         }
     }
 
@@ -224,7 +189,7 @@ impl Td3 {
         self.check("action", action.len(), self.actor.outputs())?;
         self.replay.push(obs, action, reward as F, next_obs, terminated);
         self.steps += 1;
-        if self.steps <= self.config.learning_starts {
+        if self.steps <= self.config.learning_starts || !self.steps.is_multiple_of(self.config.train_frequency.max(1)) {
             return Ok(None);
         }
         self.update(rng).map(Some)
@@ -283,7 +248,9 @@ impl Td3 {
                 soft_update(t, q, tau);
             }
         }
-        Ok(total / self.critics.len() as f64)
+        let l = total / self.critics.len() as f64;
+        self.last_loss = Some(l);
+        Ok(l)
     }
 }
 
@@ -312,6 +279,7 @@ pub(crate) mod tests {
             learning_starts: 200,
             hidden: vec![32, 32],
             tau: 0.05,
+            train_frequency: 1,
             ..Default::default()
         }
     }

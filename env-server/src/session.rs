@@ -53,6 +53,12 @@ pub trait AgentLink {
 
     /// Have every agent write its checkpoint for `episodes` completed episodes into `dir`.
     fn checkpoint(&mut self, dir: &RunDir, episodes: u64) -> Result<(), LinkError>;
+
+    /// The learners' state for the progress line (`loss 0.012 0.034`), when the agents are
+    /// in reach (in one process).
+    fn learner_note(&self) -> Option<String> {
+        None
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -297,6 +303,7 @@ pub fn run_session(
     let mut actions = [ActionData::NONE; MAX_AGENTS];
     let mut reports = [StepReport::empty(0); MAX_AGENTS];
     let mut recent_success = 0u32;
+    let mut recent_score = (0.0, 0u32);
     let mut steps_total = 0u64;
     let mut latency = Latency::new();
     let t0 = Instant::now();
@@ -329,12 +336,21 @@ pub fn run_session(
         steps_total += t as u64;
         let m = recorder.finish(e, t, &obs[0], env.oracle_steps());
         recent_success += m.success as u32;
+        if let Some(v) = m.score {
+            recent_score = (recent_score.0 + v, recent_score.1 + 1);
+        }
         writer.append(&m)?;
         rows.push(m);
         let done = e + 1;
         if done % 1000 == 0 {
-            bar.set_message(format!("success {:.2}", recent_success as f64 / 1000.0));
+            let note = link.learner_note().map_or(String::new(), |n| format!("  {n}"));
+            let score = match recent_score {
+                (_, 0) => String::new(),
+                (v, k) => format!("  score {:.3}", v / k as f64),
+            };
+            bar.set_message(format!("success {:.2}{score}{note}", recent_success as f64 / 1000.0));
             recent_success = 0;
+            recent_score = (0.0, 0);
         }
         bar.inc(1);
         if let Some(p) = &opts.progress {

@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::neural::{DqnConfig, LstmConfig, PolicyInput, Td3Config};
+
 /// How the leader's `P^i` (the observers' belief about its goal) is obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -47,16 +49,40 @@ pub enum Algorithm {
     Sarsa,
     /// No learner: Simple Navigation's one-step lookahead (see [`Method::Scripted`]).
     Scripted,
+    /// DQN (discrete actions; both domains), `[dqn]`.
+    Dqn,
+    /// DDPG (continuous actions; Simple Navigation), `[ddpg]`.
+    Ddpg,
+    /// TD3 (continuous actions; Simple Navigation), `[td3]`.
+    Td3,
 }
 
 impl Algorithm {
-    pub const ALL: [Algorithm; 3] = [Algorithm::QLearning, Algorithm::Sarsa, Algorithm::Scripted];
+    pub const ALL: [Algorithm; 6] =
+        [Algorithm::QLearning, Algorithm::Sarsa, Algorithm::Scripted, Algorithm::Dqn, Algorithm::Ddpg, Algorithm::Td3];
 
     pub fn name(self) -> &'static str {
         match self {
             Algorithm::QLearning => "q-learning",
             Algorithm::Sarsa => "sarsa",
             Algorithm::Scripted => "scripted",
+            Algorithm::Dqn => "dqn",
+            Algorithm::Ddpg => "ddpg",
+            Algorithm::Td3 => "td3",
+        }
+    }
+
+    /// Whether it trains a neural network.
+    pub fn is_neural(self) -> bool {
+        matches!(self, Algorithm::Dqn | Algorithm::Ddpg | Algorithm::Td3)
+    }
+
+    /// The action space it needs: `Some(true)` continuous, `Some(false)` discrete, `None` either.
+    pub fn continuous_actions(self) -> Option<bool> {
+        match self {
+            Algorithm::Ddpg | Algorithm::Td3 => Some(true),
+            Algorithm::Dqn | Algorithm::QLearning | Algorithm::Sarsa => Some(false),
+            Algorithm::Scripted => None,
         }
     }
 
@@ -79,15 +105,19 @@ pub enum RecognizerKind {
     Dirichlet,
     /// A goal-directed Boltzmann model of the observed agent's moves (Simple Navigation).
     Boltzmann,
+    /// An LSTM over the observed agent's inputs and actions, trained on revealed goals (Simple
+    /// Navigation, the paper's recognizer), `[lstm]`.
+    Lstm,
 }
 
 impl RecognizerKind {
-    pub const ALL: [RecognizerKind; 2] = [RecognizerKind::Dirichlet, RecognizerKind::Boltzmann];
+    pub const ALL: [RecognizerKind; 3] = [RecognizerKind::Dirichlet, RecognizerKind::Boltzmann, RecognizerKind::Lstm];
 
     pub fn name(self) -> &'static str {
         match self {
             RecognizerKind::Dirichlet => "dirichlet",
             RecognizerKind::Boltzmann => "boltzmann",
+            RecognizerKind::Lstm => "lstm",
         }
     }
 
@@ -114,10 +144,32 @@ pub enum Method {
     /// one-step shaped reward (progress to its goal plus beta times the predicted KLG); a
     /// follower drives to its predicted target and holds still while undecided.
     Scripted,
+    /// DQN with plan recognition, beta = 0 (both domains).
+    Dqn,
+    /// DQN with plan recognition and the legibility reward (both domains).
+    DqnMaal,
+    /// DDPG with plan recognition, beta = 0 (Simple Navigation, continuous actions).
+    Ddpg,
+    DdpgMaal,
+    /// TD3 with plan recognition, beta = 0 (Simple Navigation, continuous actions).
+    Td3,
+    Td3Maal,
 }
 
 impl Method {
-    pub const ALL: [Method; 5] = [Method::Iql, Method::Ql, Method::QlMaal, Method::SarsaMaal, Method::Scripted];
+    pub const ALL: [Method; 11] = [
+        Method::Iql,
+        Method::Ql,
+        Method::QlMaal,
+        Method::SarsaMaal,
+        Method::Scripted,
+        Method::Dqn,
+        Method::DqnMaal,
+        Method::Ddpg,
+        Method::DdpgMaal,
+        Method::Td3,
+        Method::Td3Maal,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -126,6 +178,12 @@ impl Method {
             Method::QlMaal => "ql-maal",
             Method::SarsaMaal => "sarsa-maal",
             Method::Scripted => "scripted",
+            Method::Dqn => "dqn",
+            Method::DqnMaal => "dqn-maal",
+            Method::Ddpg => "ddpg",
+            Method::DdpgMaal => "ddpg-maal",
+            Method::Td3 => "td3",
+            Method::Td3Maal => "td3-maal",
         }
     }
 
@@ -135,22 +193,36 @@ impl Method {
 
     /// Whether the method shapes the reward with KLG.
     pub fn is_maal(self) -> bool {
-        matches!(self, Method::QlMaal | Method::SarsaMaal | Method::Scripted)
+        matches!(
+            self,
+            Method::QlMaal
+                | Method::SarsaMaal
+                | Method::Scripted
+                | Method::DqnMaal
+                | Method::DdpgMaal
+                | Method::Td3Maal
+        )
     }
 
-    /// The shorthand for these choices, if there is one (`ql` and `ql-maal` differ by beta).
-    pub fn of_parts(parts: (Algorithm, RecognizerKind, bool), beta: f64) -> Option<Method> {
-        Self::ALL.into_iter().find(|m| m.parts() == parts && (*m == Method::Scripted || m.is_maal() == (beta > 0.0)))
+    /// The shorthand for these choices on `env`, if there is one (`ql` and `ql-maal` differ by
+    /// beta).
+    pub fn of_parts(parts: (Algorithm, RecognizerKind, bool), beta: f64, env: EnvKind) -> Option<Method> {
+        Self::ALL.into_iter().find(|m| m.parts(env) == parts && (*m == Method::Scripted || m.is_maal() == (beta > 0.0)))
     }
 
-    /// The learner, the recognizer, and whether the recognised goal enters the policy's input.
-    pub fn parts(self) -> (Algorithm, RecognizerKind, bool) {
-        match self {
-            Method::Iql => (Algorithm::QLearning, RecognizerKind::Dirichlet, false),
-            Method::Ql | Method::QlMaal => (Algorithm::QLearning, RecognizerKind::Dirichlet, true),
-            Method::SarsaMaal => (Algorithm::Sarsa, RecognizerKind::Dirichlet, true),
-            Method::Scripted => (Algorithm::Scripted, RecognizerKind::Boltzmann, true),
-        }
+    /// The learner, the recognizer (the domain's for that learner), and whether the recognised
+    /// goal enters the policy's input.
+    pub fn parts(self, env: EnvKind) -> (Algorithm, RecognizerKind, bool) {
+        let (a, p) = match self {
+            Method::Iql => (Algorithm::QLearning, false),
+            Method::Ql | Method::QlMaal => (Algorithm::QLearning, true),
+            Method::SarsaMaal => (Algorithm::Sarsa, true),
+            Method::Scripted => (Algorithm::Scripted, true),
+            Method::Dqn | Method::DqnMaal => (Algorithm::Dqn, true),
+            Method::Ddpg | Method::DdpgMaal => (Algorithm::Ddpg, true),
+            Method::Td3 | Method::Td3Maal => (Algorithm::Td3, true),
+        };
+        (a, env.default_recognizer(a), p)
     }
 }
 
@@ -220,11 +292,23 @@ pub enum EnvKind {
 }
 
 impl EnvKind {
-    /// The recognizer this domain offers.
-    pub fn default_recognizer(self) -> RecognizerKind {
+    /// The recognizer this domain gives `algorithm` unless told otherwise: the maze's Dirichlet
+    /// counts; on Simple Navigation the Boltzmann model for the scripted agents (their lookahead
+    /// predicts KLG with it) and the paper's LSTM for the neural learners.
+    pub fn default_recognizer(self, algorithm: Algorithm) -> RecognizerKind {
         match self {
             EnvKind::Maze => RecognizerKind::Dirichlet,
+            EnvKind::SimpleNavigation if algorithm.is_neural() => NEURAL_NAV_RECOGNIZER,
             EnvKind::SimpleNavigation => RecognizerKind::Boltzmann,
+        }
+    }
+
+    /// The recognizers this domain offers `algorithm`.
+    pub fn recognizers(self, algorithm: Algorithm) -> &'static [RecognizerKind] {
+        match self {
+            EnvKind::Maze => &[RecognizerKind::Dirichlet],
+            EnvKind::SimpleNavigation if algorithm.is_neural() => NEURAL_NAV_RECOGNIZERS,
+            EnvKind::SimpleNavigation => &[RecognizerKind::Boltzmann],
         }
     }
 
@@ -235,6 +319,10 @@ impl EnvKind {
         }
     }
 }
+
+/// Simple Navigation's recognizer for neural learners unless told otherwise.
+const NEURAL_NAV_RECOGNIZER: RecognizerKind = RecognizerKind::Lstm;
+const NEURAL_NAV_RECOGNIZERS: &[RecognizerKind] = &[RecognizerKind::Lstm, RecognizerKind::Boltzmann];
 
 /// `[env]`: the domain, and every constant of Simple Navigation (ignored by the maze).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -427,6 +515,16 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// Fraction of the last episodes over which the summary is computed.
     pub summary_window: f64,
+    /// What a neural policy sees of its goal after its observation.
+    pub policy_input: PolicyInput,
+    /// DQN's hyperparameters (`algorithm = "dqn"`).
+    pub dqn: DqnConfig,
+    /// DDPG's (`algorithm = "ddpg"`; CleanRL's DDPG is TD3 without twin critics and smoothing).
+    pub ddpg: Td3Config,
+    /// TD3's (`algorithm = "td3"`).
+    pub td3: Td3Config,
+    /// The LSTM recognizer's (`recognizer = "lstm"`).
+    pub lstm: LstmConfig,
 }
 
 impl Default for TrainConfig {
@@ -452,6 +550,11 @@ impl Default for TrainConfig {
             observer_weights: Vec::new(),
             checkpoint_every: 50_000,
             summary_window: 0.1,
+            policy_input: PolicyInput::OneHot,
+            dqn: DqnConfig::default(),
+            ddpg: Td3Config::ddpg(),
+            td3: Td3Config::default(),
+            lstm: LstmConfig::default(),
         }
     }
 }
@@ -469,6 +572,14 @@ pub enum ConfigError {
     Field { key: String, message: String },
     #[error("config file {path}:{line}: {key}: {message}")]
     FieldAt { path: PathBuf, line: usize, key: String, message: String },
+}
+
+/// Whether TOML `text` sets `env.continuous` itself.
+pub fn gives_continuous(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .and_then(|t| t.get("env").and_then(|e| e.get("continuous")).map(|_| ()))
+        .is_some()
 }
 
 /// The 1-based line of dotted `key` (`env.obstacle_radius`) in TOML `text`, if written there.
@@ -510,7 +621,7 @@ impl TrainConfig {
             // the shorthand fills the choices the file does not make itself
             (true, _) => {
                 let m = cfg.method.expect("parsed");
-                let (a, r, p) = m.parts();
+                let (a, r, p) = m.parts(cfg.env.kind);
                 if !parts_given[0] {
                     cfg.algorithm = a;
                 }
@@ -525,7 +636,7 @@ impl TrainConfig {
             (false, true) => {
                 cfg.method = None;
                 if !parts_given[1] {
-                    cfg.recognizer = cfg.env.kind.default_recognizer();
+                    cfg.recognizer = cfg.env.kind.default_recognizer(cfg.algorithm);
                 }
             }
             // nothing said: the domain's default method (Simple Navigation: the scripted agents)
@@ -538,6 +649,10 @@ impl TrainConfig {
         // beta defaults to 0 for the methods without the legibility reward
         if cfg.method.is_some_and(|m| !m.is_maal()) && !given("beta") {
             cfg.beta = 0.0;
+        }
+        // the action space follows the learner unless the file says it
+        if !gives_continuous(&text) {
+            cfg.fit_action_space();
         }
         cfg.validate().map_err(|e| match e {
             ConfigError::Field { key, message } => match key_line(&text, &key) {
@@ -559,20 +674,32 @@ impl TrainConfig {
         c
     }
 
-    /// Choose the learner, recognizer and policy input by their shorthand.
+    /// Choose the learner, recognizer and policy input by their shorthand (on the domain
+    /// already chosen), and the action space the learner needs.
     pub fn apply_method(&mut self, method: Method) {
-        let (a, r, p) = method.parts();
+        let (a, r, p) = method.parts(self.env.kind);
         self.method = Some(method);
         self.algorithm = a;
         self.recognizer = r;
         self.recognition_in_policy = p;
+        self.fit_action_space();
+    }
+
+    /// Simple Navigation's actions as the learner needs them: continuous for DDPG and TD3,
+    /// discrete for DQN (the scripted agents take either, so the setting stays).
+    pub fn fit_action_space(&mut self) {
+        if self.env.kind == EnvKind::SimpleNavigation {
+            if let Some(c) = self.algorithm.continuous_actions() {
+                self.env.continuous = c;
+            }
+        }
     }
 
     /// The method's name: its shorthand, or `<algorithm>+<recognizer>` (with `-iql` when the
     /// recognised goal stays out of the policy, and `-maal` when beta > 0).
     pub fn method_name(&self) -> String {
         let parts = (self.algorithm, self.recognizer, self.recognition_in_policy);
-        match self.method.or_else(|| Method::of_parts(parts, self.beta)) {
+        match self.method.or_else(|| Method::of_parts(parts, self.beta, self.env.kind)) {
             Some(m) => m.name().to_string(),
             None => format!(
                 "{}+{}{}{}",
@@ -607,7 +734,7 @@ impl TrainConfig {
                     self.beta
                 ));
             }
-            let (a, r, p) = m.parts();
+            let (a, r, p) = m.parts(self.env.kind);
             let clash = |key: &str, said: String, means: String| ConfigError::Field {
                 key: key.into(),
                 message: format!(
@@ -676,33 +803,55 @@ impl TrainConfig {
                 return field(
                     key,
                     format!(
-                        "{} is tabular (the maze's); Simple Navigation runs `scripted` (neural learners come later)",
+                        "{} is tabular (the maze's); Simple Navigation runs scripted, dqn, ddpg or td3",
                         self.method_name()
                     ),
                 )
             }
-            (EnvKind::Maze, a) if !a.is_tabular() => {
+            (EnvKind::Maze, a) if !(a.is_tabular() || a == Algorithm::Dqn) => {
                 return field(key, format!("{} runs on simple-navigation, not on the maze", self.method_name()))
             }
             _ => {}
         }
+        if self.env.kind == EnvKind::SimpleNavigation {
+            if let Some(c) = self.algorithm.continuous_actions() {
+                if c != self.env.continuous {
+                    let (needs, has) = if c { ("continuous", "discrete") } else { ("discrete", "continuous") };
+                    return field(
+                        "env.continuous",
+                        format!(
+                            "{} needs {needs} actions, but env.continuous = {} gives {has} ones",
+                            self.algorithm.name(),
+                            self.env.continuous
+                        ),
+                    );
+                }
+            }
+        }
         let key = if self.method.is_some() { "method" } else { "recognizer" };
-        if self.recognizer != self.env.kind.default_recognizer() {
+        let offered = self.env.kind.recognizers(self.algorithm);
+        if !offered.contains(&self.recognizer) {
             return field(
                 key,
                 format!(
-                    "recognizer {} is not available on the {} (it has {})",
+                    "recognizer {} is not available on the {} for {} (it has {})",
                     self.recognizer.name(),
                     self.env.kind.name(),
-                    self.env.kind.default_recognizer().name()
+                    self.algorithm.name(),
+                    offered.iter().map(|r| r.name()).collect::<Vec<_>>().join(", ")
                 ),
             );
         }
-        if self.env.kind == EnvKind::SimpleNavigation && !self.recognition_in_policy {
+        if self.algorithm == Algorithm::Scripted && !self.recognition_in_policy {
             return field(
                 "recognition_in_policy",
                 "the scripted agents always drive to their recognised target".into(),
             );
+        }
+        for check in
+            [self.dqn.validate("dqn"), self.ddpg.validate("ddpg"), self.td3.validate("td3"), self.lstm.validate("lstm")]
+        {
+            check.map_err(|(key, message)| ConfigError::Field { key, message })?;
         }
         if let Some(k) = self.followers {
             if k == 0 || k + 1 > crate::wire::MAX_AGENTS {
@@ -822,8 +971,28 @@ mod tests {
         assert!(e.contains("m.toml:1:") && e.contains("not available on the maze"), "{e}");
         let e = read("algorithm = \"scripted\"\n").unwrap_err().to_string();
         assert!(e.contains("m.toml:1:") && e.contains("not on the maze"), "{e}");
-        let e = read("algorithm = \"dqn\"\n").unwrap_err().to_string();
-        assert!(e.contains("m.toml") && e.contains("dqn"), "{e}");
+        let e = read("algorithm = \"ddpg\"\n").unwrap_err().to_string();
+        assert!(e.contains("m.toml:1:") && e.contains("not on the maze"), "{e}");
+        let c = read("method = \"dqn-maal\"\n").unwrap();
+        assert_eq!(
+            (c.algorithm, c.recognizer, c.method_name().as_str()),
+            (Algorithm::Dqn, RecognizerKind::Dirichlet, "dqn-maal")
+        );
+        // the learner fixes Simple Navigation's action space; a file that contradicts it is an error
+        let c = read("method = \"ddpg-maal\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
+        assert!(c.env.continuous && c.beta > 0.0);
+        let c = read("method = \"dqn\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
+        assert!(!c.env.continuous && c.beta == 0.0);
+        let e = read("method = \"td3\"\n[env]\nkind = \"simple-navigation\"\ncontinuous = false\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.toml:4:") && e.contains("td3 needs continuous actions"), "{e}");
+        let e = read("algorithm = \"dqn\"\n[env]\nkind = \"simple-navigation\"\ncontinuous = true\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.toml:4:") && e.contains("dqn needs discrete actions"), "{e}");
+        let e = read("method = \"dqn\"\n[dqn]\nhidden = [0]\n").unwrap_err().to_string();
+        assert!(e.contains("m.toml:3:") && e.contains("dqn.hidden"), "{e}");
         // Simple Navigation's defaults
         let c = read("[env]\nkind = \"simple-navigation\"\n").unwrap();
         assert_eq!((c.method, c.recognizer), (Some(Method::Scripted), RecognizerKind::Boltzmann));

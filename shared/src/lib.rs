@@ -8,6 +8,7 @@
 //! - [`metrics`]: success, PCR, PTR, score, oracle gap, estimator error;
 //! - [`wire`]: the `#[repr(C)]` messages of the lockstep protocol;
 //! - [`spec`]: what every process may know about a domain;
+//! - [`neural`]: the neural learners' hyperparameters, each default with its source;
 //! - [`particle`]: MPE's constants and action decoding, shared by the particle world and agents;
 //! - [`config`], [`rundir`], [`seeding`]: a run's configuration, its files, its generators.
 //!
@@ -17,6 +18,7 @@ pub mod belief;
 pub mod config;
 pub mod legibility;
 pub mod metrics;
+pub mod neural;
 pub mod observers;
 pub mod particle;
 pub mod rundir;

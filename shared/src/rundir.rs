@@ -14,7 +14,7 @@ use crate::metrics::{EpisodeMetrics, MetricsLayout, PairOutcome};
 
 /// Version of the checkpoint encoding; bump it when a checkpointed type changes
 /// (2: Q-tables are dense or sparse).
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 3;
 const CHECKPOINT_MAGIC: &[u8; 8] = b"MAALCKPT";
 
 #[derive(Debug, thiserror::Error)]

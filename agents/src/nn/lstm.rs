@@ -203,6 +203,34 @@ impl Lstm {
         self.cell(self.gates.input_part(x), s).1
     }
 
+    /// One step of one sequence, in place: `h`, `c` (`hidden` each) from input `x`, with
+    /// `scratch` for the `4 hidden` pre-activations. Plain loops: for a batch of one they are
+    /// several times faster than the matrix products of [`Lstm::step`] (the same formulas; the
+    /// sums are taken in another order, so the last bits may differ).
+    pub fn step_one(&self, x: &[F], h: &mut [F], c: &mut [F], scratch: &mut Vec<F>) {
+        let hd = self.hidden;
+        let g = &self.gates;
+        let (w_ih, w_hh) = (g.w_ih.as_slice().expect("layout"), g.w_hh.as_slice().expect("layout"));
+        let (b_ih, b_hh) = (g.b_ih.as_slice().expect("layout"), g.b_hh.as_slice().expect("layout"));
+        let n_in = x.len();
+        scratch.clear();
+        scratch.extend((0..4 * hd).map(|j| {
+            let wi = &w_ih[j * n_in..(j + 1) * n_in];
+            let wh = &w_hh[j * hd..(j + 1) * hd];
+            let xi: F = wi.iter().zip(x).map(|(w, v)| w * v).sum();
+            let hh: F = wh.iter().zip(h.iter()).map(|(w, v)| w * v).sum();
+            b_ih[j] + xi + b_hh[j] + hh
+        }));
+        for k in 0..hd {
+            let i = sigmoid(scratch[k]);
+            let f = sigmoid(scratch[hd + k]);
+            let gg = tanh(scratch[2 * hd + k]);
+            let o = sigmoid(scratch[3 * hd + k]);
+            c[k] = f * c[k] + i * gg;
+            h[k] = o * tanh(c[k]);
+        }
+    }
+
     /// Run over `xs` (each `(batch, in)`) from state `s0`, keeping what BPTT needs. The input
     /// side of every step is one matrix product over the whole sequence.
     pub fn forward_seq(&self, xs: &[Array2<F>], s0: LstmState) -> LstmCache {
@@ -388,6 +416,22 @@ mod tests {
     use super::super::check::*;
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn step_one_is_step() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+        let l = Lstm::new(3, 5, &mut rng);
+        let x = [0.3, -1.2, 0.7];
+        let mut s = LstmState::zeros(1, 5);
+        let (mut h, mut c, mut scratch) = (vec![0.0; 5], vec![0.0; 5], Vec::new());
+        for _ in 0..4 {
+            s = l.step(&Array2::from_shape_vec((1, 3), x.to_vec()).unwrap(), &s);
+            l.step_one(&x, &mut h, &mut c, &mut scratch);
+        }
+        for k in 0..5 {
+            assert!((s.h[[0, k]] - h[k]).abs() < 1e-6 && (s.c[[0, k]] - c[k]).abs() < 1e-6, "{k}");
+        }
+    }
 
     #[test]
     fn fast_tanh_is_tanh() {

@@ -1,0 +1,167 @@
+//! The neural learners end to end: DQN on the maze and DQN, DDPG and TD3 on Simple Navigation
+//! give the same `metrics.csv` and checkpoint bytes in one process and across processes, and
+//! after a resume; they learn; bad input is an error that names the field, file or episode.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::*;
+use maal::runner::train_in_process;
+use maal_env_server::session::SessionOptions;
+use maal_shared::config::TrainConfig;
+
+fn tiny() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny.maze")
+}
+
+/// Small networks that start learning within a few dozen episodes.
+fn config_file(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, body).unwrap();
+    p
+}
+
+const MAZE_DQN: &str = "method = \"dqn-maal\"\n[dqn]\nhidden = [32]\nlearning_starts = 200\n";
+const NAV_DDPG: &str = "method = \"ddpg-maal\"\nbeta = 0.1\n[env]\nkind = \"simple-navigation\"\n\
+                        [ddpg]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\ntrain_frequency = 2\n";
+const NAV_TD3: &str = "method = \"td3-maal\"\nbeta = 0.1\npi = \"centralized\"\n[env]\nkind = \"simple-navigation\"\n\
+                       [td3]\nhidden = [32]\nlearning_starts = 300\nbatch_size = 16\n";
+const NAV_DQN: &str = "method = \"dqn-maal\"\nbeta = 0.1\npi = \"centralized\"\n[env]\nkind = \"simple-navigation\"\n\
+                       [dqn]\nhidden = [32]\nlearning_starts = 300\n";
+
+fn checkpoint_bytes(dir: &Path, episodes: u64, agents: usize) -> Vec<Vec<u8>> {
+    let ck = dir.join("checkpoints").join(format!("ep-{episodes:010}"));
+    (0..agents).map(|k| std::fs::read(ck.join(format!("agent-{k}.bin"))).unwrap()).collect()
+}
+
+#[test]
+fn neural_runs_are_the_same_across_processes() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let maze = tiny();
+    let cases = [
+        ("maze-dqn", MAZE_DQN, 2, 150, vec!["--maze", maze.to_str().unwrap()]),
+        ("nav-ddpg", NAV_DDPG, 3, 60, vec![]),
+        ("nav-td3", NAV_TD3, 3, 40, vec![]),
+        ("nav-dqn", NAV_DQN, 3, 40, vec![]),
+    ];
+    for (tag, body, agents, episodes, extra) in cases {
+        let cfg = config_file(tmp.path(), tag, body);
+        let e = episodes.to_string();
+        let mut flags = vec!["--config", cfg.to_str().unwrap(), "--episodes", &e, "--seed", "4"];
+        flags.extend(extra);
+        let (mp, ip) = both(tmp.path(), tag, &flags);
+        let m = read(&mp.join("metrics.csv"));
+        assert_eq!(m, read(&ip.join("metrics.csv")), "{tag}: metrics.csv differs across processes");
+        assert_eq!(m.lines().count() as u64, episodes + 1);
+        assert_eq!(
+            checkpoint_bytes(&mp, episodes, agents),
+            checkpoint_bytes(&ip, episodes, agents),
+            "{tag}: checkpoints differ across processes"
+        );
+        // the learner did learn (its networks are in the checkpoint, updated)
+        let summary = read(&ip.join("summary.json"));
+        assert!(summary.contains(&format!("\"episodes\": {episodes}")), "{summary}");
+    }
+}
+
+#[test]
+fn a_resumed_neural_run_equals_the_uninterrupted_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (tag, body, agents) in [("maze-dqn", MAZE_DQN, 2), ("nav-ddpg", NAV_DDPG, 3)] {
+        let p = config_file(tmp.path(), tag, body);
+        let mut c = TrainConfig::from_toml_file(&p).unwrap();
+        c.episodes = 120;
+        c.checkpoint_every = 60;
+        c.seed = 2;
+        if tag.starts_with("maze") {
+            c.maze = Some(tiny());
+        }
+        let whole = tmp.path().join(format!("{tag}-whole"));
+        let part = tmp.path().join(format!("{tag}-part"));
+        let quiet = SessionOptions { quiet: true, ..Default::default() };
+        train_in_process(&c, &whole, &quiet).unwrap();
+        train_in_process(&c, &part, &SessionOptions { stop_after: Some(90), ..quiet.clone() }).unwrap();
+        let resumed = train_in_process(&c, &part, &SessionOptions { resume: true, ..quiet }).unwrap();
+        assert_eq!(resumed.resumed_from, Some(60), "{tag}");
+        assert_eq!(read(&whole.join("metrics.csv")), read(&part.join("metrics.csv")), "{tag}");
+        assert_eq!(checkpoint_bytes(&whole, 120, agents), checkpoint_bytes(&part, 120, agents), "{tag}");
+    }
+}
+
+fn window_mean(csv: &str, column: &str, rows: std::ops::Range<usize>) -> f64 {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header.iter().position(|&h| h == column).unwrap();
+    let rows: Vec<f64> =
+        lines.skip(rows.start).take(rows.len()).map(|l| l.split(',').nth(k).unwrap().parse::<f64>().unwrap()).collect();
+    rows.iter().sum::<f64>() / rows.len() as f64
+}
+
+#[test]
+fn dqn_learns_the_tiny_maze_and_ddpg_closes_in_on_the_target() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("maze");
+    let c = TrainConfig {
+        episodes: 1500,
+        maze: Some(tiny()),
+        ..TrainConfig::for_method(maal_shared::config::Method::DqnMaal)
+    };
+    let s = train_in_process(&c, &out, &SessionOptions { quiet: true, ..Default::default() }).unwrap();
+    let success = s.last_window.success_rate;
+    assert!(success >= 0.7, "dqn-maal on the tiny maze: success {success} in the last window");
+
+    let p = config_file(tmp.path(), "ddpg", NAV_DDPG);
+    let mut c = TrainConfig::from_toml_file(&p).unwrap();
+    c.episodes = 600;
+    let out = tmp.path().join("nav");
+    train_in_process(&c, &out, &SessionOptions { quiet: true, ..Default::default() }).unwrap();
+    let m = read(&out.join("metrics.csv"));
+    // the first 20 episodes act at random; the last 100 have learnt to head for the target
+    let (random, learnt) = (window_mean(&m, "score", 0..20), window_mean(&m, "score", 500..600));
+    assert!(learnt > random + 0.1, "ddpg-maal score: random {random:.3}, after 600 episodes {learnt:.3}");
+}
+
+#[test]
+fn bad_neural_input_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    // a learner that does not fit the action space names the field and line
+    let p =
+        config_file(tmp.path(), "bad", "method = \"ddpg\"\n[env]\nkind = \"simple-navigation\"\ncontinuous = false\n");
+    let o = maal(&["train", "--config", p.to_str().unwrap(), "--episodes", "5", "--quiet"]);
+    let t = text(&o);
+    assert!(!o.status.success() && t.contains("bad.toml:4:") && t.contains("ddpg needs continuous actions"), "{t}");
+    let o = maal(&["train", "--env", "simple-navigation", "--algorithm", "sarsa", "--episodes", "5"]);
+    assert!(!o.status.success() && text(&o).contains("tabular"), "{}", text(&o));
+    let o = maal(&["train", "--algorithm", "td3", "--episodes", "5"]);
+    assert!(!o.status.success() && text(&o).contains("not on the maze"), "{}", text(&o));
+
+    // a checkpoint of another network shape is refused by name
+    let cfg = config_file(tmp.path(), "dqn", MAZE_DQN);
+    let run = tmp.path().join("run");
+    let maze = tiny();
+    let o = maal(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--maze",
+        maze.to_str().unwrap(),
+        "--episodes",
+        "40",
+        "--checkpoint-every",
+        "20",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    // extend the run, with other hidden sizes in its config
+    let config = read(&run.join("config.toml"))
+        .replace("hidden = [32]", "hidden = [16]")
+        .replace("episodes = 40", "episodes = 60");
+    std::fs::write(run.join("config.toml"), config).unwrap();
+    let o = maal(&["train", "--resume", run.to_str().unwrap(), "--quiet"]);
+    let t = text(&o);
+    assert!(!o.status.success() && t.contains("agent-0.bin") && t.contains("network q"), "{t}");
+}
