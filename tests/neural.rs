@@ -165,3 +165,36 @@ fn bad_neural_input_is_named() {
     let t = text(&o);
     assert!(!o.status.success() && t.contains("agent-0.bin") && t.contains("network q"), "{t}");
 }
+
+/// A loss that is not a number stops the agent with an error naming it and the episode.
+#[test]
+fn a_non_finite_loss_names_the_agent_and_the_episode() {
+    use maal_agents::actor::Agent;
+    use maal_agents::navigation::NavAgent;
+    use maal_shared::wire::{ActionData, MessageHeader, Observation};
+    let tmp = tempfile::tempdir().unwrap();
+    let body = "method = \"dqn\"\n[env]\nkind = \"simple-navigation\"\n\
+                [dqn]\nhidden = [8]\nlearning_starts = 0\ntrain_frequency = 1\nbatch_size = 1\n";
+    let c = TrainConfig::from_toml_file(&config_file(tmp.path(), "nan", body)).unwrap();
+    let spec = maal_env_server::domains::navigation::navigation_spec(&c.env);
+    let mut agent = NavAgent::new(0, &spec, &c).unwrap();
+    let dim = spec.agents[0].observation.dim();
+    let obs = |step: u32, reward: f64| {
+        let mut o = Observation::empty(0, spec.n_agents());
+        o.header = MessageHeader { episode: 0, step, agent: 0 };
+        o.goal = 2;
+        o.n_features = dim as u32;
+        o.reward = reward;
+        if step > 0 {
+            for j in 0..spec.n_agents() {
+                o.last_actions[j] = ActionData::discrete(1);
+            }
+        }
+        o
+    };
+    agent.observe(&obs(0, 0.0)).unwrap();
+    agent.act().unwrap();
+    agent.observe(&obs(1, f64::NAN)).unwrap();
+    let e = agent.act().unwrap_err().to_string();
+    assert!(e.contains("agent 0, episode 0") && e.contains("not finite"), "{e}");
+}
