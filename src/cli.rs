@@ -140,8 +140,14 @@ impl TrainArgs {
                 c.method = None;
             }
         }
-        // without a shorthand, the recognizer not named is the domain's own
-        if self.recognizer.is_none() && c.method.is_none() {
+        // without a shorthand, the recognizer named nowhere is the domain's own for the learner
+        let file_names_recognizer = self.config.as_ref().is_some_and(|p| {
+            std::fs::read_to_string(p)
+                .ok()
+                .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
+                .is_some_and(|t| t.contains_key("recognizer"))
+        });
+        if self.recognizer.is_none() && c.method.is_none() && !file_names_recognizer {
             c.recognizer = c.env.kind.default_recognizer(c.algorithm);
         }
         // the action space follows the learner, unless the config file fixed it

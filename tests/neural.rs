@@ -166,6 +166,35 @@ fn bad_neural_input_is_named() {
     assert!(!o.status.success() && t.contains("agent-0.bin") && t.contains("network q"), "{t}");
 }
 
+/// A recognizer the config file names is kept, whatever the flags add.
+#[test]
+fn the_config_files_recognizer_is_kept() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = config_file(
+        tmp.path(),
+        "boltzmann",
+        "algorithm = \"ddpg\"\nrecognizer = \"boltzmann\"\nbeta = 0.1\n[env]\nkind = \"simple-navigation\"\n",
+    );
+    for (k, extra) in [&[][..], &["--seed", "3"][..], &["--algorithm", "td3"][..]].into_iter().enumerate() {
+        let out = tmp.path().join(format!("run{k}"));
+        let mut a = vec![
+            "train",
+            "--config",
+            p.to_str().unwrap(),
+            "--episodes",
+            "3",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        let o = maal(&a);
+        assert!(o.status.success(), "{}", text(&o));
+        let c = read(&out.join("config.toml"));
+        assert!(c.contains("recognizer = \"boltzmann\""), "{extra:?}: {c}");
+    }
+}
+
 /// A loss that is not a number stops the agent with an error naming it and the episode.
 #[test]
 fn a_non_finite_loss_names_the_agent_and_the_episode() {
