@@ -417,33 +417,38 @@ impl NavAgent {
         let learner = self.state.learner.as_mut().expect("a neural agent");
         let rng = &mut self.state.rng;
         let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
+        // the previous input's buffer is reused for this step's, so a step allocates nothing
+        let mut spare = Vec::new();
         if let Some((x0, a0)) = self.prev.take() {
-            match (learner.as_mut_ref(), a0) {
-                (LearnerRef::Dqn(d), Taken::Discrete(a)) => {
+            match (&mut *learner, a0) {
+                (NavLearner::Dqn(d), Taken::Discrete(a)) => {
                     d.record(&x0, a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
                 }
-                (LearnerRef::Td3(t), Taken::Continuous(a)) => {
+                (NavLearner::Td3(t), Taken::Continuous(a)) => {
                     t.record(&x0, &a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
                 }
                 _ => unreachable!("an agent keeps its learner"),
             }
+            spare = x0;
         }
         if done {
             return Ok(None);
         }
-        let (taken, action) = match learner.as_mut_ref() {
-            LearnerRef::Dqn(d) => {
+        let (taken, action) = match learner {
+            NavLearner::Dqn(d) => {
                 let eps = d.config.epsilon(h.episode, self.config.episodes);
                 let a = d.act(&self.input, eps, rng).map_err(|e| failed(e.to_string()))?;
                 (Taken::Discrete(a), ActionData::discrete(a))
             }
-            LearnerRef::Td3(t) => {
+            NavLearner::Td3(t) => {
                 let a = t.act(&self.input, rng).map_err(|e| failed(e.to_string()))?;
                 let f = [a[0], a[1]];
                 (Taken::Continuous(f), ActionData::continuous(&continuous_action_of([f[0] as f64, f[1] as f64])))
             }
         };
-        self.prev = Some((self.input.clone(), taken));
+        spare.clear();
+        spare.extend_from_slice(&self.input);
+        self.prev = Some((spare, taken));
         Ok(Some(action))
     }
 
@@ -666,21 +671,6 @@ impl Agent for NavAgent {
 
 fn lstm_failed(agent: usize, episode: u64, e: crate::lstm_recognizer::LstmError) -> AgentError {
     AgentError::Learner { agent, episode, message: e.to_string() }
-}
-
-/// A mutable view of the learner (DQN, or TD3 which also is DDPG).
-enum LearnerRef<'a> {
-    Dqn(&'a mut Dqn),
-    Td3(&'a mut Td3),
-}
-
-impl NavLearner {
-    fn as_mut_ref(&mut self) -> LearnerRef<'_> {
-        match self {
-            NavLearner::Dqn(d) => LearnerRef::Dqn(d),
-            NavLearner::Td3(t) => LearnerRef::Td3(t),
-        }
-    }
 }
 
 #[cfg(test)]
