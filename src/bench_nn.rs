@@ -1,6 +1,7 @@
 //! `maal bench nn`: our `nn` layers against PyTorch on the work the learners do, measured in the
 //! same command (PyTorch when `MAAL_PYTHON`, default `python3`, can import torch; "skipped"
-//! otherwise). Both sides run one thread.
+//! otherwise). Both sides run one thread; five rounds of each, taken in turn, and the medians
+//! compared (this machine's speed drifts by 2x between runs).
 //! - a DQN update: a 2x64 MLP (ReLU) on a batch of 64, the target network's forward, Huber
 //!   loss on the taken actions, backward, Adam;
 //! - an LSTM(64) step of the recognizer: 25 steps, batch 32, a linear head with softmax
@@ -78,7 +79,7 @@ fn lstm_steps(n: u32) -> f64 {
         let g_h = head.backward(&h_all, &g);
         let g_out: Vec<Array2<F>> =
             (0..SEQ).map(|t| g_h.slice(ndarray::s![t * SEQ_BATCH..(t + 1) * SEQ_BATCH, ..]).to_owned()).collect();
-        lstm.backward_seq(&cache, &g_out);
+        lstm.backward_seq_weights(&cache, &g_out);
         opt_l.step(&mut lstm);
         opt_h.step(&mut head);
     }
@@ -103,10 +104,6 @@ def dqn():
     pred = q(obs).gather(1, acts.unsqueeze(1)).squeeze(1)
     loss = torch.nn.functional.huber_loss(pred, target)
     opt.zero_grad(); loss.backward(); opt.step()
-for _ in range(20): dqn()
-t0 = time.perf_counter()
-for _ in range(n_dqn): dqn()
-t_dqn = (time.perf_counter() - t0) / n_dqn
 lstm, head = torch.nn.LSTM(16, 64), torch.nn.Linear(64, 6)
 opt2 = torch.optim.Adam(list(lstm.parameters()) + list(head.parameters()), lr=1e-3)
 xs, ys = torch.rand(25, 32, 16) * 2 - 1, torch.randint(0, 6, (32,))
@@ -115,40 +112,108 @@ def rec():
     logits = head(out)
     loss = torch.nn.functional.cross_entropy(logits.reshape(-1, 6), ys.repeat(25))
     opt2.zero_grad(); loss.backward(); opt2.step()
+for _ in range(20): dqn()
 for _ in range(3): rec()
-t0 = time.perf_counter()
-for _ in range(n_lstm): rec()
-print(t_dqn, (time.perf_counter() - t0) / n_lstm)
+print("ready", flush=True)
+# one round per line on stdin, so that the caller interleaves its own rounds with ours
+for line in sys.stdin:
+    t0 = time.perf_counter()
+    for _ in range(n_dqn): dqn()
+    t_dqn = (time.perf_counter() - t0) / n_dqn
+    t0 = time.perf_counter()
+    for _ in range(n_lstm): rec()
+    print(t_dqn, (time.perf_counter() - t0) / n_lstm, flush=True)
 "#;
 
-/// PyTorch's seconds per DQN update and per LSTM step, or why it could not run.
-fn torch(n_dqn: u32, n_lstm: u32) -> std::result::Result<(f64, f64), String> {
-    let python = std::env::var("MAAL_PYTHON").unwrap_or_else(|_| "python3".into());
-    let out = std::process::Command::new(&python)
-        .args(["-c", TORCH_BENCH, &n_dqn.to_string(), &n_lstm.to_string()])
-        .output()
-        .map_err(|e| format!("{python} not found ({e})"))?;
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        return Err(format!("{python}: {}", err.lines().last().unwrap_or("failed")));
+/// PyTorch in a child process that times one round per line it reads.
+struct Torch {
+    child: std::process::Child,
+    out: std::io::BufReader<std::process::ChildStdout>,
+    python: String,
+}
+
+impl Torch {
+    /// Start it, or say why it could not start.
+    fn start(n_dqn: u32, n_lstm: u32) -> std::result::Result<Torch, String> {
+        use std::io::BufRead as _;
+        use std::process::{Command, Stdio};
+        let python = std::env::var("MAAL_PYTHON").unwrap_or_else(|_| "python3".into());
+        let mut child = Command::new(&python)
+            .args(["-c", TORCH_BENCH, &n_dqn.to_string(), &n_lstm.to_string()])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("{python} not found ({e})"))?;
+        let mut out = std::io::BufReader::new(child.stdout.take().expect("piped"));
+        let mut line = String::new();
+        let _ = out.read_line(&mut line);
+        if line.trim() != "ready" {
+            let _ = child.kill();
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut e, &mut err);
+            }
+            let _ = child.wait();
+            return Err(format!("{python}: {}", err.lines().last().unwrap_or("failed to start")));
+        }
+        Ok(Torch { child, out, python })
     }
-    let text = String::from_utf8_lossy(&out.stdout);
-    let v: Vec<f64> = text.split_whitespace().filter_map(|x| x.parse().ok()).collect();
-    match v[..] {
-        [a, b] => Ok((a, b)),
-        _ => Err(format!("{python}: bad output {text:?}")),
+
+    /// PyTorch's seconds per DQN update and per LSTM step, over one round.
+    fn round(&mut self) -> std::result::Result<(f64, f64), String> {
+        use std::io::{BufRead as _, Write as _};
+        let stdin = self.child.stdin.as_mut().expect("piped");
+        writeln!(stdin, "go").and_then(|_| stdin.flush()).map_err(|e| format!("{}: {e}", self.python))?;
+        let mut text = String::new();
+        self.out.read_line(&mut text).map_err(|e| format!("{}: {e}", self.python))?;
+        let v: Vec<f64> = text.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+        match v[..] {
+            [a, b] => Ok((a, b)),
+            _ => Err(format!("{}: bad output {text:?}", self.python)),
+        }
     }
 }
+
+impl Drop for Torch {
+    fn drop(&mut self) {
+        drop(self.child.stdin.take());
+        let _ = self.child.wait();
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Rounds of each side, interleaved (the machine's speed drifts between runs).
+const ROUNDS: usize = 5;
 
 /// `maal bench nn`.
 pub fn bench(updates: u32) -> Result<String> {
     let n_lstm = (updates / 20).max(10);
     let mut out =
-        format!("maal bench nn --updates {updates}   (one thread; DQN updates {updates}, LSTM steps {n_lstm})\n");
-    // warm up, then time
+        format!("maal bench nn --updates {updates}   (one thread; DQN updates {updates}, LSTM steps {n_lstm}; median of {ROUNDS} interleaved rounds)\n");
+    // warm up, then time rounds of ours and PyTorch's in turn; the medians are compared
     dqn_updates(20);
-    let ours = (dqn_updates(updates), lstm_steps(n_lstm));
-    let theirs = torch(updates, n_lstm);
+    let mut torch = Torch::start(updates, n_lstm);
+    let (mut ours_dqn, mut ours_lstm, mut their_dqn, mut their_lstm) = (vec![], vec![], vec![], vec![]);
+    for _ in 0..ROUNDS {
+        ours_dqn.push(dqn_updates(updates));
+        ours_lstm.push(lstm_steps(n_lstm));
+        if let Ok(t) = torch.as_mut() {
+            match t.round() {
+                Ok((d, l)) => {
+                    their_dqn.push(d);
+                    their_lstm.push(l);
+                }
+                Err(e) => torch = Err(e),
+            }
+        }
+    }
+    let ours = (median(ours_dqn), median(ours_lstm));
+    let theirs = torch.map(|_| (median(their_dqn), median(their_lstm)));
     writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "ours", "PyTorch", "speed-up")?;
     let line = |name: &str, us: f64, them: Option<f64>| {
         let (t, r) = match them {

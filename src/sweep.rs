@@ -5,7 +5,11 @@
 //! Expansion: every method runs for every seed and maze. The MAAL methods (`ql-maal`,
 //! `sarsa-maal`) also run for every beta and every P^i mode. `iql` and `ql` have beta 0, so
 //! they run once per seed and maze, with the first listed P^i mode; that mode only decides which
-//! estimator's error is logged. Any other `TrainConfig` field goes under `[base]`.
+//! estimator's error is logged. `recognizers = ["lstm", "boltzmann"]` runs each method with each
+//! listed recognizer it takes (a run with another than the method's own is named
+//! `..._<method>_<recognizer>_...` and reported as `<algorithm>+<recognizer>`); without the list,
+//! a `recognizer` under `[base]` is kept, else each method brings its own. Any other
+//! `TrainConfig` field goes under `[base]`.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -18,7 +22,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use maal_env_server::session::SessionOptions;
-use maal_shared::config::{Method, PiMode, TrainConfig};
+use maal_shared::config::{Method, PiMode, RecognizerKind, TrainConfig};
 
 /// The sweep file.
 #[derive(Debug, Deserialize)]
@@ -29,6 +33,10 @@ struct SweepFile {
     betas: Vec<Spanned<f64>>,
     #[serde(default)]
     pi: Vec<Spanned<String>>,
+    /// Plan recognizers to compare (Simple Navigation's neural learners: `lstm`, `boltzmann`);
+    /// each method runs with each one it takes.
+    #[serde(default)]
+    recognizers: Vec<Spanned<String>>,
     #[serde(default)]
     seeds: Vec<u64>,
     /// Maze files (relative to the sweep file); `"default"` is the embedded maze.
@@ -97,12 +105,26 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
     if pis.is_empty() {
         pis.push(TrainConfig::default().pi);
     }
+    let mut recognizers = Vec::new();
+    for r in &f.recognizers {
+        let Some(kind) = RecognizerKind::parse(r.get_ref()) else {
+            bail!(
+                "{}: unknown recognizer {:?}; choose from {}",
+                at(r.span()),
+                r.get_ref(),
+                RecognizerKind::ALL.map(|m| m.name()).join(", ")
+            );
+        };
+        recognizers.push((kind, r.span()));
+    }
     let seeds = if f.seeds.is_empty() { vec![0] } else { f.seeds.clone() };
     let mazes = if f.mazes.is_empty() { vec!["default".to_string()] } else { f.mazes.clone() };
     let base: TrainConfig = match &f.base {
         Some(t) => t.clone().try_into().map_err(|e| anyhow::anyhow!("sweep file {}: [base]: {e}", path.display()))?,
         None => TrainConfig::default(),
     };
+    // a recognizer `[base]` names is kept (else each method brings its own)
+    let base_recognizer = f.base.as_ref().filter(|t| t.contains_key("recognizer")).map(|_| base.recognizer);
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut runs = Vec::new();
     for maze in &mazes {
@@ -121,20 +143,54 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
             } else {
                 vec![(0.0, pis[0])]
             };
-            for (beta, pi) in combos {
-                for &seed in &seeds {
-                    let mut c = base.clone();
-                    c.apply_method(method);
-                    c.beta = beta;
-                    c.pi = pi;
-                    c.seed = seed;
-                    c.maze = maze_path.clone();
-                    if let Some(e) = f.episodes {
-                        c.episodes = e;
+            let (algorithm, own, _) = method.parts(base.env.kind);
+            let offered = base.env.kind.recognizers(algorithm);
+            let method_recognizers: Vec<RecognizerKind> = if recognizers.is_empty() {
+                vec![base_recognizer.filter(|r| offered.contains(r)).unwrap_or(own)]
+            } else {
+                let mut v = Vec::new();
+                for (kind, span) in &recognizers {
+                    if offered.contains(kind) {
+                        v.push(*kind);
+                    } else if recognizers.len() == 1 {
+                        bail!(
+                            "{}: method {} on {} takes the recognizer {}, not {}",
+                            at(span.clone()),
+                            method.name(),
+                            base.env.kind.name(),
+                            offered.iter().map(|r| r.name()).collect::<Vec<_>>().join(" or "),
+                            kind.name()
+                        );
                     }
-                    c.validate().map_err(|e| anyhow::anyhow!("sweep file {}: {e}", path.display()))?;
-                    let name = format!("{maze_tag}_{}_beta{beta}_{}_seed{seed}", method.name(), pi.name());
-                    runs.push(SweepRun { name, config: c });
+                }
+                // a method that takes none of several listed ones keeps its own
+                if v.is_empty() {
+                    v.push(own);
+                }
+                v
+            };
+            for (beta, pi) in combos {
+                for &recognizer in &method_recognizers {
+                    for &seed in &seeds {
+                        let mut c = base.clone();
+                        c.apply_method(method);
+                        c.recognizer = recognizer;
+                        if recognizer != own {
+                            // the shorthand names its own recognizer; this run is another
+                            c.method = None;
+                        }
+                        c.beta = beta;
+                        c.pi = pi;
+                        c.seed = seed;
+                        c.maze = maze_path.clone();
+                        if let Some(e) = f.episodes {
+                            c.episodes = e;
+                        }
+                        c.validate().map_err(|e| anyhow::anyhow!("sweep file {}: {e}", path.display()))?;
+                        let tag = if recognizer == own { String::new() } else { format!("_{}", recognizer.name()) };
+                        let name = format!("{maze_tag}_{}{tag}_beta{beta}_{}_seed{seed}", method.name(), pi.name());
+                        runs.push(SweepRun { name, config: c });
+                    }
                 }
             }
         }
@@ -209,28 +265,33 @@ pub fn run(runs: &[SweepRun], opts: &SweepOptions) -> Result<Vec<(String, RunSta
         );
         b
     };
+    // seed by seed (the file's order within a seed), so that a sweep stopped early has every
+    // method for its first seeds
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by_key(|&i| runs[i].config.seed);
     let next = AtomicUsize::new(0);
     let errors = Mutex::new(Vec::new());
     let finished = AtomicUsize::new(states.iter().filter(|s| **s == RunState::Finished).count());
     std::thread::scope(|scope| {
         for _ in 0..opts.jobs.max(1) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(r) = runs.get(i) else { break };
-                if states[i] == RunState::Finished {
-                    continue;
-                }
-                let dir = opts.out.join(&r.name);
-                let resume = states[i] == RunState::Resumable;
-                if !resume {
-                    let _ = std::fs::remove_dir_all(&dir);
-                }
-                match run_one(r, &dir, resume, opts, &progress) {
-                    Ok(()) => {
-                        finished.fetch_add(1, Ordering::Relaxed);
+            scope.spawn(|| {
+                while let Some(&i) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let r = &runs[i];
+                    if states[i] == RunState::Finished {
+                        continue;
                     }
-                    Err(e) => {
-                        errors.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{}: {e:#}", r.name));
+                    let dir = opts.out.join(&r.name);
+                    let resume = states[i] == RunState::Resumable;
+                    if !resume {
+                        let _ = std::fs::remove_dir_all(&dir);
+                    }
+                    match run_one(r, &dir, resume, opts, &progress) {
+                        Ok(()) => {
+                            finished.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(e) => {
+                            errors.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{}: {e:#}", r.name));
+                        }
                     }
                 }
             });

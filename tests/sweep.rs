@@ -27,6 +27,44 @@ fn the_bundled_quick_sweep_expands_to_the_papers_grid() {
 }
 
 #[test]
+fn recognizers_are_a_sweep_axis_and_a_base_recognizer_is_kept() {
+    use maal_shared::config::RecognizerKind;
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("s.toml");
+    let nav = "episodes = 50\n[base.env]\nkind = \"simple-navigation\"\n";
+    // each neural method with both recognizers; the scripted agents take only Boltzmann
+    std::fs::write(
+        &file,
+        format!("methods = [\"ddpg-maal\", \"scripted\"]\nrecognizers = [\"lstm\", \"boltzmann\"]\n{nav}"),
+    )
+    .unwrap();
+    let runs = expand(&file).unwrap();
+    let got: Vec<_> = runs.iter().map(|r| (r.name.as_str(), r.config.recognizer, r.config.method_name())).collect();
+    assert_eq!(got.len(), 3, "{got:?}");
+    assert_eq!(got[0].1, RecognizerKind::Lstm);
+    assert_eq!(got[0].2, "ddpg-maal");
+    assert_eq!(got[1].1, RecognizerKind::Boltzmann);
+    assert!(got[1].0.contains("ddpg-maal_boltzmann_"), "{got:?}");
+    assert_eq!(got[1].2, "ddpg+boltzmann-maal", "named by its parts, not as the shorthand");
+    assert_eq!((got[2].1, got[2].2.as_str()), (RecognizerKind::Boltzmann, "scripted"));
+    // without the axis, [base]'s recognizer is kept (it was replaced by the method's own)
+    std::fs::write(
+        &file,
+        "methods = [\"ddpg\"]\nepisodes = 50\n[base]\nrecognizer = \"boltzmann\"\n[base.env]\nkind = \"simple-navigation\"\n",
+    )
+    .unwrap();
+    let runs = expand(&file).unwrap();
+    assert_eq!(runs[0].config.recognizer, RecognizerKind::Boltzmann);
+    // one listed recognizer a method does not take is an error naming the line
+    std::fs::write(&file, format!("methods = [\"ddpg\"]\n\nrecognizers = [\"dirichlet\"]\n{nav}")).unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("s.toml, line 3") && e.contains("takes the recognizer"), "{e}");
+    std::fs::write(&file, format!("methods = [\"ddpg\"]\nrecognizers = [\"oracle\"]\n{nav}")).unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("line 2") && e.contains("unknown recognizer \"oracle\""), "{e}");
+}
+
+#[test]
 fn an_interrupted_sweep_finishes_with_the_same_results() {
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("s.toml");

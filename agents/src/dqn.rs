@@ -15,7 +15,7 @@ use ndarray::{Array2, Axis};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{clip_grad_norm, loss, soft_update, Activation, Adam, Mlp, Parameters, F};
+use crate::nn::{clip_grad_norm, gather_rows, loss, soft_update, Activation, Adam, Mlp, Parameters, F};
 
 pub use maal_shared::neural::DqnConfig;
 
@@ -82,12 +82,11 @@ impl ReplayBuffer {
     fn sample<R: Rng + ?Sized>(&self, n: usize, rng: &mut R) -> (Array2<F>, Vec<usize>, Vec<F>, Array2<F>, Vec<bool>) {
         let d = self.dim;
         let idx: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
-        let rows = |src: &[F]| Array2::from_shape_fn((n, d), |(b, j)| src[idx[b] * d + j]);
         (
-            rows(&self.obs),
+            gather_rows(&self.obs, d, &idx),
             idx.iter().map(|&i| self.actions[i] as usize).collect(),
             idx.iter().map(|&i| self.rewards[i]).collect(),
-            rows(&self.next_obs),
+            gather_rows(&self.next_obs, d, &idx),
             idx.iter().map(|&i| self.terminated[i]).collect(),
         )
     }

@@ -156,8 +156,15 @@ impl LstmRecognizer {
         let steps = self.episodes[picks[0]].0.len() / d;
         let picks: Vec<usize> = picks.into_iter().filter(|&i| self.episodes[i].0.len() == steps * d).collect();
         let b = picks.len();
-        let xs: Vec<Array2<F>> =
-            (0..steps).map(|t| Array2::from_shape_fn((b, d), |(k, j)| self.episodes[picks[k]].0[t * d + j])).collect();
+        let xs: Vec<Array2<F>> = (0..steps)
+            .map(|t| {
+                let mut rows = Vec::with_capacity(b * d);
+                for &k in &picks {
+                    rows.extend_from_slice(&self.episodes[k].0[t * d..(t + 1) * d]);
+                }
+                Array2::from_shape_vec((b, d), rows).expect("b x d")
+            })
+            .collect();
         let targets: Vec<Option<usize>> = picks.iter().map(|&i| Some(self.episodes[i].1)).collect();
         let cache = self.lstm.forward_seq(&xs, LstmState::zeros(b, self.config.hidden));
         self.lstm.zero_grad();
@@ -177,7 +184,7 @@ impl LstmRecognizer {
         if !l.is_finite() {
             return Err(LstmError::NonFinite { update: self.updates, loss: l });
         }
-        self.lstm.backward_seq(&cache, &g_out);
+        self.lstm.backward_seq_weights(&cache, &g_out);
         if self.config.max_grad_norm > 0.0 {
             let norm = self.config.max_grad_norm as F;
             let mut both = Both(&mut self.lstm, &mut self.head);

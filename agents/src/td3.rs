@@ -11,11 +11,11 @@
 //! update every 4 steps, 64-64 networks). The actor ends in `tanh`; how an action in
 //! `[-1, 1]^2` becomes MPE's five numbers is the agent's business (`crate::navigation`).
 
-use ndarray::{concatenate, s, Array2, Axis};
+use ndarray::{s, Array2};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{loss, soft_update, Activation, Adam, Mlp, Parameters, F};
+use crate::nn::{gather_rows, hcat, loss, soft_update, Activation, Adam, Mlp, Parameters, F};
 
 pub use maal_shared::neural::Td3Config;
 
@@ -86,12 +86,11 @@ impl Replay {
 
     fn sample<R: Rng + ?Sized>(&self, n: usize, rng: &mut R) -> Batch {
         let idx: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
-        let rows = |src: &[F], d: usize| Array2::from_shape_fn((n, d), |(b, j)| src[idx[b] * d + j]);
         Batch {
-            obs: rows(&self.obs, self.obs_dim),
-            actions: rows(&self.actions, self.act_dim),
+            obs: gather_rows(&self.obs, self.obs_dim, &idx),
+            actions: gather_rows(&self.actions, self.act_dim, &idx),
             rewards: idx.iter().map(|&i| self.rewards[i]).collect(),
-            next_obs: rows(&self.next_obs, self.obs_dim),
+            next_obs: gather_rows(&self.next_obs, self.obs_dim, &idx),
             terminated: idx.iter().map(|&i| self.terminated[i]).collect(),
         }
     }
@@ -196,7 +195,7 @@ impl Td3 {
     }
 
     fn q(critic: &Mlp, obs: &Array2<F>, actions: &Array2<F>) -> Array2<F> {
-        critic.forward(&concatenate(Axis(1), &[obs.view(), actions.view()]).expect("one batch"))
+        critic.forward(&hcat(obs, actions))
     }
 
     fn update<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<f64, Td3Error> {
@@ -214,7 +213,7 @@ impl Td3 {
             let m = next_q.iter().map(|q| q[[i, 0]]).fold(F::INFINITY, F::min);
             b.rewards[i] + if b.terminated[i] { 0.0 } else { c.gamma as F * m }
         });
-        let input = concatenate(Axis(1), &[b.obs.view(), b.actions.view()]).expect("one batch");
+        let input = hcat(&b.obs, &b.actions);
         self.updates += 1;
         let mut total = 0.0;
         for (critic, opt) in self.critics.iter_mut().zip(&mut self.critic_opts) {
@@ -230,14 +229,13 @@ impl Td3 {
         }
         if self.updates.is_multiple_of(c.policy_frequency.max(1)) {
             // the actor ascends Q_1(o, mu(o)): the loss's gradient reaches it through the
-            // critic's action inputs; the critic's own gradients from this pass are dropped
+            // critic's action inputs (only the input gradient is taken through the critic)
             let a_cache = self.actor.forward_cached(&b.obs);
-            let q_in = concatenate(Axis(1), &[b.obs.view(), a_cache.out.view()]).expect("one batch");
+            let q_in = hcat(&b.obs, &a_cache.out);
             let critic = &mut self.critics[0];
             let q_cache = critic.forward_cached(&q_in);
             let g_q = Array2::from_elem((n, 1), -1.0 / n as F);
-            let g_in = critic.backward(&q_cache, &g_q);
-            critic.zero_grad();
+            let g_in = critic.backward_input(&q_cache, &g_q);
             let g_a = g_in.slice(s![.., b.obs.ncols()..]).to_owned();
             self.actor.zero_grad();
             self.actor.backward(&a_cache, &g_a);

@@ -27,19 +27,42 @@ impl Activation {
 
     /// Turn `g` (the gradient of the output `y = act(z)`) into the gradient of `z`.
     pub fn backward(self, z: &Array2<F>, y: &Array2<F>, g: &mut Array2<F>) {
-        match self {
-            Activation::Identity => {}
-            Activation::Relu => Zip::from(g).and(z).for_each(|g, &z| {
-                if z <= 0.0 {
-                    *g = 0.0
+        if self == Activation::Identity {
+            return;
+        }
+        // contiguous slices when the three share one contiguous layout (the loops vectorise),
+        // else ndarray's strided walk; the same formula either way
+        let f = |g: &mut F, z: F, y: F| {
+            *g = match self {
+                Activation::Identity => *g,
+                Activation::Relu => {
+                    if z > 0.0 {
+                        *g
+                    } else {
+                        0.0
+                    }
                 }
-            }),
-            Activation::Tanh => Zip::from(g).and(y).for_each(|g, &y| *g *= 1.0 - y * y),
-            Activation::Elu => Zip::from(g).and(z).and(y).for_each(|g, &z, &y| {
-                if z <= 0.0 {
-                    *g *= y + 1.0
+                Activation::Tanh => *g * (1.0 - y * y),
+                Activation::Elu => {
+                    if z > 0.0 {
+                        *g
+                    } else {
+                        *g * (y + 1.0)
+                    }
                 }
-            }),
+            }
+        };
+        let same = z.strides() == g.strides() && y.strides() == g.strides() && z.dim() == g.dim() && y.dim() == g.dim();
+        match (z.as_slice_memory_order(), y.as_slice_memory_order()) {
+            (Some(zs), Some(ys)) if same && g.as_slice_memory_order().is_some() => {
+                let gs = g.as_slice_memory_order_mut().expect("contiguous");
+                match self {
+                    Activation::Relu => gs.iter_mut().zip(zs).for_each(|(g, &z)| f(g, z, 0.0)),
+                    Activation::Tanh => gs.iter_mut().zip(ys).for_each(|(g, &y)| f(g, 0.0, y)),
+                    _ => gs.iter_mut().zip(zs).zip(ys).for_each(|((g, &z), &y)| f(g, z, y)),
+                }
+            }
+            _ => Zip::from(g).and(z).and(y).for_each(|g, &z, &y| f(g, z, y)),
         }
     }
 }

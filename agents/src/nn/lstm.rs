@@ -13,23 +13,52 @@ use serde::{Deserialize, Serialize};
 use super::linear::uniform;
 use super::{Parameters, F};
 
-fn sigmoid(x: F) -> F {
-    1.0 / (1.0 + (-x).exp())
+/// `e^x` without branches or calls, so that loops over slices of it vectorise (libm's `expf`
+/// is a call per element): Cephes' `expf`, `x = n ln2 + r` with `|r| <= ln2 / 2`, a degree-5
+/// polynomial for `e^r`, and `2^n` from the exponent bits. Inputs are clamped to
+/// `[-87.3, 88.3]`, so the result is finite and normal; within 2 ulp of `expf` (a test checks).
+#[inline(always)]
+pub(crate) fn exp(x: F) -> F {
+    const LOG2E: F = std::f32::consts::LOG2_E;
+    // adding and removing 1.5 * 2^23 rounds to the nearest integer (SSE2 has no `round`)
+    const ROUND: F = 12_582_912.0;
+    let x = x.clamp(-87.3, 88.3);
+    let n = (x * LOG2E + ROUND) - ROUND;
+    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let z = r * r;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r + 1.666_666_5e-1)
+        * r
+        + 0.5;
+    let y = p * z + r + 1.0;
+    y * F::from_bits(((n as i32 + 127) as u32) << 23)
 }
 
-/// `tanh` through one `exp` (libm's `tanhf` is several times slower), with a series near 0
-/// where the quotient would cancel: within 2e-7 of `tanh` everywhere.
+#[inline(always)]
+fn sigmoid(x: F) -> F {
+    1.0 / (1.0 + exp(-x))
+}
+
+/// `tanh` through one [`exp`] (libm's `tanhf` is several times slower), with a series near 0
+/// where the quotient would cancel: within 2e-7 of `tanh` everywhere. Both sides are computed
+/// and one is selected, so loops of it vectorise.
+#[inline(always)]
 pub(crate) fn tanh(x: F) -> F {
     let a = x.abs();
-    if a < 0.04 {
-        let x2 = x * x;
-        return x * (1.0 - x2 * (1.0 / 3.0 - x2 * (2.0 / 15.0)));
-    }
-    if a > 9.0 {
-        return x.signum();
-    }
-    let t = 1.0 - 2.0 / ((2.0 * a).exp() + 1.0);
+    let a2 = a * a;
+    let series = a * (1.0 - a2 * (1.0 / 3.0 - a2 * (2.0 / 15.0)));
+    let quotient = 1.0 - 2.0 / (exp(2.0 * a) + 1.0);
+    let t = if a < 0.04 { series } else { quotient };
     t.copysign(x)
+}
+
+/// The gate nonlinearities of one row of pre-activations `[i f g o]`, in place.
+#[inline]
+fn activate_gates(row: &mut [F], hd: usize) {
+    let (ifg, o) = row.split_at_mut(3 * hd);
+    let (i_f, g) = ifg.split_at_mut(2 * hd);
+    i_f.iter_mut().for_each(|v| *v = sigmoid(*v));
+    o.iter_mut().for_each(|v| *v = sigmoid(*v));
+    g.iter_mut().for_each(|v| *v = tanh(*v));
 }
 
 /// The weights of a recurrent layer with `k` gates: `w_ih (k H, in)`, `w_hh (k H, H)`, biases.
@@ -179,23 +208,30 @@ impl Lstm {
         let hd = self.hidden;
         ndarray::linalg::general_mat_mul(1.0, &s.h, &self.gates.w_hh.t(), 1.0, &mut a);
         a += &self.gates.b_hh;
-        for (k, mut col) in a.axis_chunks_iter_mut(Axis(1), hd).enumerate() {
-            if k == 2 {
-                col.mapv_inplace(tanh);
-            } else {
-                col.mapv_inplace(sigmoid);
+        if !a.is_standard_layout() {
+            a = a.as_standard_layout().into_owned();
+        }
+        let batch = a.nrows();
+        let c_prev = s.c.as_standard_layout();
+        let c_prev = c_prev.as_slice().expect("standard layout");
+        let (mut c, mut tc, mut h) = (vec![0.0; batch * hd], vec![0.0; batch * hd], vec![0.0; batch * hd]);
+        let rows = a.as_slice_mut().expect("standard layout").chunks_exact_mut(4 * hd);
+        for (r, row) in rows.enumerate() {
+            activate_gates(row, hd);
+            let (i, rest) = row.split_at(hd);
+            let (f, rest) = rest.split_at(hd);
+            let (g, o) = rest.split_at(hd);
+            let span = r * hd..(r + 1) * hd;
+            let (c, tc, h, cp) = (&mut c[span.clone()], &mut tc[span.clone()], &mut h[span.clone()], &c_prev[span]);
+            for k in 0..hd {
+                c[k] = f[k] * cp[k] + i[k] * g[k];
+                tc[k] = tanh(c[k]);
+                h[k] = o[k] * tc[k];
             }
         }
-        let (i, f, g, o) = (
-            a.slice(s![.., ..hd]),
-            a.slice(s![.., hd..2 * hd]),
-            a.slice(s![.., 2 * hd..3 * hd]),
-            a.slice(s![.., 3 * hd..]),
-        );
-        let c = Zip::from(&f).and(&s.c).and(&i).and(&g).map_collect(|&f, &c, &i, &g| f * c + i * g);
-        let tc = c.mapv(tanh);
-        let h = &o * &tc;
-        (a, LstmState { h, c }, tc)
+        let shape = (batch, hd);
+        let array = |v: Vec<F>| Array2::from_shape_vec(shape, v).expect("batch x hidden");
+        (a, LstmState { h: array(h), c: array(c) }, array(tc))
     }
 
     /// One step for inference.
@@ -217,15 +253,11 @@ impl Lstm {
         scratch.extend((0..4 * hd).map(|j| {
             let wi = &w_ih[j * n_in..(j + 1) * n_in];
             let wh = &w_hh[j * hd..(j + 1) * hd];
-            let xi: F = wi.iter().zip(x).map(|(w, v)| w * v).sum();
-            let hh: F = wh.iter().zip(h.iter()).map(|(w, v)| w * v).sum();
-            b_ih[j] + xi + b_hh[j] + hh
+            b_ih[j] + super::dot(wi, x) + b_hh[j] + super::dot(wh, h)
         }));
+        activate_gates(scratch, hd);
         for k in 0..hd {
-            let i = sigmoid(scratch[k]);
-            let f = sigmoid(scratch[hd + k]);
-            let gg = tanh(scratch[2 * hd + k]);
-            let o = sigmoid(scratch[3 * hd + k]);
+            let (i, f, gg, o) = (scratch[k], scratch[hd + k], scratch[2 * hd + k], scratch[3 * hd + k]);
             c[k] = f * c[k] + i * gg;
             h[k] = o * tanh(c[k]);
         }
@@ -259,6 +291,16 @@ impl Lstm {
     /// Backpropagation through time: `g_out[t]` is the loss's gradient of output `h_{t+1}`.
     /// Adds the weight gradients; returns the inputs' gradients.
     pub fn backward_seq(&mut self, cache: &LstmCache, g_out: &[Array2<F>]) -> Vec<Array2<F>> {
+        self.bptt(cache, g_out, true)
+    }
+
+    /// [`Lstm::backward_seq`] for inputs that need no gradient (a recognizer's observations):
+    /// the weight gradients only, without the inputs' product.
+    pub fn backward_seq_weights(&mut self, cache: &LstmCache, g_out: &[Array2<F>]) {
+        self.bptt(cache, g_out, false);
+    }
+
+    fn bptt(&mut self, cache: &LstmCache, g_out: &[Array2<F>], want_dx: bool) -> Vec<Array2<F>> {
         let hd = self.hidden;
         let t_len = cache.acts.len();
         let batch = cache.states[0].h.nrows();
@@ -313,6 +355,9 @@ impl Lstm {
         let db = da_all.sum_axis(Axis(0));
         gates.g_b_ih += &db;
         gates.g_b_hh += &db;
+        if !want_dx {
+            return Vec::new();
+        }
         let dx_all = da_all.dot(&gates.w_ih);
         (0..t_len).map(|t| dx_all.slice(s![t * batch..(t + 1) * batch, ..]).to_owned()).collect()
     }
@@ -442,6 +487,21 @@ mod tests {
         }
         assert!(worst < 2e-7, "{worst}");
         assert_eq!((tanh(30.0), tanh(-30.0), tanh(0.0)), (1.0, -1.0, 0.0));
+    }
+
+    #[test]
+    fn fast_exp_is_expf() {
+        // relative error against f64's exp, over the range the gates see and beyond
+        let mut worst = 0.0f64;
+        for i in -870_000..=880_000 {
+            let x = i as F * 1e-4;
+            let exact = (x as f64).exp();
+            worst = worst.max(((exp(x) as f64) - exact).abs() / exact);
+        }
+        assert!(worst < 2.5e-7, "{worst}");
+        assert_eq!(exp(0.0), 1.0);
+        assert!(exp(-1000.0) > 0.0 && exp(-1000.0) < 1e-37 && exp(1000.0).is_finite());
+        assert!(exp(F::NAN).is_nan() || exp(F::NAN) > 0.0, "no panic on NaN");
     }
 
     fn seq_loss(l: &Lstm, xs: &[Array2<F>], dirs: &[Array2<F>]) -> f64 {

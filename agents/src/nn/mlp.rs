@@ -49,8 +49,9 @@ impl Mlp {
 
     /// Inference.
     pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
-        let mut h = x.clone();
-        for (k, l) in self.layers.iter().enumerate() {
+        let mut h = self.layers[0].forward(x);
+        self.activation(0).apply(&mut h);
+        for (k, l) in self.layers.iter().enumerate().skip(1) {
             h = l.forward(&h);
             self.activation(k).apply(&mut h);
         }
@@ -80,6 +81,19 @@ impl Mlp {
             let y = if k + 1 == self.layers.len() { &cache.out } else { &cache.inputs[k + 1] };
             self.activation(k).backward(&cache.pre[k], y, &mut g);
             g = self.layers[k].backward(&cache.inputs[k], &g);
+        }
+        g
+    }
+
+    /// The input's gradient for output gradient `gy`, leaving the parameter gradients alone
+    /// (the DDPG actor's loss reaches the actor through the critic, whose weights it does not
+    /// train): the same numbers as [`Mlp::backward`]'s return value.
+    pub fn backward_input(&self, cache: &MlpCache, gy: &Array2<F>) -> Array2<F> {
+        let mut g = gy.clone();
+        for k in (0..self.layers.len()).rev() {
+            let y = if k + 1 == self.layers.len() { &cache.out } else { &cache.inputs[k + 1] };
+            self.activation(k).backward(&cache.pre[k], y, &mut g);
+            g = g.dot(&self.layers[k].w);
         }
         g
     }
@@ -139,6 +153,7 @@ mod tests {
             let cache = a.forward_cached(&x);
             assert_eq!(cache.out, net.forward(&x));
             let gx = a.backward(&cache, &dir);
+            assert_eq!(net.backward_input(&cache, &dir), gx, "backward_input is backward's dx");
             // a smaller step for ReLU, whose kink a wide step may straddle
             let h = if hidden == Activation::Relu { 1e-3 } else { 1e-2 };
             let num = numeric_grad(&x, h, |x| dot(&net.forward(x), &dir));

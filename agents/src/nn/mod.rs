@@ -31,6 +31,49 @@ pub use optim::{clip_grad_norm, hard_update, soft_update, Adam, Parameters, RmsP
 /// The numbers networks compute with.
 pub type F = f32;
 
+/// Rows `idx` of `src`, a row-major table of rows of `d` numbers, as a `(idx.len(), d)`
+/// matrix: a replay buffer's minibatch (row copies; an element-wise gather was 10% of a run).
+pub fn gather_rows(src: &[F], d: usize, idx: &[usize]) -> ndarray::Array2<F> {
+    let mut out = Vec::with_capacity(idx.len() * d);
+    for &i in idx {
+        out.extend_from_slice(&src[i * d..(i + 1) * d]);
+    }
+    ndarray::Array2::from_shape_vec((idx.len(), d), out).expect("rows of d")
+}
+
+/// `[a, b]` side by side, in the standard layout (ndarray's `concatenate` along the columns
+/// gives a column-major array, and every product and activation after it walks strides).
+pub fn hcat(a: &ndarray::Array2<F>, b: &ndarray::Array2<F>) -> ndarray::Array2<F> {
+    assert_eq!(a.nrows(), b.nrows(), "hcat: one batch");
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    for (ra, rb) in a.rows().into_iter().zip(b.rows()) {
+        out.extend(ra.iter());
+        out.extend(rb.iter());
+    }
+    ndarray::Array2::from_shape_vec((a.nrows(), a.ncols() + b.ncols()), out).expect("rows")
+}
+
+/// `sum_k a[k] b[k]` in eight running lanes, added pairwise at the end: a fixed order (so the
+/// same bits on every machine) that vectorises, unlike a sequential sum.
+#[inline]
+pub fn dot(a: &[F], b: &[F]) -> F {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0 as F; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
+        acc[l] += x * y;
+    }
+    let q = [acc[0] + acc[4], acc[1] + acc[5], acc[2] + acc[6], acc[3] + acc[7]];
+    (q[0] + q[2]) + (q[1] + q[3])
+}
+
 #[cfg(test)]
 pub(crate) mod check {
     //! Finite-difference checks shared by the layers' tests.

@@ -69,12 +69,14 @@ impl Adam {
                 ms.push(vec![0.0; p.len()]);
                 vs.push(vec![0.0; p.len()]);
             }
-            let (m, v) = (&mut ms[k], &mut vs[k]);
-            for i in 0..p.len() {
-                m[i] = b1 * m[i] + (1.0 - b1) * g[i];
-                v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
-                let denom = v[i].sqrt() / bc2_sqrt + eps;
-                p[i] -= step_size * m[i] / denom;
+            let (m, v) = (&mut ms[k][..p.len()], &mut vs[k][..p.len()]);
+            // zipped slices, no bounds checks: the loop vectorises (the same operations in the
+            // same order per element, so the same bits as the indexed loop)
+            for (((p, &g), m), v) in p.iter_mut().zip(&*g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                *m = b1 * *m + (1.0 - b1) * g;
+                *v = b2 * *v + (1.0 - b2) * g * g;
+                let denom = v.sqrt() / bc2_sqrt + eps;
+                *p -= step_size * *m / denom;
             }
             k += 1;
         });
@@ -111,10 +113,9 @@ impl RmsProp {
             if vs.len() == k {
                 vs.push(vec![0.0; p.len()]);
             }
-            let v = &mut vs[k];
-            for i in 0..p.len() {
-                v[i] = alpha * v[i] + (1.0 - alpha) * g[i] * g[i];
-                p[i] -= lr * g[i] / (v[i].sqrt() + eps);
+            for ((p, &g), v) in p.iter_mut().zip(&*g).zip(vs[k].iter_mut()) {
+                *v = alpha * *v + (1.0 - alpha) * g * g;
+                *p -= lr * g / (v.sqrt() + eps);
             }
             k += 1;
         });
@@ -136,14 +137,15 @@ pub fn clip_grad_norm(net: &mut dyn Parameters, max_norm: F) -> F {
 
 /// `target = tau * online + (1 - tau) * target`, parameter by parameter.
 pub fn soft_update(target: &mut dyn Parameters, online: &dyn Parameters, tau: F) {
-    let mut src: Vec<Vec<F>> = Vec::new();
-    online.values(&mut |p| src.push(p.to_vec()));
-    let mut k = 0;
+    let mut src: Vec<F> = Vec::new();
+    online.values(&mut |p| src.extend_from_slice(p));
+    let mut at = 0;
     target.visit(&mut |p, _| {
-        for (t, &o) in p.iter_mut().zip(&src[k]) {
+        let n = p.len();
+        for (t, &o) in p.iter_mut().zip(&src[at..at + n]) {
             *t = tau * o + (1.0 - tau) * *t;
         }
-        k += 1;
+        at += n;
     });
 }
 
