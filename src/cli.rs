@@ -79,6 +79,10 @@ pub struct TrainArgs {
     /// Checkpoint every N episodes (default 50000; always at the end)
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
+    /// Seconds to wait for a process's answer to one step before naming it stopped or hung
+    /// (multi-process runs; default 30)
+    #[arg(long)]
+    pub step_timeout: Option<f64>,
     /// TOML file with any TrainConfig fields; flags override it
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -99,6 +103,7 @@ impl TrainArgs {
             || self.seed.is_some()
             || self.followers.is_some()
             || self.checkpoint_every.is_some()
+            || self.step_timeout.is_some()
             || self.config.is_some()
     }
 
@@ -175,6 +180,9 @@ impl TrainArgs {
         }
         if let Some(k) = self.checkpoint_every {
             c.checkpoint_every = k;
+        }
+        if let Some(t) = self.step_timeout {
+            c.step_timeout = t;
         }
         if let Some(m) = &self.maze {
             c.maze = Some(m.clone());

@@ -1,6 +1,7 @@
 //! `maal launch` (and `./launch.sh`): one env-server process plus one process per agent, under a
 //! fresh run id. Forwards Ctrl-C / SIGTERM to every child, stops the others as soon as one fails
-//! (naming it), removes the run's iceoryx2 files at the end, and prints the run's summary.
+//! (naming it), removes the run's iceoryx2 files at the end, and prints the run's summary. A
+//! run id is exclusive: a launch whose id belongs to a live run refuses to start.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -72,8 +73,81 @@ fn spawn(bin: &Path, args: &[String], name: &str) -> Result<Proc> {
     Ok(Proc { name: name.into(), child, status: None })
 }
 
+/// An exclusive claim on a run id, held as long as any process of the run lives: an advisory
+/// `flock` on `<tmp>/maal-run-ids/<id>.lock`, whose descriptor the env-server and the agents
+/// inherit (so a launcher killed alone does not free the id while its run goes on). The file
+/// names the run directory and the launcher's process.
+#[derive(Debug)]
+pub struct RunIdClaim {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+fn run_id_lock_path(run_id: &str) -> PathBuf {
+    std::env::temp_dir().join("maal-run-ids").join(format!("{run_id}.lock"))
+}
+
+impl RunIdClaim {
+    /// Claim `run_id` for a run in `out`, or say which live run holds it.
+    pub fn take(run_id: &str, out: &Path) -> Result<Self> {
+        validate_run_id(run_id)?;
+        use std::io::{Read as _, Seek as _, Write as _};
+        use std::os::fd::AsRawFd as _;
+        let path = run_id_lock_path(run_id);
+        let dir = path.parent().expect("a folder");
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        // SAFETY: flock on a descriptor we own.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let mut holder = String::new();
+            let _ = file.read_to_string(&mut holder);
+            let field = |k: &str| {
+                holder.lines().find_map(|l| l.strip_prefix(k)).map_or("(unknown)".to_string(), |v| v.trim().to_string())
+            };
+            bail!(
+                "run id {run_id} belongs to a live run: run directory {}, launched by process {} ({});                  that run was left alone. Choose another --run-id, or wait for it to finish",
+                field("run_dir "),
+                field("launcher_pid "),
+                path.display()
+            );
+        }
+        file.set_len(0).and_then(|_| file.rewind()).with_context(|| format!("writing {}", path.display()))?;
+        writeln!(file, "launcher_pid {}\nrun_dir {}", std::process::id(), out.display())
+            .with_context(|| format!("writing {}", path.display()))?;
+        // the run's processes inherit the descriptor, and with it the lock
+        // SAFETY: fcntl on a descriptor we own; clearing FD_CLOEXEC only.
+        unsafe {
+            libc::fcntl(file.as_raw_fd(), libc::F_SETFD, 0);
+        }
+        // the id is ours: whatever a dead run of it left in the shared memory goes
+        remove_run_files(run_id);
+        Ok(RunIdClaim { file, path })
+    }
+}
+
+impl Drop for RunIdClaim {
+    fn drop(&mut self) {
+        // every process of the run has exited; remove the file while still holding the lock
+        let _ = std::fs::remove_file(&self.path);
+        let _ = &self.file;
+    }
+}
+
 /// Start the env-server and every agent, wait for all of them, and return the run's summary.
 pub fn launch(plan: &LaunchPlan) -> Result<RunSummary> {
+    let claim = RunIdClaim::take(&plan.run_id, &plan.out)?;
+    launch_claimed(plan, claim)
+}
+
+/// [`launch`] with the run id already claimed (`maal launch` claims it before it touches the
+/// run directory, so that a launch refused for its id has removed nothing).
+pub fn launch_claimed(plan: &LaunchPlan, _claim: RunIdClaim) -> Result<RunSummary> {
     validate_run_id(&plan.run_id)?;
     plan.config.validate()?;
     let spec = maal_env_server::domains::build(&plan.config)?.spec().clone();
@@ -174,5 +248,16 @@ pub fn launch(plan: &LaunchPlan) -> Result<RunSummary> {
     }
     let text =
         std::fs::read_to_string(dir.summary()).with_context(|| format!("reading {}", dir.summary().display()))?;
-    serde_json::from_str(&text).with_context(|| dir.summary().display().to_string())
+    let mut summary: RunSummary = serde_json::from_str(&text).with_context(|| dir.summary().display().to_string())?;
+    // the largest peak of the run's processes (the env-server's own is in summary.json)
+    summary.peak_rss_kib = children_peak_rss_kib().max(summary.peak_rss_kib);
+    Ok(summary)
+}
+
+/// The largest peak resident memory, KiB, of this process's finished children (Linux counts
+/// `ru_maxrss` in KiB).
+fn children_peak_rss_kib() -> Option<u64> {
+    // SAFETY: getrusage only writes the struct we pass it.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    (unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) } == 0 && u.ru_maxrss > 0).then_some(u.ru_maxrss as u64)
 }

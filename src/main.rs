@@ -7,7 +7,7 @@ use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 
 use maal::cli::{check_fresh_out, config_of_run, default_out, TrainArgs};
-use maal::launch::{fresh_run_id, launch, sibling_bin_dir, LaunchPlan};
+use maal::launch::{fresh_run_id, launch_claimed, sibling_bin_dir, LaunchPlan, RunIdClaim};
 use maal_env_server::session::SessionOptions;
 use maal_shared::config::TrainConfig;
 use maal_shared::transport::WaitStrategy;
@@ -163,8 +163,14 @@ fn resolve_run(
 fn run() -> Result<()> {
     match Cli::parse().command {
         Command::Launch { args, run: RunArgs { out, resume, force, quiet }, wait, run_id } => {
-            let (config, out, resume) = resolve_run(&args, out, resume, force)?;
             let run_id = run_id.unwrap_or_else(fresh_run_id);
+            // claim the id first: a launch refused for it touches no run directory
+            let out_hint = match (&resume, &out) {
+                (Some(d), _) | (None, Some(d)) => d.clone(),
+                (None, None) => default_out(&args.resolve()?),
+            };
+            let claim = RunIdClaim::take(&run_id, &out_hint)?;
+            let (config, out, resume) = resolve_run(&args, out, resume, force)?;
             let plan = LaunchPlan {
                 config,
                 out: out.clone(),
@@ -175,7 +181,7 @@ fn run() -> Result<()> {
                 bin_dir: sibling_bin_dir()?,
                 measure_exchange: false,
             };
-            let summary = launch(&plan)?;
+            let summary = launch_claimed(&plan, claim)?;
             println!("{}", summary.to_text());
             println!("run {} in {} processes; run directory: {}", plan.run_id, summary.agents.len() + 1, out.display());
         }

@@ -70,7 +70,8 @@ fn run(args: &Args) -> Result<()> {
     };
     let agent = maal_agents::actor::build(args.id, &spec, &config, from.map(|e| (&dir, e)))?;
     let process =
-        AgentProcess::connect(transport, &spec, agent, dir, args.wait, Duration::from_secs(args.connect_timeout))?;
+        AgentProcess::connect(transport, &spec, agent, dir, args.wait, Duration::from_secs(args.connect_timeout))?
+            .with_step_timeout(Duration::from_secs_f64(config.step_timeout));
     process.run()?;
     Ok(())
 }

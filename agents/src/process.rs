@@ -97,6 +97,7 @@ pub struct AgentProcess {
     stats: ProcessStats,
     connect_timeout: Duration,
     env_missing_since: Option<Instant>,
+    step_timeout: Duration,
 }
 
 fn perr(agent: usize) -> impl Fn(String) -> ProcessError {
@@ -163,11 +164,18 @@ impl AgentProcess {
             stats: ProcessStats::default(),
             connect_timeout,
             env_missing_since: None,
+            step_timeout: Duration::from_secs(30),
         })
     }
 
     fn err(&self, message: impl Into<String>) -> ProcessError {
         ProcessError { agent: self.id, message: message.into() }
+    }
+
+    /// How long to wait for an observer's answer to one step before naming it stopped or hung.
+    pub fn with_step_timeout(mut self, timeout: Duration) -> Self {
+        self.step_timeout = timeout;
+        self
     }
 
     /// Take new questions and answer every one whose step this agent has observed.
@@ -255,6 +263,7 @@ impl AgentProcess {
         let mut got: [Option<Belief>; MAX_AGENTS] = [None; MAX_AGENTS];
         let mut left = pending.len();
         let mut last_check = Instant::now();
+        let asked_at = Instant::now();
         while left > 0 {
             let mut progress = self.serve_queries()?;
             for (k, (j, p)) in pending.iter().enumerate() {
@@ -284,6 +293,16 @@ impl AgentProcess {
                     if !self.alive()? {
                         return Ok(false);
                     }
+                }
+                // half the step deadline, so that the agent that waits names the silent
+                // observer before the env-server's deadline blames the waiting agent
+                if asked_at.elapsed() > self.step_timeout / 2 {
+                    let k = (0..pending.len()).find(|&k| got[k].is_none()).expect("one is missing");
+                    let s = (self.step_timeout / 2).as_secs_f64();
+                    return Err(self.err(format!(
+                        "waited {s} s for agent {}'s belief at episode {} step {}: agent {} stopped or hung",
+                        pending[k].0, h.episode, h.step, pending[k].0
+                    )));
                 }
                 self.waiter.idle();
             }
@@ -317,6 +336,9 @@ impl AgentProcess {
     pub fn run(mut self) -> Result<ProcessStats, ProcessError> {
         let started = Instant::now();
         let mut last_check = Instant::now();
+        // the env-server names a silent agent after one step_timeout; a silent env-server is
+        // named after two (so that an agent does not blame it for another agent's stall)
+        let mut last_obs = Instant::now();
         loop {
             let mut progress = self.serve_queries()?;
             let next = match self.obs.receive().map_err(|x| self.err(format!("receiving obs/{}: {x:?}", self.id)))? {
@@ -330,6 +352,7 @@ impl AgentProcess {
             };
             if let Some(o) = next {
                 progress = true;
+                last_obs = Instant::now();
                 if o.flags & FLAG_SHUTDOWN != 0 {
                     break;
                 }
@@ -350,6 +373,12 @@ impl AgentProcess {
                     last_check = Instant::now();
                     if !self.alive()? {
                         break;
+                    }
+                    if self.stats.observations > 0 && last_obs.elapsed() > 2 * self.step_timeout {
+                        return Err(self.err(format!(
+                            "the env-server has sent nothing for {} s: stopped or hung",
+                            (2 * self.step_timeout).as_secs_f64()
+                        )));
                     }
                     if self.stats.observations == 0 && started.elapsed() > self.connect_timeout {
                         return Err(self.err(format!(

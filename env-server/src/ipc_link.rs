@@ -4,7 +4,8 @@
 //! `steps` (its action, unless the episode is over, and its report). Every message is checked
 //! against (episode, step, agent id) and its layout; anything that does not match ends the run
 //! with an error naming the sender. While it waits, the link checks every 200 ms whether an
-//! agent process died.
+//! agent process died, and names an agent that is alive but has not answered a step within the
+//! run's `step_timeout` (stopped, hung, swapped out).
 
 use std::time::{Duration, Instant};
 
@@ -28,6 +29,16 @@ use crate::session::{AgentLink, LinkError};
 const LIVENESS_EVERY: Duration = Duration::from_millis(200);
 const MISSING_LIMIT: Duration = Duration::from_millis(1000);
 
+/// `30`, `0.5`: seconds as a person writes them.
+pub fn fmt_secs(d: Duration) -> String {
+    let s = d.as_secs_f64();
+    if s.fract() == 0.0 {
+        format!("{s:.0}")
+    } else {
+        format!("{s}")
+    }
+}
+
 fn link_err(e: impl std::fmt::Display) -> LinkError {
     LinkError { agent: None, message: e.to_string() }
 }
@@ -46,6 +57,7 @@ pub struct IpcLink {
     waiter: Waiter,
     last_check: Instant,
     missing_since: [Option<Instant>; MAX_AGENTS],
+    step_timeout: Duration,
 }
 
 impl IpcLink {
@@ -124,7 +136,14 @@ impl IpcLink {
             waiter,
             last_check: Instant::now(),
             missing_since: [None; MAX_AGENTS],
+            step_timeout: Duration::from_secs(30),
         })
+    }
+
+    /// How long an agent may take to answer one step before it is named stopped or hung.
+    pub fn with_step_timeout(mut self, timeout: Duration) -> Self {
+        self.step_timeout = timeout;
+        self
     }
 
     /// Tell every agent the run is over.
@@ -243,6 +262,7 @@ impl AgentLink for IpcLink {
             sample.send().map_err(|e| link_err(format!("sending obs/{k}: {e:?}")))?;
             self.wakers[k].wake();
         }
+        let sent_at = Instant::now();
         let expect_actions = !obs[0].done();
         let mut got = [false; MAX_AGENTS];
         let mut n_got = 0;
@@ -285,6 +305,23 @@ impl AgentLink for IpcLink {
             }
             if !progress {
                 self.check_liveness()?;
+                if sent_at.elapsed() > self.step_timeout {
+                    // alive (the check above) but silent: stopped, hung, or swapped out
+                    let silent: Vec<usize> = (0..n).filter(|&k| !got[k]).collect();
+                    let h = obs[silent[0]].header;
+                    let names: Vec<String> = silent.iter().map(|&k| self.name(k)).collect();
+                    return Err(LinkError::agent(
+                        silent[0],
+                        format!(
+                            "{} {} not answered episode {} step {} for {} s: stopped or hung",
+                            names.join(", "),
+                            if silent.len() == 1 { "has" } else { "have" },
+                            h.episode,
+                            h.step,
+                            fmt_secs(self.step_timeout)
+                        ),
+                    ));
+                }
                 self.waiter.idle();
             }
         }

@@ -50,7 +50,8 @@ fn run(args: &Args) -> Result<()> {
     let mut env = maal_env_server::domains::build(&config)?;
     let spec = env.spec().clone();
     let dir = RunDir::create(&args.run_dir)?;
-    let mut link = IpcLink::connect(&args.run_id, &spec, args.wait, Duration::from_secs(args.connect_timeout))?;
+    let mut link = IpcLink::connect(&args.run_id, &spec, args.wait, Duration::from_secs(args.connect_timeout))?
+        .with_step_timeout(Duration::from_secs_f64(config.step_timeout));
     let opts = SessionOptions {
         quiet: args.quiet,
         resume: args.resume,

@@ -14,7 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use maal_shared::config::TrainConfig;
-use maal_shared::metrics::{EpisodeRecorder, MetricsLayout, WindowSummary};
+use maal_shared::metrics::{EpisodeRecorder, MetricsLayout, RunAccumulator, WindowSummary};
 use maal_shared::rundir::{load_checkpoint, read_metrics_prefix, save_checkpoint, MetricsWriter, RunDir, RunDirError};
 use maal_shared::seeding::{env_rng, Rng};
 use maal_shared::spec::EnvSpec;
@@ -106,6 +106,17 @@ pub struct RunSummary {
     /// Lockstep round trip (observation out, every action and report back), when measured.
     #[serde(default)]
     pub exchange_us: Option<LatencySummary>,
+    /// Peak resident memory of the process that ran the session, KiB (`VmHWM`; for `maal
+    /// launch`, the largest of the run's processes). Flat in the episode count.
+    #[serde(default)]
+    pub peak_rss_kib: Option<u64>,
+}
+
+/// This process's peak resident memory in KiB (Linux's `VmHWM`), if the system says.
+pub fn peak_rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// Median and 99th percentile of the lockstep round trip, in microseconds.
@@ -156,10 +167,11 @@ impl RunSummary {
         format!(
             "method {} (beta {}, P^i {}), seed {}, {} episodes\n\
              last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n\
-             wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s",
+             wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s{}",
             self.method, self.beta, self.pi, self.seed, self.episodes,
             w.episodes, w.success_rate, w.score, w.pcr, w.ptr, gap, w.estimator_error, w.mean_steps,
-            self.wall_time_s, self.episodes_this_invocation, self.episodes_per_s, self.env_steps_per_s
+            self.wall_time_s, self.episodes_this_invocation, self.episodes_per_s, self.env_steps_per_s,
+            self.peak_rss_kib.map_or(String::new(), |k| format!("\npeak memory {:.1} MiB", k as f64 / 1024.0))
         )
     }
 }
@@ -250,7 +262,7 @@ pub fn run_session(
     let spec = env.spec().clone();
     let n = spec.n_agents();
     let names = spec.agent_names();
-    let (start, mut rng, mut rows, resumed_from) = if opts.resume {
+    let (start, mut rng, rows, resumed_from) = if opts.resume {
         let resume_err = |message: String| SessionError::Resume { dir: dir.root.clone(), message };
         let Some(done) = dir.latest_checkpoint()? else {
             return Err(resume_err("no complete checkpoint in checkpoints/".into()));
@@ -270,9 +282,12 @@ pub fn run_session(
         maal_shared::rundir::atomic_write(&dir.config(), config.to_toml().as_bytes())?;
         (0, env_rng(config.seed), Vec::new(), None)
     };
-    rows.reserve(config.episodes.saturating_sub(start) as usize);
     let mut writer = MetricsWriter::start(&dir.metrics(), &names, &MetricsLayout::of(&spec), &rows)?;
     let end = opts.stop_after.map_or(config.episodes, |s| s.min(config.episodes));
+    // the summaries are streamed: no episode is kept past its row in metrics.csv
+    let mut summaries = RunAccumulator::new(end as usize, config.summary_window);
+    rows.iter().for_each(|r| summaries.add(r));
+    drop(rows);
 
     let bar = if opts.quiet {
         ProgressBar::hidden()
@@ -340,7 +355,7 @@ pub fn run_session(
             recent_score = (recent_score.0 + v, recent_score.1 + 1);
         }
         writer.append(&m)?;
-        rows.push(m);
+        summaries.add(&m);
         let done = e + 1;
         if done % 1000 == 0 {
             let note = link.learner_note().map_or(String::new(), |n| format!("  {n}"));
@@ -373,16 +388,17 @@ pub fn run_session(
         beta: config.beta,
         pi: config.pi.name().into(),
         seed: config.seed,
-        episodes: rows.len() as u64,
+        episodes: summaries.all.episodes() as u64,
         agents: names,
-        last_window: WindowSummary::of_tail(&rows, config.summary_window),
-        all_episodes: WindowSummary::of(&rows),
+        last_window: summaries.tail.summary(),
+        all_episodes: summaries.all.summary(),
         wall_time_s: wall,
         episodes_this_invocation: ran,
         episodes_per_s: ran as f64 / wall.max(1e-9),
         env_steps_per_s: steps_total as f64 / wall.max(1e-9),
         resumed_from,
         exchange_us: latency.summary(),
+        peak_rss_kib: peak_rss_kib(),
     };
     let json = serde_json::to_vec_pretty(&summary).expect("a summary serialises");
     maal_shared::rundir::atomic_write(&dir.summary(), &json)?;

@@ -515,6 +515,11 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// Fraction of the last episodes over which the summary is computed.
     pub summary_window: f64,
+    /// Seconds the env-server of a multi-process run waits for an agent's answer to one step
+    /// before it names the agent as stopped or hung and the run stops, resumable (an agent
+    /// waits half of it for an observer's belief, twice it for the env-server). Does not
+    /// change results.
+    pub step_timeout: f64,
     /// What a neural policy sees of its goal after its observation.
     pub policy_input: PolicyInput,
     /// DQN's hyperparameters (`algorithm = "dqn"`).
@@ -550,6 +555,7 @@ impl Default for TrainConfig {
             observer_weights: Vec::new(),
             checkpoint_every: 50_000,
             summary_window: 0.1,
+            step_timeout: 30.0,
             policy_input: PolicyInput::OneHot,
             dqn: DqnConfig::default(),
             ddpg: Td3Config::ddpg(),
@@ -788,6 +794,9 @@ impl TrainConfig {
         }
         if self.rules.max_steps == 0 {
             return bad("rules.max_steps must be at least 1".into());
+        }
+        if !(self.step_timeout.is_finite() && self.step_timeout > 0.0) {
+            return bad(format!("step_timeout must be a positive number of seconds, not {}", self.step_timeout));
         }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every must be at least 1".into());

@@ -332,14 +332,147 @@ impl WindowSummary {
 
     /// The last `fraction` of `rows` (at least one episode).
     pub fn of_tail(rows: &[EpisodeMetrics], fraction: f64) -> Self {
-        let k = ((rows.len() as f64 * fraction).ceil() as usize).clamp(1.min(rows.len()), rows.len());
+        let k = tail_len(rows.len(), fraction);
         Self::of(&rows[rows.len() - k..])
+    }
+}
+
+/// How many of `n` episodes the last `fraction` holds (at least one, if there are any).
+pub fn tail_len(n: usize, fraction: f64) -> usize {
+    ((n as f64 * fraction).ceil() as usize).clamp(1.min(n), n)
+}
+
+/// Running sums of a window's metrics, fed in episode order: [`WindowSummary::of`] over the
+/// same rows, to the bit (the sums are taken in the same order from the same start, `-0.0`
+/// as Rust's `Sum` for floats), without keeping the rows. A run's memory stays flat in its
+/// episode count.
+#[derive(Debug, Clone, Default)]
+pub struct WindowAccumulator {
+    episodes: usize,
+    first_episode: Option<u64>,
+    sums: [f64; 7],
+    gaps: (f64, usize),
+    n_pairs: Option<usize>,
+    pair_correct: Vec<f64>,
+    pair_ptr: Vec<f64>,
+}
+
+impl WindowAccumulator {
+    const ZERO: f64 = -0.0;
+
+    pub fn new() -> Self {
+        WindowAccumulator { sums: [Self::ZERO; 7], gaps: (Self::ZERO, 0), ..Default::default() }
+    }
+
+    pub fn add(&mut self, r: &EpisodeMetrics) {
+        let per_agent = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        self.first_episode.get_or_insert(r.episode);
+        self.episodes += 1;
+        let values = [
+            r.success as u8 as f64,
+            r.score_value(),
+            per_agent(&r.shaped_returns),
+            r.final_prediction_correct,
+            r.ptr,
+            r.estimator_error,
+            r.steps as f64,
+        ];
+        for (s, v) in self.sums.iter_mut().zip(values) {
+            *s += v;
+        }
+        if let Some(g) = r.oracle_gap {
+            self.gaps.0 += g;
+            self.gaps.1 += 1;
+        }
+        let n_pairs = *self.n_pairs.get_or_insert(r.pairs.len());
+        if self.pair_correct.len() != n_pairs {
+            self.pair_correct = vec![Self::ZERO; n_pairs];
+            self.pair_ptr = vec![Self::ZERO; n_pairs];
+        }
+        for k in 0..n_pairs {
+            self.pair_correct[k] += r.pairs.get(k).map_or(0.0, |p| p.correct as u8 as f64);
+            self.pair_ptr[k] += r.pairs.get(k).map_or(0.0, |p| p.ptr);
+        }
+    }
+
+    pub fn episodes(&self) -> usize {
+        self.episodes
+    }
+
+    pub fn summary(&self) -> WindowSummary {
+        let n = self.episodes.max(1) as f64;
+        let [success, score, shaped, pcr, ptr, est, steps] = self.sums.map(|s| s / n);
+        WindowSummary {
+            episodes: self.episodes,
+            first_episode: self.first_episode.unwrap_or(0),
+            success_rate: success,
+            score,
+            shaped_score: shaped,
+            pcr,
+            ptr,
+            oracle_gap: (self.gaps.1 > 0).then(|| self.gaps.0 / self.gaps.1 as f64),
+            estimator_error: est,
+            mean_steps: steps,
+            pair_pcr: self.pair_correct.iter().map(|s| s / n).collect(),
+            pair_ptr: self.pair_ptr.iter().map(|s| s / n).collect(),
+        }
+    }
+}
+
+/// A run's two summaries, streamed: every episode, and the last `fraction` of the `total` the
+/// run will have.
+#[derive(Debug, Clone)]
+pub struct RunAccumulator {
+    pub all: WindowAccumulator,
+    pub tail: WindowAccumulator,
+    tail_from: usize,
+}
+
+impl RunAccumulator {
+    pub fn new(total: usize, fraction: f64) -> Self {
+        let tail_from = total - tail_len(total, fraction);
+        RunAccumulator { all: WindowAccumulator::new(), tail: WindowAccumulator::new(), tail_from }
+    }
+
+    /// The run's next episode.
+    pub fn add(&mut self, r: &EpisodeMetrics) {
+        if self.all.episodes() >= self.tail_from {
+            self.tail.add(r);
+        }
+        self.all.add(r);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn streamed_summaries_equal_the_summaries_of_the_rows() {
+        // rows with every field varying, pairs and gaps on some
+        let rows: Vec<EpisodeMetrics> = (0..1003u64)
+            .map(|i| {
+                let x = ((i * 7919) % 1000) as f64 / 997.0;
+                let mut r = row(i % 3 == 0, x);
+                r.episode = i;
+                r.steps = (i % 17) as u32;
+                r.estimator_error = x * x;
+                r.oracle_gap = (i % 5 == 0).then_some(1.0 + x);
+                r.returns = vec![x, -x / 3.0];
+                r.shaped_returns = vec![x + 0.1, x * 0.7];
+                r.score = (i % 2 == 0).then_some(-x);
+                r.pairs =
+                    vec![PairOutcome { ptr: x / 2.0, correct: i % 4 == 0 }, PairOutcome { ptr: x, correct: true }];
+                r
+            })
+            .collect();
+        for (n, fraction) in [(1003, 0.1), (1003, 1.0), (10, 0.01), (1, 0.5), (0, 0.1)] {
+            let mut acc = RunAccumulator::new(n, fraction);
+            rows[..n].iter().for_each(|r| acc.add(r));
+            assert_eq!(acc.all.summary(), WindowSummary::of(&rows[..n]), "all of {n}");
+            assert_eq!(acc.tail.summary(), WindowSummary::of_tail(&rows[..n], fraction), "tail of {n} at {fraction}");
+        }
+    }
 
     fn row(correct: bool, ptr: f64) -> EpisodeMetrics {
         EpisodeMetrics {
