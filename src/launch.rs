@@ -117,6 +117,10 @@ impl RunIdClaim {
                 path.display()
             );
         }
+        // a claim file left with content: its launcher died without cleaning up (a clean one
+        // removes the file), so the run's processes are all dead and their files stale
+        let mut left = String::new();
+        let stale = file.read_to_string(&mut left).is_ok() && left.contains("launcher_pid ");
         file.set_len(0).and_then(|_| file.rewind()).with_context(|| format!("writing {}", path.display()))?;
         writeln!(file, "launcher_pid {}\nrun_dir {}", std::process::id(), out.display())
             .with_context(|| format!("writing {}", path.display()))?;
@@ -125,8 +129,12 @@ impl RunIdClaim {
         unsafe {
             libc::fcntl(file.as_raw_fd(), libc::F_SETFD, 0);
         }
-        // the id is ours: whatever a dead run of it left in the shared memory goes
-        remove_run_files(run_id);
+        // the id is ours: whatever a dead run of it left in the shared memory goes (only
+        // then: a process that opened the run's services before the launch, such as an
+        // eavesdropping test, keeps them)
+        if stale {
+            remove_run_files(run_id);
+        }
         Ok(RunIdClaim { file, path })
     }
 }
