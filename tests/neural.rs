@@ -60,6 +60,11 @@ fn neural_runs_are_the_same_across_processes() {
             checkpoint_bytes(&ip, episodes, agents),
             "{tag}: checkpoints differ across processes"
         );
+        // each agent process left its learner's last loss for the progress line
+        for k in 0..agents {
+            let note = read(&mp.join(format!("learner-{k}.txt")));
+            assert!(note == "-" || note.parse::<f64>().is_ok_and(f64::is_finite), "{tag}: learner-{k}.txt {note:?}");
+        }
         // the learner did learn (its networks are in the checkpoint, updated)
         let summary = read(&ip.join("summary.json"));
         assert!(summary.contains(&format!("\"episodes\": {episodes}")), "{summary}");

@@ -100,6 +100,14 @@ pub struct AgentProcess {
     step_timeout: Duration,
 }
 
+/// Episodes between two learner notes (the progress line's period).
+pub const LEARNER_NOTE_EVERY: u64 = 1000;
+
+/// `learner-<k>.txt` in the run directory: agent `k`'s last loss, or `-` before its first update.
+pub fn learner_note_path(dir: &RunDir, k: usize) -> std::path::PathBuf {
+    dir.root.join(format!("learner-{k}.txt"))
+}
+
 fn perr(agent: usize) -> impl Fn(String) -> ProcessError {
     move |message| ProcessError { agent, message }
 }
@@ -224,6 +232,15 @@ impl AgentProcess {
         let h = obs.header;
         if obs.done() {
             let done = h.episode + 1;
+            // the learner's last loss, for the env-server's progress line (every 1000 episodes
+            // and at the end; written before this step's message, so it is there when read)
+            if done.is_multiple_of(LEARNER_NOTE_EVERY) || done == self.agent.config().episodes {
+                if let Some((_, loss)) = self.agent.learner_progress() {
+                    let text = loss.map_or("-".to_string(), |l| format!("{l:.4}"));
+                    atomic_write(&learner_note_path(&self.dir, self.id), text.as_bytes())
+                        .map_err(|x| self.err(x.to_string()))?;
+                }
+            }
             if self.agent.config().is_checkpoint(done) {
                 self.dir.prepare_checkpoint(done).map_err(|x| self.err(x.to_string()))?;
                 self.agent

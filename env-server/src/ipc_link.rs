@@ -58,6 +58,7 @@ pub struct IpcLink {
     last_check: Instant,
     missing_since: [Option<Instant>; MAX_AGENTS],
     step_timeout: Duration,
+    run_dir: Option<std::path::PathBuf>,
 }
 
 impl IpcLink {
@@ -137,7 +138,15 @@ impl IpcLink {
             last_check: Instant::now(),
             missing_since: [None; MAX_AGENTS],
             step_timeout: Duration::from_secs(30),
+            run_dir: None,
         })
+    }
+
+    /// The run directory, where the agent processes leave their learners' last losses
+    /// (`learner-<k>.txt`) for the progress line.
+    pub fn with_run_dir(mut self, dir: &std::path::Path) -> Self {
+        self.run_dir = Some(dir.to_path_buf());
+        self
     }
 
     /// How long an agent may take to answer one step before it is named stopped or hung.
@@ -326,6 +335,15 @@ impl AgentLink for IpcLink {
             }
         }
         Ok(())
+    }
+
+    fn learner_note(&self) -> Option<String> {
+        let dir = self.run_dir.as_ref()?;
+        let losses: Vec<String> = (0..self.spec.n_agents())
+            .filter_map(|k| std::fs::read_to_string(dir.join(format!("learner-{k}.txt"))).ok())
+            .map(|t| t.trim().to_string())
+            .collect();
+        (!losses.is_empty()).then(|| format!("loss {}", losses.join(" ")))
     }
 
     fn checkpoint(&mut self, dir: &RunDir, episodes: u64) -> Result<(), LinkError> {

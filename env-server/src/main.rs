@@ -51,7 +51,8 @@ fn run(args: &Args) -> Result<()> {
     let spec = env.spec().clone();
     let dir = RunDir::create(&args.run_dir)?;
     let mut link = IpcLink::connect(&args.run_id, &spec, args.wait, Duration::from_secs(args.connect_timeout))?
-        .with_step_timeout(Duration::from_secs_f64(config.step_timeout));
+        .with_step_timeout(Duration::from_secs_f64(config.step_timeout))
+        .with_run_dir(&args.run_dir);
     let opts = SessionOptions {
         quiet: args.quiet,
         resume: args.resume,
