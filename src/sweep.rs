@@ -59,23 +59,33 @@ fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1
 }
 
+/// Each name of `items` parsed with `parse`, with its place in the file; an unknown one is an
+/// error naming the line (`what` is the kind of name, `choices` the known ones).
+fn parse_names<T>(
+    items: &[Spanned<String>],
+    parse: impl Fn(&str) -> Option<T>,
+    what: &str,
+    choices: &[&str],
+    at: &dyn Fn(std::ops::Range<usize>) -> String,
+) -> Result<Vec<(T, std::ops::Range<usize>)>> {
+    items
+        .iter()
+        .map(|x| match parse(x.get_ref()) {
+            Some(v) => Ok((v, x.span())),
+            None => bail!("{}: unknown {what} {:?}; choose from {}", at(x.span()), x.get_ref(), choices.join(", ")),
+        })
+        .collect()
+}
+
 /// Read and expand a sweep file; errors name the file and line.
 pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read sweep file {}", path.display()))?;
     let f: SweepFile = toml::from_str(&text).map_err(|e| anyhow::anyhow!("sweep file {}: {e}", path.display()))?;
     let at = |span: std::ops::Range<usize>| format!("{}, line {}", path.display(), line_of(&text, span.start));
-    let mut methods = Vec::new();
-    for m in &f.methods {
-        let Some(method) = Method::parse(m.get_ref()) else {
-            bail!(
-                "{}: unknown method {:?}; choose from {}",
-                at(m.span()),
-                m.get_ref(),
-                Method::ALL.map(|m| m.name()).join(", ")
-            );
-        };
-        methods.push(method);
-    }
+    let methods: Vec<Method> = parse_names(&f.methods, Method::parse, "method", &Method::ALL.map(|m| m.name()), &at)?
+        .into_iter()
+        .map(|(m, _)| m)
+        .collect();
     if methods.is_empty() {
         bail!("{}: `methods` lists no method", path.display());
     }
@@ -90,33 +100,15 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
     if betas.is_empty() {
         betas.push(TrainConfig::default().beta);
     }
-    let mut pis = Vec::new();
-    for p in &f.pi {
-        let Some(mode) = PiMode::parse(p.get_ref()) else {
-            bail!(
-                "{}: unknown P^i mode {:?}; choose from {}",
-                at(p.span()),
-                p.get_ref(),
-                PiMode::ALL.map(|m| m.name()).join(", ")
-            );
-        };
-        pis.push(mode);
-    }
+    let mut pis: Vec<PiMode> = parse_names(&f.pi, PiMode::parse, "P^i mode", &PiMode::ALL.map(|m| m.name()), &at)?
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect();
     if pis.is_empty() {
         pis.push(TrainConfig::default().pi);
     }
-    let mut recognizers = Vec::new();
-    for r in &f.recognizers {
-        let Some(kind) = RecognizerKind::parse(r.get_ref()) else {
-            bail!(
-                "{}: unknown recognizer {:?}; choose from {}",
-                at(r.span()),
-                r.get_ref(),
-                RecognizerKind::ALL.map(|m| m.name()).join(", ")
-            );
-        };
-        recognizers.push((kind, r.span()));
-    }
+    let recognizers =
+        parse_names(&f.recognizers, RecognizerKind::parse, "recognizer", &RecognizerKind::ALL.map(|m| m.name()), &at)?;
     let seeds = if f.seeds.is_empty() { vec![0] } else { f.seeds.clone() };
     let mazes = if f.mazes.is_empty() { vec!["default".to_string()] } else { f.mazes.clone() };
     let base: TrainConfig = match &f.base {

@@ -354,8 +354,9 @@ impl AgentProcess {
         let started = Instant::now();
         let mut last_check = Instant::now();
         // the env-server names a silent agent after one step_timeout; a silent env-server is
-        // named after two (so that an agent does not blame it for another agent's stall)
-        let mut last_obs = Instant::now();
+        // named after two (so that an agent does not blame it for another agent's stall). The
+        // liveness check notes when the observation count last moved: no clock read per step.
+        let (mut last_obs, mut seen) = (Instant::now(), 0);
         loop {
             let mut progress = self.serve_queries()?;
             let next = match self.obs.receive().map_err(|x| self.err(format!("receiving obs/{}: {x:?}", self.id)))? {
@@ -369,7 +370,6 @@ impl AgentProcess {
             };
             if let Some(o) = next {
                 progress = true;
-                last_obs = Instant::now();
                 if o.flags & FLAG_SHUTDOWN != 0 {
                     break;
                 }
@@ -390,6 +390,9 @@ impl AgentProcess {
                     last_check = Instant::now();
                     if !self.alive()? {
                         break;
+                    }
+                    if self.stats.observations != seen {
+                        (last_obs, seen) = (last_check, self.stats.observations);
                     }
                     if self.stats.observations > 0 && last_obs.elapsed() > 2 * self.step_timeout {
                         return Err(self.err(format!(

@@ -271,7 +271,9 @@ impl AgentLink for IpcLink {
             sample.send().map_err(|e| link_err(format!("sending obs/{k}: {e:?}")))?;
             self.wakers[k].wake();
         }
-        let sent_at = Instant::now();
+        // the step's deadline runs from the first time the link finds nothing to receive (no
+        // clock read on a step that is answered at once)
+        let mut waiting_since: Option<Instant> = None;
         let expect_actions = !obs[0].done();
         let mut got = [false; MAX_AGENTS];
         let mut n_got = 0;
@@ -314,7 +316,7 @@ impl AgentLink for IpcLink {
             }
             if !progress {
                 self.check_liveness()?;
-                if sent_at.elapsed() > self.step_timeout {
+                if waiting_since.get_or_insert_with(Instant::now).elapsed() > self.step_timeout {
                     // alive (the check above) but silent: stopped, hung, or swapped out
                     let silent: Vec<usize> = (0..n).filter(|&k| !got[k]).collect();
                     let h = obs[silent[0]].header;
