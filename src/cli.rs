@@ -26,10 +26,10 @@ fn parse_recognizer(s: &str) -> Result<RecognizerKind, String> {
 }
 
 fn parse_env(s: &str) -> Result<EnvKind, String> {
-    [EnvKind::Maze, EnvKind::SimpleNavigation]
+    [EnvKind::Maze, EnvKind::SimpleNavigation, EnvKind::SimpleSpread]
         .into_iter()
         .find(|k| k.name() == s)
-        .ok_or_else(|| format!("unknown domain {s:?}; choose maze or simple-navigation"))
+        .ok_or_else(|| format!("unknown domain {s:?}; choose maze, simple-navigation or simple-spread"))
 }
 
 fn parse_pi(s: &str) -> Result<PiMode, String> {
@@ -40,7 +40,8 @@ fn parse_pi(s: &str) -> Result<PiMode, String> {
 /// The flags that define a training run.
 #[derive(Debug, Clone, Args, Default)]
 pub struct TrainArgs {
-    /// Domain: maze (default) or simple-navigation (method scripted unless given)
+    /// Domain: maze (default), simple-navigation (method scripted unless given) or
+    /// simple-spread (PettingZoo's, for the MARL baselines)
     #[arg(long, value_parser = parse_env)]
     pub env: Option<EnvKind>,
     /// Maze file (default: the paper's Lead-Follow Maze, embedded)
@@ -48,7 +49,8 @@ pub struct TrainArgs {
     pub maze: Option<PathBuf>,
     /// Shorthand for --algorithm, --recognizer and the policy input: iql, ql, ql-maal,
     /// sarsa-maal, dqn, dqn-maal (maze); scripted, dqn, dqn-maal, ddpg, ddpg-maal, td3,
-    /// td3-maal (simple-navigation)
+    /// td3-maal (simple-navigation); the MARL baselines on every domain, in one process: iql
+    /// (tabular on the maze), vdn, qmix, qtran-base, qtran-alt, maven, central-v, maddpg, matd3
     #[arg(long, value_parser = parse_method)]
     pub method: Option<Method>,
     /// The learner: q-learning, sarsa or dqn (maze); scripted, dqn, ddpg or td3
@@ -118,6 +120,10 @@ impl TrainArgs {
             let said = self.method.is_some() || self.algorithm.is_some();
             if k == EnvKind::SimpleNavigation && !said && c.algorithm.is_tabular() {
                 c.apply_method(Method::Scripted);
+            }
+            if k == EnvKind::SimpleSpread && !said && !c.algorithm.is_joint() {
+                c.apply_method(Method::Iql);
+                c.beta = 0.0;
             }
         }
         if let Some(m) = self.method {
@@ -204,6 +210,9 @@ pub fn default_out(c: &TrainConfig) -> PathBuf {
         EnvKind::Maze => String::new(),
         k => format!("{}_", k.name()),
     };
+    if c.algorithm.is_joint() {
+        return PathBuf::from("runs").join(format!("{domain}{}_seed{}", c.method_name(), c.seed));
+    }
     PathBuf::from("runs").join(format!("{domain}{}_beta{}_{}_seed{}", c.method_name(), c.beta, c.pi.name(), c.seed))
 }
 

@@ -158,6 +158,7 @@ pub fn launch(plan: &LaunchPlan) -> Result<RunSummary> {
 pub fn launch_claimed(plan: &LaunchPlan, _claim: RunIdClaim) -> Result<RunSummary> {
     validate_run_id(&plan.run_id)?;
     plan.config.validate()?;
+    crate::joint::refuse_across_processes(&plan.config)?;
     let spec = maal_env_server::domains::build(&plan.config)?.spec().clone();
     let dir = RunDir::create(&plan.out)?;
     if !plan.resume {

@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod bench_nn;
 pub mod cli;
+pub mod joint;
 pub mod launch;
 pub mod particle;
 pub mod render;

@@ -50,6 +50,13 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
     if config.env.kind != EnvKind::SimpleNavigation {
         bail!("{}: --episode draws a Simple Navigation run; for a maze run use --goal", dir.display());
     }
+    if config.algorithm.is_joint() {
+        bail!(
+            "{}: {} is a centralized baseline; --episode redraws the MAAL agents only",
+            dir.display(),
+            config.method_name()
+        );
+    }
     let rows = read_metrics_prefix(&dir.join("metrics.csv"), n as usize + 1)?;
     let Some(row) = rows.get(n as usize) else {
         bail!("--episode {n}: {} has {} episodes", dir.join("metrics.csv").display(), rows.len());

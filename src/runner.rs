@@ -87,6 +87,14 @@ pub fn train_in_process(config: &TrainConfig, out: &Path, opts: &SessionOptions)
     } else {
         None
     };
+    if config.algorithm.is_joint() {
+        let mut state = Vec::new();
+        env.state(&mut state);
+        let checkpoint = from.map(|(d, done)| d.agent_checkpoint(done, 0));
+        let trainer = maal_agents::marl::build(&spec, config, state.len(), checkpoint.as_deref())?;
+        let mut link = crate::joint::JointLink::new(trainer);
+        return Ok(run_session(config, env.as_mut(), &mut link, &dir, opts)?);
+    }
     let agents = (0..spec.n_agents())
         .map(|i| maal_agents::actor::build(i, &spec, config, from))
         .collect::<Result<Vec<_>, _>>()?;

@@ -31,6 +31,13 @@ pub struct Trajectory {
 /// Roll out the greedy policy of the run in `dir` for every goal.
 pub fn greedy_trajectories(dir: &Path) -> Result<(Maze, Vec<Trajectory>)> {
     let config = crate::cli::config_of_run(dir)?;
+    if config.algorithm.is_joint() {
+        anyhow::bail!(
+            "{}: {} is a centralized baseline; `maal show --run` replays the MAAL agents only",
+            dir.display(),
+            config.method_name()
+        );
+    }
     let rd = RunDir { root: dir.to_path_buf() };
     let done = rd.latest_checkpoint()?.with_context(|| format!("{}: no complete checkpoint to show", dir.display()))?;
     let maze = load_maze(&config)?;

@@ -180,7 +180,12 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
                         }
                         c.validate().map_err(|e| anyhow::anyhow!("sweep file {}: {e}", path.display()))?;
                         let tag = if recognizer == own { String::new() } else { format!("_{}", recognizer.name()) };
-                        let name = format!("{maze_tag}_{}{tag}_beta{beta}_{}_seed{seed}", method.name(), pi.name());
+                        let name = if algorithm.is_joint() {
+                            // a baseline has no beta, no P^i and no recognizer
+                            format!("{maze_tag}_{}_seed{seed}", method.name())
+                        } else {
+                            format!("{maze_tag}_{}{tag}_beta{beta}_{}_seed{seed}", method.name(), pi.name())
+                        };
                         runs.push(SweepRun { name, config: c });
                     }
                 }
@@ -227,6 +232,11 @@ pub struct SweepOptions {
 
 /// Run every run of the sweep that is not finished; returns (run, finished now) pairs.
 pub fn run(runs: &[SweepRun], opts: &SweepOptions) -> Result<Vec<(String, RunState)>> {
+    if opts.processes {
+        for r in runs {
+            crate::joint::refuse_across_processes(&r.config).with_context(|| format!("--processes: run {}", r.name))?;
+        }
+    }
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let states: Vec<RunState> = runs.iter().map(|r| run_state(&opts.out.join(&r.name), &r.config)).collect();
     let total: u64 = runs.iter().map(|r| r.config.episodes).sum();

@@ -148,5 +148,11 @@ pub fn build(
             Box::new(crate::agent::build_agent(id, spec, Box::new(table), config, from)?)
         }
         EnvKind::SimpleNavigation => Box::new(crate::navigation::NavAgent::build(id, spec, config, from)?),
+        EnvKind::SimpleSpread => {
+            return Err(BuildError::Agent(AgentError::Unsupported {
+                agent: id,
+                message: "simple-spread runs the centralized baselines only (crate::marl)".into(),
+            }))
+        }
     })
 }

@@ -15,6 +15,7 @@ pub mod ddpg;
 pub mod dqn;
 pub mod estimators;
 pub mod lstm_recognizer;
+pub mod marl;
 pub mod navigation;
 pub mod nn;
 pub mod process;

@@ -59,6 +59,15 @@ pub trait AgentLink {
     fn learner_note(&self) -> Option<String> {
         None
     }
+
+    /// Whether the link needs the environment's global `state()` at every step (a centralized
+    /// trainer); then [`AgentLink::observe_state`] gets it before each exchange.
+    fn wants_state(&self) -> bool {
+        false
+    }
+
+    /// The global state at step `t`, just before the exchange of observation `t`.
+    fn observe_state(&mut self, _state: &[f32]) {}
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -164,6 +173,27 @@ impl RunSummary {
     pub fn to_text(&self) -> String {
         let w = &self.last_window;
         let gap = w.oracle_gap.map_or("n/a (no success)".into(), |g| format!("{g:.3}"));
+        if self.pi == NO_PI {
+            // a centralized baseline: no recognition, no shaping
+            return format!(
+                "method {}, seed {}, {} episodes\n\
+                 last {} episodes: success {:.3}  score {:.4}  oracle gap {}  steps {:.2}\n\
+                 wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s{}",
+                self.method,
+                self.seed,
+                self.episodes,
+                w.episodes,
+                w.success_rate,
+                w.score,
+                gap,
+                w.mean_steps,
+                self.wall_time_s,
+                self.episodes_this_invocation,
+                self.episodes_per_s,
+                self.env_steps_per_s,
+                self.peak_rss_kib.map_or(String::new(), |k| format!("\npeak memory {:.1} MiB", k as f64 / 1024.0))
+            );
+        }
         format!(
             "method {} (beta {}, P^i {}), seed {}, {} episodes\n\
              last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n\
@@ -175,6 +205,9 @@ impl RunSummary {
         )
     }
 }
+
+/// `summary.json`'s `pi` for a method without `P^i` (the centralized baselines).
+pub const NO_PI: &str = "none";
 
 /// Options of a run that are not part of its config (they do not change its results).
 #[derive(Debug, Clone, Default)]
@@ -321,6 +354,8 @@ pub fn run_session(
     let mut recent_score = (0.0, 0u32);
     let mut steps_total = 0u64;
     let mut latency = Latency::new();
+    let wants_state = link.wants_state();
+    let mut state = Vec::new();
     let t0 = Instant::now();
     for e in start..end {
         env.reset(&mut rng, &mut env_obs);
@@ -332,6 +367,10 @@ pub fn run_session(
         recorder.begin(&true_goals[..n]);
         let mut t = 0u32;
         loop {
+            if wants_state {
+                env.state(&mut state);
+                link.observe_state(&state);
+            }
             let started = opts.measure_exchange.then(Instant::now);
             link.exchange(&obs[..n], &mut actions[..n], &mut reports[..n])?;
             if let Some(t) = started {
@@ -386,7 +425,7 @@ pub fn run_session(
     let summary = RunSummary {
         method: config.method_name(),
         beta: config.beta,
-        pi: config.pi.name().into(),
+        pi: if config.algorithm.is_joint() { NO_PI.into() } else { config.pi.name().into() },
         seed: config.seed,
         episodes: summaries.all.episodes() as u64,
         agents: names,

@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::marl::{CentralVConfig, MaddpgConfig, MarlConfig};
+
 pub use crate::neural::{DqnConfig, LstmConfig, PolicyInput, Td3Config};
 
 /// How the leader's `P^i` (the observers' belief about its goal) is obtained.
@@ -55,11 +57,45 @@ pub enum Algorithm {
     Ddpg,
     /// TD3 (continuous actions; Simple Navigation), `[td3]`.
     Td3,
+    /// Independent DQN learners with EPyMARL's `iql` defaults, one shared network, trained
+    /// jointly in one process (`[marl]`; Simple Navigation's `iql`).
+    Iql,
+    /// VDN, `[marl]` (the centralized baselines below train in one process: docs/baselines.md).
+    Vdn,
+    /// QMIX, `[marl]`.
+    Qmix,
+    /// QTRAN-base, `[marl]`.
+    QtranBase,
+    /// QTRAN-alt, `[marl]`.
+    QtranAlt,
+    /// MAVEN, `[marl]`.
+    Maven,
+    /// Central-V (EPyMARL `maa2c`), `[central_v]`.
+    CentralV,
+    /// MADDPG, `[maddpg]`.
+    Maddpg,
+    /// MATD3, `[maddpg]`.
+    Matd3,
 }
 
 impl Algorithm {
-    pub const ALL: [Algorithm; 6] =
-        [Algorithm::QLearning, Algorithm::Sarsa, Algorithm::Scripted, Algorithm::Dqn, Algorithm::Ddpg, Algorithm::Td3];
+    pub const ALL: [Algorithm; 15] = [
+        Algorithm::QLearning,
+        Algorithm::Sarsa,
+        Algorithm::Scripted,
+        Algorithm::Dqn,
+        Algorithm::Ddpg,
+        Algorithm::Td3,
+        Algorithm::Iql,
+        Algorithm::Vdn,
+        Algorithm::Qmix,
+        Algorithm::QtranBase,
+        Algorithm::QtranAlt,
+        Algorithm::Maven,
+        Algorithm::CentralV,
+        Algorithm::Maddpg,
+        Algorithm::Matd3,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -69,10 +105,36 @@ impl Algorithm {
             Algorithm::Dqn => "dqn",
             Algorithm::Ddpg => "ddpg",
             Algorithm::Td3 => "td3",
+            Algorithm::Iql => "iql",
+            Algorithm::Vdn => "vdn",
+            Algorithm::Qmix => "qmix",
+            Algorithm::QtranBase => "qtran-base",
+            Algorithm::QtranAlt => "qtran-alt",
+            Algorithm::Maven => "maven",
+            Algorithm::CentralV => "central-v",
+            Algorithm::Maddpg => "maddpg",
+            Algorithm::Matd3 => "matd3",
         }
     }
 
-    /// Whether it trains a neural network.
+    /// Whether it is a centralized-training baseline: one joint trainer for all agents, fed
+    /// with joint transitions and the environment's `state()`, in one process.
+    pub fn is_joint(self) -> bool {
+        matches!(
+            self,
+            Algorithm::Iql
+                | Algorithm::Vdn
+                | Algorithm::Qmix
+                | Algorithm::QtranBase
+                | Algorithm::QtranAlt
+                | Algorithm::Maven
+                | Algorithm::CentralV
+                | Algorithm::Maddpg
+                | Algorithm::Matd3
+        )
+    }
+
+    /// Whether it trains a neural network per agent (the MAAL learners).
     pub fn is_neural(self) -> bool {
         matches!(self, Algorithm::Dqn | Algorithm::Ddpg | Algorithm::Td3)
     }
@@ -80,8 +142,18 @@ impl Algorithm {
     /// The action space it needs: `Some(true)` continuous, `Some(false)` discrete, `None` either.
     pub fn continuous_actions(self) -> Option<bool> {
         match self {
-            Algorithm::Ddpg | Algorithm::Td3 => Some(true),
-            Algorithm::Dqn | Algorithm::QLearning | Algorithm::Sarsa => Some(false),
+            // MADDPG's Gumbel-softmax actions are MPE's continuous action vector (openai/maddpg)
+            Algorithm::Ddpg | Algorithm::Td3 | Algorithm::Maddpg | Algorithm::Matd3 => Some(true),
+            Algorithm::Dqn
+            | Algorithm::QLearning
+            | Algorithm::Sarsa
+            | Algorithm::Iql
+            | Algorithm::Vdn
+            | Algorithm::Qmix
+            | Algorithm::QtranBase
+            | Algorithm::QtranAlt
+            | Algorithm::Maven
+            | Algorithm::CentralV => Some(false),
             Algorithm::Scripted => None,
         }
     }
@@ -154,10 +226,20 @@ pub enum Method {
     /// TD3 with plan recognition, beta = 0 (Simple Navigation, continuous actions).
     Td3,
     Td3Maal,
+    /// The paper's MARL baselines (no recognition, no legibility reward; both domains; one
+    /// process): VDN, QMIX, QTRAN-base, QTRAN-alt, MAVEN, Central-V, MADDPG, MATD3.
+    Vdn,
+    Qmix,
+    QtranBase,
+    QtranAlt,
+    Maven,
+    CentralV,
+    Maddpg,
+    Matd3,
 }
 
 impl Method {
-    pub const ALL: [Method; 11] = [
+    pub const ALL: [Method; 19] = [
         Method::Iql,
         Method::Ql,
         Method::QlMaal,
@@ -169,6 +251,14 @@ impl Method {
         Method::DdpgMaal,
         Method::Td3,
         Method::Td3Maal,
+        Method::Vdn,
+        Method::Qmix,
+        Method::QtranBase,
+        Method::QtranAlt,
+        Method::Maven,
+        Method::CentralV,
+        Method::Maddpg,
+        Method::Matd3,
     ];
 
     pub fn name(self) -> &'static str {
@@ -184,6 +274,14 @@ impl Method {
             Method::DdpgMaal => "ddpg-maal",
             Method::Td3 => "td3",
             Method::Td3Maal => "td3-maal",
+            Method::Vdn => "vdn",
+            Method::Qmix => "qmix",
+            Method::QtranBase => "qtran-base",
+            Method::QtranAlt => "qtran-alt",
+            Method::Maven => "maven",
+            Method::CentralV => "central-v",
+            Method::Maddpg => "maddpg",
+            Method::Matd3 => "matd3",
         }
     }
 
@@ -214,7 +312,17 @@ impl Method {
     /// goal enters the policy's input.
     pub fn parts(self, env: EnvKind) -> (Algorithm, RecognizerKind, bool) {
         let (a, p) = match self {
-            Method::Iql => (Algorithm::QLearning, false),
+            // tabular on the maze, the neural IQL baseline on Simple Navigation
+            Method::Iql if env == EnvKind::Maze => (Algorithm::QLearning, false),
+            Method::Iql => (Algorithm::Iql, false),
+            Method::Vdn => (Algorithm::Vdn, false),
+            Method::Qmix => (Algorithm::Qmix, false),
+            Method::QtranBase => (Algorithm::QtranBase, false),
+            Method::QtranAlt => (Algorithm::QtranAlt, false),
+            Method::Maven => (Algorithm::Maven, false),
+            Method::CentralV => (Algorithm::CentralV, false),
+            Method::Maddpg => (Algorithm::Maddpg, false),
+            Method::Matd3 => (Algorithm::Matd3, false),
             Method::Ql | Method::QlMaal => (Algorithm::QLearning, true),
             Method::SarsaMaal => (Algorithm::Sarsa, true),
             Method::Scripted => (Algorithm::Scripted, true),
@@ -289,6 +397,10 @@ pub enum EnvKind {
     Maze,
     /// The paper's particle domain on PettingZoo's MPE physics (the other `[env]` fields).
     SimpleNavigation,
+    /// PettingZoo's `simple_spread_v3` (N agents cover N landmarks; `env.agents`,
+    /// `env.max_steps`, `env.continuous`): no private goals, so only the MARL baselines run
+    /// on it; the field's standard small cooperative check.
+    SimpleSpread,
 }
 
 impl EnvKind {
@@ -299,7 +411,7 @@ impl EnvKind {
         match self {
             EnvKind::Maze => RecognizerKind::Dirichlet,
             EnvKind::SimpleNavigation if algorithm.is_neural() => NEURAL_NAV_RECOGNIZER,
-            EnvKind::SimpleNavigation => RecognizerKind::Boltzmann,
+            EnvKind::SimpleNavigation | EnvKind::SimpleSpread => RecognizerKind::Boltzmann,
         }
     }
 
@@ -308,7 +420,7 @@ impl EnvKind {
         match self {
             EnvKind::Maze => &[RecognizerKind::Dirichlet],
             EnvKind::SimpleNavigation if algorithm.is_neural() => NEURAL_NAV_RECOGNIZERS,
-            EnvKind::SimpleNavigation => &[RecognizerKind::Boltzmann],
+            EnvKind::SimpleNavigation | EnvKind::SimpleSpread => &[RecognizerKind::Boltzmann],
         }
     }
 
@@ -316,6 +428,7 @@ impl EnvKind {
         match self {
             EnvKind::Maze => "maze",
             EnvKind::SimpleNavigation => "simple-navigation",
+            EnvKind::SimpleSpread => "simple-spread",
         }
     }
 }
@@ -419,10 +532,24 @@ impl EnvConfig {
 
     /// Check Simple Navigation's constants; the error names the key.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.kind != EnvKind::SimpleNavigation {
-            return Ok(());
-        }
         let bad = |key: &str, message: String| Err(ConfigError::Field { key: format!("env.{key}"), message });
+        match self.kind {
+            EnvKind::Maze => return Ok(()),
+            EnvKind::SimpleSpread => {
+                // N agents, N landmarks; an observation of 4 + 2N + 4(N - 1) values
+                if !(2..=crate::wire::MAX_AGENTS).contains(&self.agents) {
+                    return bad(
+                        "agents",
+                        format!("must be between 2 and {}, got {}", crate::wire::MAX_AGENTS, self.agents),
+                    );
+                }
+                if self.max_steps == 0 {
+                    return bad("max_steps", "must be at least 1".into());
+                }
+                return Ok(());
+            }
+            EnvKind::SimpleNavigation => {}
+        }
         if !(2..=crate::wire::MAX_AGENTS).contains(&self.agents) {
             return bad("agents", format!("must be between 2 and {}, got {}", crate::wire::MAX_AGENTS, self.agents));
         }
@@ -530,6 +657,13 @@ pub struct TrainConfig {
     pub td3: Td3Config,
     /// The LSTM recognizer's (`recognizer = "lstm"`).
     pub lstm: LstmConfig,
+    /// The value-decomposition baselines' (iql on Simple Navigation, vdn, qmix, qtran-base,
+    /// qtran-alt, maven).
+    pub marl: MarlConfig,
+    /// Central-V's.
+    pub central_v: CentralVConfig,
+    /// MADDPG's and MATD3's.
+    pub maddpg: MaddpgConfig,
 }
 
 impl Default for TrainConfig {
@@ -561,6 +695,9 @@ impl Default for TrainConfig {
             ddpg: Td3Config::ddpg(),
             td3: Td3Config::default(),
             lstm: LstmConfig::default(),
+            marl: MarlConfig::default(),
+            central_v: CentralVConfig::default(),
+            maddpg: MaddpgConfig::default(),
         }
     }
 }
@@ -645,12 +782,14 @@ impl TrainConfig {
                     cfg.recognizer = cfg.env.kind.default_recognizer(cfg.algorithm);
                 }
             }
-            // nothing said: the domain's default method (Simple Navigation: the scripted agents)
-            (false, false) => {
-                if cfg.env.kind == EnvKind::SimpleNavigation {
-                    cfg.apply_method(Method::Scripted);
-                }
-            }
+            // nothing said: the domain's default method (Simple Navigation: the scripted agents;
+            // simple-spread: iql)
+            (false, false) => match cfg.env.kind {
+                EnvKind::SimpleNavigation => cfg.apply_method(Method::Scripted),
+                // no private goals: the simplest baseline
+                EnvKind::SimpleSpread => cfg.apply_method(Method::Iql),
+                EnvKind::Maze => {}
+            },
         }
         // beta defaults to 0 for the methods without the legibility reward
         if cfg.method.is_some_and(|m| !m.is_maal()) && !given("beta") {
@@ -694,7 +833,7 @@ impl TrainConfig {
     /// Simple Navigation's actions as the learner needs them: continuous for DDPG and TD3,
     /// discrete for DQN (the scripted agents take either, so the setting stays).
     pub fn fit_action_space(&mut self) {
-        if self.env.kind == EnvKind::SimpleNavigation {
+        if self.env.kind != EnvKind::Maze {
             if let Some(c) = self.algorithm.continuous_actions() {
                 self.env.continuous = c;
             }
@@ -704,6 +843,10 @@ impl TrainConfig {
     /// The method's name: its shorthand, or `<algorithm>+<recognizer>` (with `-iql` when the
     /// recognised goal stays out of the policy, and `-maal` when beta > 0).
     pub fn method_name(&self) -> String {
+        if self.algorithm.is_joint() {
+            // a baseline is its learner (no recognizer, no shaping)
+            return self.algorithm.name().to_string();
+        }
         let parts = (self.algorithm, self.recognizer, self.recognition_in_policy);
         match self.method.or_else(|| Method::of_parts(parts, self.beta, self.env.kind)) {
             Some(m) => m.name().to_string(),
@@ -812,17 +955,27 @@ impl TrainConfig {
                 return field(
                     key,
                     format!(
-                        "{} is tabular (the maze's); Simple Navigation runs scripted, dqn, ddpg or td3",
+                    "{} is tabular (the maze's); Simple Navigation runs scripted, dqn, ddpg, td3 or a MARL baseline",
+                    self.method_name()
+                ),
+                )
+            }
+            (EnvKind::SimpleSpread, a) if !a.is_joint() => {
+                return field(
+                    key,
+                    format!(
+                        "simple-spread has no private goals to make legible: it runs the MARL baselines \
+                         (iql, vdn, qmix, qtran-base, qtran-alt, maven, central-v, maddpg, matd3), not {}",
                         self.method_name()
                     ),
                 )
             }
-            (EnvKind::Maze, a) if !(a.is_tabular() || a == Algorithm::Dqn) => {
+            (EnvKind::Maze, a) if !(a.is_tabular() || a == Algorithm::Dqn || a.is_joint()) => {
                 return field(key, format!("{} runs on simple-navigation, not on the maze", self.method_name()))
             }
             _ => {}
         }
-        if self.env.kind == EnvKind::SimpleNavigation {
+        if self.env.kind != EnvKind::Maze {
             if let Some(c) = self.algorithm.continuous_actions() {
                 if c != self.env.continuous {
                     let (needs, has) = if c { ("continuous", "discrete") } else { ("discrete", "continuous") };
@@ -857,9 +1010,15 @@ impl TrainConfig {
                 "the scripted agents always drive to their recognised target".into(),
             );
         }
-        for check in
-            [self.dqn.validate("dqn"), self.ddpg.validate("ddpg"), self.td3.validate("td3"), self.lstm.validate("lstm")]
-        {
+        for check in [
+            self.dqn.validate("dqn"),
+            self.ddpg.validate("ddpg"),
+            self.td3.validate("td3"),
+            self.lstm.validate("lstm"),
+            self.marl.validate("marl"),
+            self.central_v.validate("central_v"),
+            self.maddpg.validate("maddpg"),
+        ] {
             check.map_err(|(key, message)| ConfigError::Field { key, message })?;
         }
         if let Some(k) = self.followers {

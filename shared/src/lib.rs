@@ -17,6 +17,7 @@
 pub mod belief;
 pub mod config;
 pub mod legibility;
+pub mod marl;
 pub mod metrics;
 pub mod neural;
 pub mod observers;

@@ -14,6 +14,9 @@ pub type Rng = rand_pcg::Pcg64Mcg;
 /// never collide with an agent id).
 const ENV_STREAM: u64 = (1 << 63) | 0x656e76;
 
+/// Stream id of a centralized trainer's generator ("joint"), top bit set like the env's.
+const TRAINER_STREAM: u64 = (1 << 63) | 0x6a6f696e74;
+
 fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -33,6 +36,11 @@ pub fn agent_rng(run_seed: u64, id: usize) -> Rng {
 /// The environment's generator.
 pub fn env_rng(run_seed: u64) -> Rng {
     stream_rng(run_seed, ENV_STREAM)
+}
+
+/// The generator of a centralized-training baseline (one trainer for every agent).
+pub fn trainer_rng(run_seed: u64) -> Rng {
+    stream_rng(run_seed, TRAINER_STREAM)
 }
 
 #[cfg(test)]

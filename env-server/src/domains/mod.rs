@@ -2,7 +2,8 @@
 //! - [`maze`] and [`lfm`]: the maze format and the paper's Lead-Follow Maze;
 //! - [`particle`]: the particle world of PettingZoo's MPE (its physics, `simple_spread`, and
 //!   the replay of PettingZoo traces that checks them);
-//! - [`navigation`]: Simple Navigation, the paper's particle domain.
+//! - [`navigation`]: Simple Navigation, the paper's particle domain;
+//! - [`spread`]: PettingZoo's `simple_spread_v3`, for the MARL baselines.
 //!
 //! [`build`] is the one place a run's domain is made from its config.
 
@@ -10,6 +11,7 @@ pub mod lfm;
 pub mod maze;
 pub mod navigation;
 pub mod particle;
+pub mod spread;
 
 use maal_shared::config::{EnvKind, TrainConfig};
 
@@ -27,5 +29,6 @@ pub fn build(config: &TrainConfig) -> Result<Box<dyn Environment + Send>, Domain
     Ok(match config.env.kind {
         EnvKind::Maze => Box::new(lfm::LeadFollowMaze::new(lfm::load_maze(config)?, config.rules)),
         EnvKind::SimpleNavigation => Box::new(navigation::SimpleNavigation::new(&config.env)),
+        EnvKind::SimpleSpread => Box::new(spread::SpreadEnv::new(&config.env)),
     })
 }

@@ -1,0 +1,340 @@
+//! The paper's MARL baselines as centralized trainers (docs/design.md §6, §9; their defaults
+//! and losses with sources are in docs/baselines.md): one [`JointTrainer`] for all agents,
+//! fed the joint observations and the environment's `state()` at every step, in one process.
+//! They see no recognition and no legibility reward: they are what MAAL is compared with.
+//!
+//! - [`q_learner`]: IQL (neural), VDN and QMIX, PyMARL/EPyMARL's `q_learner`;
+//! - [`qtran`]: QTRAN-base (PyMARL) and QTRAN-alt (the MAVEN repository);
+//! - [`maven`]: MAVEN (`noise_mix`);
+//! - [`central_v`]: Central-V (EPyMARL `maa2c`);
+//! - [`maddpg`]: MADDPG and MATD3.
+//!
+//! What they share sits here and in [`episodes`]: featurizing, the episode buffer, the
+//! parameter-shared agent network, epsilon-greedy selection, and the one-file checkpoint.
+
+// the losses walk (transition, agent, action) grids by index, as the equations do
+#![allow(clippy::needless_range_loop)]
+
+pub mod central_v;
+pub mod episodes;
+pub mod maddpg;
+pub mod maven;
+pub mod q_learner;
+pub mod qmix;
+pub mod qtran;
+
+use std::path::Path;
+
+use ndarray::Array2;
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+use maal_shared::config::{Algorithm, TrainConfig};
+use maal_shared::rundir::{load_checkpoint, RunDirError};
+use maal_shared::seeding::Rng;
+use maal_shared::spec::EnvSpec;
+use maal_shared::wire::{ActionData, Observation};
+
+use crate::nn::{Activation, Linear, Mlp, MlpCache, Parameters, F};
+
+#[derive(Debug, thiserror::Error)]
+pub enum MarlError {
+    #[error("{method}: the loss is not finite ({loss}) at train step {step}: the networks diverged")]
+    NonFinite { method: &'static str, step: u64, loss: f64 },
+    #[error("{0}")]
+    Spec(String),
+    #[error(transparent)]
+    Checkpoint(#[from] RunDirError),
+}
+
+/// One trainer for every agent of a run.
+pub trait JointTrainer: Send {
+    /// Take observation `t` of every agent (with the rewards of step `t - 1`) and the state
+    /// at `t`; learn what is due; write every agent's action for `t` (left alone when the
+    /// observation ends the episode).
+    fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError>;
+    /// Train steps taken and the last loss (for progress lines and `learner-*.txt`).
+    fn progress(&self) -> (u64, Option<f64>);
+    /// Write the whole trainer (networks, optimisers, buffer, generator): a resume continues
+    /// to the same episodes.
+    fn save(&self, path: &Path) -> Result<(), RunDirError>;
+}
+
+/// The trainer for `config.algorithm` (a joint one), fresh or from the checkpoint `from`.
+/// `state_dim` is the length of the environment's raw `state()`.
+pub fn build(
+    spec: &EnvSpec,
+    config: &TrainConfig,
+    state_dim: usize,
+    from: Option<&Path>,
+) -> Result<Box<dyn JointTrainer>, MarlError> {
+    fn load<T: JointTrainer + serde::de::DeserializeOwned + 'static>(
+        p: &Path,
+    ) -> Result<Box<dyn JointTrainer>, MarlError> {
+        Ok(Box::new(load_checkpoint::<T>(p)?))
+    }
+    use Algorithm as A;
+    if let Some(p) = from {
+        return match config.algorithm {
+            A::Iql | A::Vdn | A::Qmix => load::<q_learner::QLearner>(p),
+            A::QtranBase | A::QtranAlt => load::<qtran::Qtran>(p),
+            A::Maven => load::<maven::Maven>(p),
+            A::CentralV => load::<central_v::CentralV>(p),
+            A::Maddpg | A::Matd3 => load::<maddpg::Maddpg>(p),
+            a => Err(MarlError::Spec(format!("{} is not a centralized baseline", a.name()))),
+        };
+    }
+    Ok(match config.algorithm {
+        A::Iql | A::Vdn | A::Qmix => Box::new(q_learner::QLearner::new(spec, config, state_dim)?),
+        A::QtranBase | A::QtranAlt => Box::new(qtran::Qtran::new(spec, config, state_dim)?),
+        A::Maven => Box::new(maven::Maven::new(spec, config, state_dim)?),
+        A::CentralV => Box::new(central_v::CentralV::new(spec, config, state_dim)?),
+        A::Maddpg | A::Matd3 => Box::new(maddpg::Maddpg::new(spec, config)?),
+        a => return Err(MarlError::Spec(format!("{} is not a centralized baseline", a.name()))),
+    })
+}
+
+/// The parameter-shared agent network of the value-based baselines: EPyMARL's non-recurrent
+/// agent, `Linear(in, H) - ReLU - Linear(H, H) - ReLU` (the `body`, whose output is the agent's
+/// hidden state `h_i`, which QTRAN reads) and `Linear(H, A)` (the `head`, the Q-values).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentNet {
+    pub body: Mlp,
+    pub head: Linear,
+}
+
+pub struct AgentCache {
+    pub body: MlpCache,
+    /// `(rows, A)`.
+    pub q: Array2<F>,
+}
+
+impl AgentCache {
+    /// The hidden states `h_i`, `(rows, H)`.
+    pub fn hidden(&self) -> &Array2<F> {
+        &self.body.out
+    }
+}
+
+impl AgentNet {
+    pub fn new(inputs: usize, hidden: usize, actions: usize, rng: &mut Rng) -> Self {
+        AgentNet {
+            body: Mlp::new(&[inputs, hidden, hidden], Activation::Relu, Activation::Relu, rng),
+            head: Linear::new(hidden, actions, rng),
+        }
+    }
+
+    pub fn q(&self, x: &Array2<F>) -> Array2<F> {
+        self.head.forward(&self.body.forward(x))
+    }
+
+    pub fn forward_cached(&self, x: &Array2<F>) -> AgentCache {
+        let body = self.body.forward_cached(x);
+        let q = self.head.forward(&body.out);
+        AgentCache { body, q }
+    }
+
+    /// Add the gradients for `gq = dL/dQ` and, if given, `gh = dL/dh` from a network that
+    /// reads the hidden states.
+    pub fn backward(&mut self, c: &AgentCache, gq: &Array2<F>, gh: Option<&Array2<F>>) {
+        let mut g = self.head.backward(&c.body.out, gq);
+        if let Some(gh) = gh {
+            g += gh;
+        }
+        self.body.backward(&c.body, &g);
+    }
+}
+
+impl Parameters for AgentNet {
+    fn visit(&mut self, f: &mut dyn FnMut(&mut [F], &mut [F])) {
+        self.body.visit(f);
+        self.head.visit(f);
+    }
+    fn values(&self, f: &mut dyn FnMut(&[F])) {
+        self.body.values(f);
+        self.head.values(f);
+    }
+}
+
+/// Several networks as one parameter list (one optimiser and one global clip over all, as
+/// PyMARL's `self.params = mac.parameters() + mixer.parameters()`). The order is fixed.
+pub struct Joint<'a>(pub Vec<&'a mut dyn Parameters>);
+
+impl Parameters for Joint<'_> {
+    fn visit(&mut self, f: &mut dyn FnMut(&mut [F], &mut [F])) {
+        for p in self.0.iter_mut() {
+            p.visit(f);
+        }
+    }
+    fn values(&self, f: &mut dyn FnMut(&[F])) {
+        for p in &self.0 {
+            p.values(f);
+        }
+    }
+}
+
+/// PyMARL's optimiser choice: Adam (EPyMARL) or RMSprop (alpha 0.99, eps 1e-5, PyMARL).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Optimiser {
+    Adam(crate::nn::Adam),
+    RmsProp(crate::nn::RmsProp),
+}
+
+impl Optimiser {
+    pub fn new(name: &str, lr: f64) -> Self {
+        match name {
+            "rmsprop" => Optimiser::RmsProp(crate::nn::RmsProp::new(lr as F).with(0.99, 1e-5)),
+            _ => Optimiser::Adam(crate::nn::Adam::new(lr as F)),
+        }
+    }
+
+    pub fn step(&mut self, p: &mut dyn Parameters) {
+        match self {
+            Optimiser::Adam(a) => a.step(p),
+            Optimiser::RmsProp(r) => r.step(p),
+        }
+    }
+}
+
+/// The index of the largest value (the first on ties).
+pub fn argmax(v: &[F]) -> usize {
+    let mut best = 0;
+    for (k, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = k;
+        }
+    }
+    best
+}
+
+/// PyMARL's `EpsilonGreedyActionSelector`: a uniform random action with probability
+/// `epsilon`, else the greedy one.
+pub fn epsilon_greedy(q: &[F], epsilon: f64, rng: &mut Rng) -> usize {
+    if rng.random::<f64>() < epsilon {
+        rng.random_range(0..q.len())
+    } else {
+        argmax(q)
+    }
+}
+
+/// Clip each parameter tensor's gradient to L2 norm `max_norm` separately (TensorFlow's
+/// `clip_by_norm` per variable, as openai/maddpg's `minimize_and_clip`).
+pub fn clip_per_tensor(net: &mut dyn Parameters, max_norm: F) {
+    net.visit(&mut |_, g| {
+        let norm = g.iter().map(|&x| x as f64 * x as f64).sum::<f64>().sqrt() as F;
+        if norm > max_norm {
+            let c = max_norm / norm;
+            g.iter_mut().for_each(|x| *x *= c);
+        }
+    });
+}
+
+/// The agent inputs of the current step, `(n, agent_dim)`.
+pub fn current_inputs(f: &episodes::Featurizer, c: &episodes::Collector) -> Array2<F> {
+    let mut x = Array2::zeros((f.n_agents, f.agent_dim()));
+    for i in 0..f.n_agents {
+        let goal = c.current.goals[i];
+        f.agent_input(c.last_obs(i), goal, i, x.row_mut(i).as_slice_mut().expect("standard layout"));
+    }
+    x
+}
+
+/// Refuse a trainer that diverged, naming it.
+pub fn check_finite(method: &'static str, step: u64, loss: f64) -> Result<(), MarlError> {
+    if loss.is_finite() {
+        Ok(())
+    } else {
+        Err(MarlError::NonFinite { method, step, loss })
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testing {
+    //! The one-step matrix game of the QTRAN paper (Son et al. 2019, Table 1) and helpers that
+    //! drive a trainer without an environment.
+    use super::*;
+    use maal_shared::spec::{AgentSpec, Role, Space};
+    use maal_shared::wire::{MessageHeader, FLAG_TERMINATED};
+
+    pub const PAYOFF: [[F; 3]; 3] = [[8.0, -12.0, -12.0], [-12.0, 0.0, 0.0], [-12.0, 0.0, 0.0]];
+
+    pub fn matrix_spec() -> EnvSpec {
+        let agent = |name: &str| AgentSpec {
+            name: name.into(),
+            role: Role::Follower,
+            observation: Space::Box { low: 0.0, high: 1.0, shape: 1 },
+            action: Space::Discrete { n: 3 },
+        };
+        EnvSpec {
+            domain: "matrix".into(),
+            agents: vec![agent("agent1"), agent("agent2")],
+            goal_names: vec![],
+            recognition: vec![],
+            observes: vec![vec![1], vec![0]],
+            n_cells: 0,
+            max_steps: 1,
+            goal_values: None,
+        }
+    }
+
+    fn obs(episode: u64, t: u32, i: usize, reward: f64, done: bool) -> Observation {
+        let mut o = Observation::empty(i, 2);
+        o.header = MessageHeader { episode, step: t, agent: i as u32 };
+        o.n_features = 1;
+        o.features[0] = 1.0;
+        o.reward = reward;
+        o.flags = if done { FLAG_TERMINATED } else { 0 };
+        o
+    }
+
+    /// Play `episodes` one-step games; the state is the constant `[1]`.
+    pub fn play(trainer: &mut dyn JointTrainer, episodes: u64) {
+        let state = [1.0f32];
+        let mut actions = [ActionData::NONE; 2];
+        for e in 0..episodes {
+            let first = [obs(e, 0, 0, 0.0, false), obs(e, 0, 1, 0.0, false)];
+            trainer.step(&first, &state, &mut actions).unwrap();
+            let r = PAYOFF[actions[0].discrete as usize][actions[1].discrete as usize] as f64;
+            let last = [obs(e, 1, 0, r, true), obs(e, 1, 1, r, true)];
+            trainer.step(&last, &state, &mut actions).unwrap();
+        }
+    }
+
+    /// One episode of `len` steps with a constant observation and no reward, truncated at the
+    /// end; `probe` is read after each action step.
+    pub fn play_steps<T: JointTrainer>(
+        t: &mut T,
+        episode: u64,
+        len: u32,
+        probe: impl Fn(&T) -> usize,
+        seen: &mut Vec<usize>,
+    ) {
+        let state = [1.0f32];
+        let mut actions = [ActionData::NONE; 2];
+        for step in 0..=len {
+            let mut o = [obs(episode, step, 0, 0.0, false), obs(episode, step, 1, 0.0, false)];
+            if step == len {
+                for x in &mut o {
+                    x.flags = maal_shared::wire::FLAG_TRUNCATED;
+                }
+            }
+            t.step(&o, &state, &mut actions).unwrap();
+            if step < len {
+                seen.push(probe(t));
+            }
+        }
+    }
+
+    /// The config of a matrix-game run: uniform exploration throughout (the QTRAN paper's
+    /// "full exploration"), updates on every episode.
+    pub fn matrix_config(algorithm: Algorithm, seed: u64) -> TrainConfig {
+        let mut c = TrainConfig { algorithm, seed, beta: 0.0, method: None, ..Default::default() };
+        c.marl.epsilon_start = 1.0;
+        c.marl.epsilon_finish = 1.0;
+        c.marl.batch_episodes = 32;
+        c.marl.buffer_episodes = 500;
+        c.marl.target_update_interval = 20;
+        c.marl.lr = 2e-3;
+        c
+    }
+}

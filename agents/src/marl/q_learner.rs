@@ -1,0 +1,308 @@
+//! IQL (neural), VDN and QMIX: PyMARL/EPyMARL's `learners/q_learner.py` with no mixer, the
+//! `vdn` mixer, or the `qmix` mixer ([`super::qmix`]).
+//!
+//! Defaults ([`MarlConfig`], `[marl]`): `vdn.yaml`/`qmix.yaml`/`iql.yaml` of EPyMARL @cbc38c0 —
+//! epsilon 1.0 -> 0.05 over 50,000 env steps, a buffer of 5000 episodes, batches of 32 episodes
+//! (one train step per episode once 32 are stored), a hard target copy every 200 train steps,
+//! gamma 0.99, Adam 5e-4, global gradient clip 10, double Q, one agent network shared by all
+//! agents with the agent id one-hot in its input.
+//!
+//! The update, for the sampled episodes' transitions `(tau_t, u_t, r_t, tau_{t+1})`:
+//! `y = r + gamma (1 - terminated) Q_tot^-(tau_{t+1}, argmax_u Q_i(tau_{t+1}, u))` (the
+//! argmax of the online network: double Q), `L = mean (Q_tot(tau_t, u_t) - y)^2` over
+//! transitions (PyMARL's masked mean: padding is never built here). `Q_tot` is `Q_i` itself
+//! for IQL (the mean then runs over agents too), `sum_i Q_i` for VDN, the mixer's for QMIX.
+//!
+//! Departures, said once: the agent is EPyMARL's non-recurrent network (`use_rnn: false`, as
+//! the EPyMARL paper's MLP runs), so a batch is a set of transitions rather than padded
+//! sequences; the team reward is the mean of the agents' rewards (the paper's score);
+//! `standardise_rewards` is not applied.
+
+use std::path::Path;
+
+use ndarray::Array2;
+use serde::{Deserialize, Serialize};
+
+use maal_shared::config::{Algorithm, MarlConfig, TrainConfig};
+use maal_shared::rundir::{save_checkpoint, RunDirError};
+use maal_shared::seeding::{trainer_rng, Rng};
+use maal_shared::spec::EnvSpec;
+use maal_shared::wire::{ActionData, Observation};
+
+use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
+use super::qmix::QmixMixer;
+use super::{argmax, check_finite, current_inputs, epsilon_greedy, AgentNet, JointTrainer, MarlError, Optimiser};
+use crate::nn::{clip_grad_norm, gather_rows, hard_update, Parameters, F};
+
+/// How the agents' values are combined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mixing {
+    /// IQL: each agent learns its own `Q_i` on the team reward.
+    None,
+    /// VDN: `Q_tot = sum_i Q_i`.
+    Sum,
+    /// QMIX: the monotonic mixer over the state.
+    Qmix,
+}
+
+impl Mixing {
+    fn name(self) -> &'static str {
+        match self {
+            Mixing::None => "iql",
+            Mixing::Sum => "vdn",
+            Mixing::Qmix => "qmix",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QLearner {
+    pub mixing: Mixing,
+    pub cfg: MarlConfig,
+    pub featurizer: Featurizer,
+    pub collector: Collector,
+    pub buffer: EpisodeBuffer,
+    pub agent: AgentNet,
+    pub target_agent: AgentNet,
+    pub mixer: Option<QmixMixer>,
+    pub target_mixer: Option<QmixMixer>,
+    opt: Optimiser,
+    rng: Rng,
+    pub train_steps: u64,
+    pub last_loss: Option<f64>,
+}
+
+impl QLearner {
+    pub fn new(spec: &EnvSpec, config: &TrainConfig, state_dim: usize) -> Result<Self, MarlError> {
+        let mixing = match config.algorithm {
+            Algorithm::Iql => Mixing::None,
+            Algorithm::Vdn => Mixing::Sum,
+            Algorithm::Qmix => Mixing::Qmix,
+            a => return Err(MarlError::Spec(format!("{} is not iql, vdn or qmix", a.name()))),
+        };
+        let actions = Actions::of(spec).map_err(MarlError::Spec)?;
+        if actions.continuous {
+            return Err(MarlError::Spec(format!("{} needs discrete actions", mixing.name())));
+        }
+        let cfg = config.marl.clone();
+        let featurizer = Featurizer::new(spec, state_dim, true);
+        let mut rng = trainer_rng(config.seed);
+        let agent = AgentNet::new(featurizer.agent_dim(), cfg.hidden, actions.n, &mut rng);
+        let mixer = (mixing == Mixing::Qmix).then(|| {
+            QmixMixer::new(
+                featurizer.state_dim(),
+                featurizer.n_agents,
+                cfg.mixing_embed_dim,
+                2,
+                cfg.hypernet_embed,
+                &mut rng,
+            )
+        });
+        Ok(QLearner {
+            mixing,
+            collector: Collector::new(&featurizer, actions, true),
+            buffer: EpisodeBuffer::new(cfg.buffer_episodes),
+            target_agent: agent.clone(),
+            agent,
+            target_mixer: mixer.clone(),
+            mixer,
+            opt: Optimiser::new(&cfg.optimizer, cfg.lr),
+            featurizer,
+            cfg,
+            rng,
+            train_steps: 0,
+            last_loss: None,
+        })
+    }
+
+    /// Every agent's greedy action for inputs `x` `(n, agent_dim)`.
+    pub fn greedy(&self, x: &Array2<F>) -> Vec<usize> {
+        let q = self.agent.q(x);
+        q.rows().into_iter().map(|r| argmax(r.as_slice().expect("standard layout"))).collect()
+    }
+
+    /// One train step on `batch_episodes` sampled episodes; returns the loss.
+    pub fn train(&mut self) -> f64 {
+        let which = self.buffer.sample(self.cfg.batch_episodes, &mut self.rng);
+        let b = Steps::gather(&self.featurizer, &self.buffer, &which);
+        let (n, k) = (b.n, b.k());
+        let cache = self.agent.forward_cached(&b.x);
+        let qt = self.target_agent.q(&b.x);
+        let mut chosen = Array2::zeros((k, n));
+        let mut next = Array2::zeros((k, n));
+        for j in 0..k {
+            let s = b.row[j];
+            for i in 0..n {
+                chosen[[j, i]] = cache.q[[s * n + i, b.u[j * n + i]]];
+                let r1 = (s + 1) * n + i;
+                let pick = if self.cfg.double_q { cache.q.row(r1) } else { qt.row(r1) };
+                next[[j, i]] = qt[[r1, argmax(pick.as_slice().expect("standard layout"))]];
+            }
+        }
+        let gamma = self.cfg.gamma as F;
+        let bootstrap = |j: usize| gamma * (1.0 - b.terminal[j]);
+        let mut g_chosen = Array2::zeros((k, n));
+        self.agent.zero_grad();
+        let loss = match self.mixing {
+            Mixing::None => {
+                let mut sum = 0.0f64;
+                let scale = 2.0 / (k * n) as F;
+                for j in 0..k {
+                    for i in 0..n {
+                        let d = chosen[[j, i]] - (b.r[j] + bootstrap(j) * next[[j, i]]);
+                        sum += (d * d) as f64;
+                        g_chosen[[j, i]] = scale * d;
+                    }
+                }
+                sum / (k * n) as f64
+            }
+            Mixing::Sum => {
+                let mut sum = 0.0f64;
+                for j in 0..k {
+                    let d = chosen.row(j).sum() - (b.r[j] + bootstrap(j) * next.row(j).sum());
+                    sum += (d * d) as f64;
+                    g_chosen.row_mut(j).fill(2.0 * d / k as F);
+                }
+                sum / k as f64
+            }
+            Mixing::Qmix => {
+                let rows: Vec<usize> = b.row.clone();
+                let rows1: Vec<usize> = b.row.iter().map(|r| r + 1).collect();
+                let sd = b.s.ncols();
+                let s0 = gather_rows(b.s.as_slice().expect("standard layout"), sd, &rows);
+                let s1 = gather_rows(b.s.as_slice().expect("standard layout"), sd, &rows1);
+                let mixer = self.mixer.as_mut().expect("qmix has a mixer");
+                mixer.zero_grad();
+                let mc = mixer.forward_cached(&chosen, &s0);
+                let y1 = self.target_mixer.as_ref().expect("qmix has a target mixer").forward(&next, &s1);
+                let mut gy = Array2::zeros((k, 1));
+                let mut sum = 0.0f64;
+                for j in 0..k {
+                    let d = mc.out[[j, 0]] - (b.r[j] + bootstrap(j) * y1[[j, 0]]);
+                    sum += (d * d) as f64;
+                    gy[[j, 0]] = 2.0 * d / k as F;
+                }
+                g_chosen = mixer.backward(&mc, &gy);
+                sum / k as f64
+            }
+        };
+        let mut gq = Array2::zeros(cache.q.raw_dim());
+        for j in 0..k {
+            for i in 0..n {
+                gq[[b.row[j] * n + i, b.u[j * n + i]]] += g_chosen[[j, i]];
+            }
+        }
+        self.agent.backward(&cache, &gq, None);
+        let mut params: Vec<&mut dyn Parameters> = vec![&mut self.agent];
+        if let Some(m) = self.mixer.as_mut() {
+            params.push(m);
+        }
+        let mut joint = super::Joint(params);
+        clip_grad_norm(&mut joint, self.cfg.grad_norm_clip as F);
+        self.opt.step(&mut joint);
+        self.train_steps += 1;
+        if self.train_steps.is_multiple_of(self.cfg.target_update_interval) {
+            hard_update(&mut self.target_agent, &self.agent);
+            if let (Some(t), Some(m)) = (self.target_mixer.as_mut(), self.mixer.as_ref()) {
+                hard_update(t, m);
+            }
+        }
+        loss
+    }
+}
+
+impl JointTrainer for QLearner {
+    fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError> {
+        if let Some(episode) = self.collector.observe(obs, state) {
+            self.buffer.push(episode);
+            if self.buffer.len() >= self.cfg.batch_episodes {
+                let loss = self.train();
+                check_finite(self.mixing.name(), self.train_steps, loss)?;
+                self.last_loss = Some(loss);
+            }
+            return Ok(());
+        }
+        let x = current_inputs(&self.featurizer, &self.collector);
+        let q = self.agent.q(&x);
+        let eps = self.cfg.epsilon(self.collector.env_steps);
+        for (i, a) in actions.iter_mut().enumerate().take(self.featurizer.n_agents) {
+            *a =
+                ActionData::discrete(epsilon_greedy(q.row(i).as_slice().expect("standard layout"), eps, &mut self.rng));
+        }
+        self.collector.record(actions);
+        Ok(())
+    }
+
+    fn progress(&self) -> (u64, Option<f64>) {
+        (self.train_steps, self.last_loss)
+    }
+
+    fn save(&self, path: &Path) -> Result<(), RunDirError> {
+        save_checkpoint(path, self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::{matrix_config, matrix_spec, play, PAYOFF};
+    use super::*;
+
+    fn greedy_joint(l: &QLearner) -> (usize, usize) {
+        let mut x = Array2::zeros((2, l.featurizer.agent_dim()));
+        for i in 0..2 {
+            l.featurizer.agent_input(&[1.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
+        }
+        let g = l.greedy(&x);
+        (g[0], g[1])
+    }
+
+    /// The QTRAN paper's check: under uniform exploration VDN and QMIX, which can only
+    /// represent monotonic combinations, settle on a joint action worth less than the 8.
+    #[test]
+    fn vdn_and_qmix_miss_the_optimum_of_the_matrix_game() {
+        for algorithm in [Algorithm::Vdn, Algorithm::Qmix] {
+            for seed in 0..3 {
+                let c = matrix_config(algorithm, seed);
+                let mut l = QLearner::new(&matrix_spec(), &c, 1).unwrap();
+                play(&mut l, 1500);
+                let (a, b) = greedy_joint(&l);
+                assert!(PAYOFF[a][b] < 8.0, "{} seed {seed} found the optimum ({a}, {b})", algorithm.name());
+                assert!(l.last_loss.unwrap().is_finite());
+            }
+        }
+    }
+
+    #[test]
+    fn vdn_learns_the_least_squares_additive_values_of_the_matrix_game() {
+        // Under uniform play VDN's fit is the least-squares additive one, Q_1(a) + Q_2(b) =
+        // row mean + column mean - overall mean of the stored payoffs (about -3.56 for (1, 1)
+        // with exact frequencies); computed here from what the buffer holds.
+        let mut c = matrix_config(Algorithm::Vdn, 0);
+        c.marl.buffer_episodes = 2000;
+        c.marl.lr = 5e-4;
+        let mut l = QLearner::new(&matrix_spec(), &c, 1).unwrap();
+        play(&mut l, 6000);
+        let (mut row, mut col, mut all) = ((0.0, 0.0), (0.0, 0.0), (0.0, 0.0));
+        for k in 0..l.buffer.len() {
+            let e = l.buffer.get(k);
+            let (a, b, r) = (e.action_index[0], e.action_index[1], e.rewards[0] as f64);
+            all = (all.0 + r, all.1 + 1.0);
+            if a == 1 {
+                row = (row.0 + r, row.1 + 1.0);
+            }
+            if b == 1 {
+                col = (col.0 + r, col.1 + 1.0);
+            }
+        }
+        let want = row.0 / row.1 + col.0 / col.1 - all.0 / all.1;
+        let mut x = Array2::zeros((2, l.featurizer.agent_dim()));
+        for i in 0..2 {
+            l.featurizer.agent_input(&[1.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
+        }
+        let q = l.agent.q(&x);
+        let total = (q[[0, 1]] + q[[1, 1]]) as f64;
+        assert!((total - want).abs() < 0.5, "Q_1(1) + Q_2(1) = {total}, least squares {want}");
+        let best = (q[[0, 0]] + q[[1, 0]]) as f64;
+        assert!(best < total, "the optimum's decomposed value {best} is not below {total}");
+    }
+}

@@ -1,0 +1,173 @@
+//! PettingZoo's `simple_spread_v3` as an [`Environment`] (the scenario of
+//! [`super::particle::spread`], checked against PettingZoo traces by `maal particle replay`):
+//! `env.agents` agents cover as many landmarks; reward of agent `i` `0.5 * global + 0.5 *
+//! local_i`; truncation at `env.max_steps` (25, `max_cycles`); discrete (5 moves) or
+//! continuous (`env.continuous`) actions as MPE's. It has no private goals: nothing to
+//! recognise and nothing to make legible, so it runs the MARL baselines only, as the field's
+//! standard small cooperative check. Success is not defined by PettingZoo; it is never set.
+//! State: every agent's position and velocity, then every landmark's position.
+
+use maal_shared::config::EnvConfig;
+use maal_shared::particle::{self as mpe, continuous_control, discrete_control};
+use maal_shared::seeding::Rng;
+use maal_shared::spec::{AgentSpec, EnvSpec, Role, Space};
+use maal_shared::wire::{ActionData, MAX_AGENTS};
+
+use super::particle::spread::SimpleSpread;
+use crate::env::{EnvError, Environment, Goals, Observations, Outcome};
+
+pub fn spread_spec(config: &EnvConfig) -> EnvSpec {
+    let n = config.agents;
+    let action = if config.continuous {
+        Space::Box { low: 0.0, high: 1.0, shape: mpe::CONTINUOUS_DIM }
+    } else {
+        Space::Discrete { n: mpe::N_DISCRETE }
+    };
+    let obs = 4 + 2 * n + 4 * (n - 1);
+    EnvSpec {
+        domain: "simple-spread".into(),
+        agents: (0..n)
+            .map(|i| AgentSpec {
+                name: EnvConfig::agent_name(i),
+                role: Role::Follower,
+                observation: Space::Box { low: f32::NEG_INFINITY, high: f32::INFINITY, shape: obs },
+                action: action.clone(),
+            })
+            .collect(),
+        goal_names: Vec::new(),
+        recognition: Vec::new(),
+        observes: (0..n).map(|i| (0..n).filter(|&j| j != i).collect()).collect(),
+        n_cells: 0,
+        goal_values: None,
+        max_steps: config.max_steps,
+    }
+}
+
+pub struct SpreadEnv {
+    config: EnvConfig,
+    spec: EnvSpec,
+    pub scenario: SimpleSpread,
+    t: u32,
+    done: bool,
+}
+
+impl SpreadEnv {
+    pub fn new(config: &EnvConfig) -> Self {
+        let mut rng = maal_shared::seeding::env_rng(0);
+        SpreadEnv {
+            config: config.clone(),
+            spec: spread_spec(config),
+            scenario: SimpleSpread::random(config.agents, &mut rng),
+            t: 0,
+            done: true,
+        }
+    }
+
+    fn write_obs(&self, obs: &mut Observations) {
+        let len = self.scenario.obs_len();
+        for i in 0..self.config.agents {
+            self.scenario.observation(i, &mut obs.agent_mut(i)[..len]);
+        }
+    }
+}
+
+impl Goals for SpreadEnv {
+    fn private_goal(&self, _agent: usize) -> Option<usize> {
+        None
+    }
+    fn true_goal(&self, _agent: usize) -> Option<usize> {
+        None
+    }
+    fn oracle_steps(&self) -> Option<u32> {
+        None
+    }
+}
+
+impl Environment for SpreadEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, rng: &mut Rng, obs: &mut Observations) {
+        // agents first, then landmarks, uniform in [-1, 1]^2 (`reset_world`)
+        self.scenario = SimpleSpread::random(self.config.agents, rng);
+        self.t = 0;
+        self.done = false;
+        self.write_obs(obs);
+    }
+
+    fn step(&mut self, actions: &[ActionData], obs: &mut Observations, out: &mut Outcome) -> Result<(), EnvError> {
+        if self.done {
+            return Err(EnvError::EpisodeOver);
+        }
+        let n = self.config.agents;
+        let mut controls = [[0.0; 2]; MAX_AGENTS];
+        for (i, a) in actions.iter().enumerate().take(n) {
+            let bad = || EnvError::BadAction {
+                agent: i,
+                name: self.spec.agents[i].name.clone(),
+                action: *a,
+                space: self.spec.agents[i].action.describe(),
+            };
+            controls[i] = if self.config.continuous {
+                let v = &a.continuous[..(a.dim as usize).min(a.continuous.len())];
+                if a.dim as usize != mpe::CONTINUOUS_DIM || !v.iter().all(|x| (0.0..=1.0).contains(x)) {
+                    return Err(bad());
+                }
+                continuous_control(v)
+            } else {
+                match a.discrete_index() {
+                    Some(k) if a.dim == 0 => discrete_control(k).ok_or_else(bad)?,
+                    _ => return Err(bad()),
+                }
+            };
+        }
+        self.scenario.world.step(&controls[..n]);
+        self.t += 1;
+        *out = Outcome::default();
+        self.scenario.rewards(&mut out.rewards[..n]);
+        out.truncated = self.t >= self.config.max_steps;
+        self.done = out.done(n);
+        self.write_obs(obs);
+        Ok(())
+    }
+
+    fn state(&self, out: &mut Vec<f32>) {
+        out.clear();
+        for b in self.scenario.world.agents() {
+            out.extend([b.pos[0], b.pos[1], b.vel[0], b.vel[1]].map(|v| v as f32));
+        }
+        for b in self.scenario.world.landmarks() {
+            out.extend([b.pos[0] as f32, b.pos[1] as f32]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maal_shared::config::EnvKind;
+    use maal_shared::seeding::env_rng;
+
+    #[test]
+    fn an_episode_is_truncated_at_max_steps_with_the_scenarios_rewards() {
+        let config = EnvConfig { kind: EnvKind::SimpleSpread, agents: 2, ..Default::default() };
+        let mut env = SpreadEnv::new(&config);
+        let mut obs = Observations::for_spec(env.spec());
+        let mut out = Outcome::default();
+        env.reset(&mut env_rng(3), &mut obs);
+        assert_eq!(env.spec().max_obs_dim(), 4 + 4 + 4);
+        let mut state = Vec::new();
+        env.state(&mut state);
+        assert_eq!(state.len(), 2 * 4 + 2 * 2);
+        for t in 1..=25 {
+            env.step(&[ActionData::discrete(2), ActionData::discrete(0)], &mut obs, &mut out).unwrap();
+            let mut want = [0.0; 2];
+            env.scenario.rewards(&mut want);
+            assert_eq!(&out.rewards[..2], &want);
+            assert_eq!(out.truncated, t == 25);
+            assert!(!out.success);
+        }
+        assert!(env.step(&[ActionData::discrete(0); 2], &mut obs, &mut out).is_err());
+    }
+}
