@@ -300,6 +300,24 @@ pub(crate) mod testing {
         }
     }
 
+    /// Episodes of a two-step game: a joint action at t = 0 (observation 0) pays nothing and
+    /// leads to t = 1 (observation 1), where the joint action pays `payoff[a][b]` and ends the
+    /// episode. The state is the observation.
+    pub fn play_two_steps(trainer: &mut dyn JointTrainer, episodes: u64, payoff: [[F; 3]; 3]) {
+        let mut actions = [ActionData::NONE; 2];
+        for e in 0..episodes {
+            let mut o0 = [obs(e, 0, 0, 0.0, false), obs(e, 0, 1, 0.0, false)];
+            o0.iter_mut().for_each(|o| o.features[0] = 0.0);
+            trainer.step(&o0, &[0.0], &mut actions).unwrap();
+            let o1 = [obs(e, 1, 0, 0.0, false), obs(e, 1, 1, 0.0, false)];
+            trainer.step(&o1, &[1.0], &mut actions).unwrap();
+            let r = payoff[actions[0].discrete as usize][actions[1].discrete as usize] as f64;
+            let mut o2 = [obs(e, 2, 0, r, true), obs(e, 2, 1, r, true)];
+            o2.iter_mut().for_each(|o| o.features[0] = 2.0);
+            trainer.step(&o2, &[2.0], &mut actions).unwrap();
+        }
+    }
+
     /// One episode of `len` steps with a constant observation and no reward, truncated at the
     /// end; `probe` is read after each action step.
     pub fn play_steps<T: JointTrainer>(

@@ -244,7 +244,7 @@ impl JointTrainer for QLearner {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{matrix_config, matrix_spec, play, PAYOFF};
+    use super::super::testing::{matrix_config, matrix_spec, play, play_two_steps, PAYOFF};
     use super::*;
 
     fn greedy_joint(l: &QLearner) -> (usize, usize) {
@@ -304,5 +304,41 @@ mod tests {
         assert!((total - want).abs() < 0.5, "Q_1(1) + Q_2(1) = {total}, least squares {want}");
         let best = (q[[0, 0]] + q[[1, 0]]) as f64;
         assert!(best < total, "the optimum's decomposed value {best} is not below {total}");
+    }
+
+    /// Bootstrapping across steps: in a two-step game whose second step pays 1 only for the
+    /// joint action (0, 0), uniform play makes VDN's fit of step 1 the least-squares additive
+    /// one (greedy sum `Q_1(0) + Q_2(0) = 1/3 + 1/3 - 1/9 = 5/9`), so every joint action at
+    /// step 0 is worth `gamma * 5/9`; an IQL agent's fit of step 1 is its row mean (greedy 1/3),
+    /// so its step-0 values are `gamma / 3`. A target taken from the wrong step, or a reward
+    /// on the wrong transition, moves these.
+    #[test]
+    fn values_bootstrap_from_the_next_step() {
+        let payoff = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
+        for (algorithm, want0) in [(Algorithm::Vdn, 0.99 * 5.0 / 9.0), (Algorithm::Iql, 0.99 / 3.0)] {
+            let mut c = matrix_config(algorithm, 0);
+            c.marl.buffer_episodes = 2000;
+            c.marl.lr = 5e-4;
+            let mut spec = matrix_spec();
+            spec.max_steps = 2;
+            let mut l = QLearner::new(&spec, &c, 1).unwrap();
+            play_two_steps(&mut l, 6000, payoff);
+            let mut x = Array2::zeros((2, l.featurizer.agent_dim()));
+            for i in 0..2 {
+                l.featurizer.agent_input(&[0.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
+            }
+            let q = l.agent.q(&x);
+            for a in 0..3 {
+                let v = match algorithm {
+                    Algorithm::Vdn => (q[[0, a]] + q[[1, a]]) as f64,
+                    _ => q[[0, a]] as f64,
+                };
+                assert!(
+                    (v - want0).abs() < 0.08,
+                    "{}: step-0 value of action {a} is {v}, want {want0:.3}: {q:?}",
+                    algorithm.name()
+                );
+            }
+        }
     }
 }
