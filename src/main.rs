@@ -237,7 +237,20 @@ fn run() -> Result<()> {
     Ok(())
 }
 
+/// Keep freed blocks in the heap: the baselines' trainers allocate batch matrices of a few
+/// hundred kilobytes every train step, which glibc would otherwise map and unmap each time
+/// (a third of a QMIX run went to page faults in the kernel). Changes no result.
+fn keep_large_allocations_in_the_heap() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator tunables; called before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 128 << 20);
+    }
+}
+
 fn main() -> ExitCode {
+    keep_large_allocations_in_the_heap();
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

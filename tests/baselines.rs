@@ -158,3 +158,71 @@ fn simple_spread_takes_only_the_baselines() {
     assert!(o.status.success(), "{}", common::text(&o));
     assert!(common::text(&o).contains("method iql"), "{}", common::text(&o));
 }
+
+/// The tiny maze `#AFLB#` (optimum 2.5 steps on average: the follower waits for the leader's
+/// first move or steps right at once; see tests/train.rs). MADDPG learns it on every seed
+/// tried; MATD3 on seeds 0 and 2 (on seed 1 it settles on moving at once, a coin flip: 0.49
+/// success). The value-decomposition methods and Central-V do not learn it reliably with their
+/// references' exploration (docs/baselines.md has the measurements), so they are not asserted.
+#[test]
+fn maddpg_and_matd3_learn_the_tiny_maze() {
+    for (method, seed) in
+        [(Method::Maddpg, 0), (Method::Maddpg, 1), (Method::Maddpg, 2), (Method::Matd3, 0), (Method::Matd3, 2)]
+    {
+        let mut c = small(method, EnvKind::Maze, 3000);
+        c.seed = seed;
+        c.maddpg.batch_size = 256;
+        c.maddpg.learning_starts = 1000;
+        c.maddpg.update_every = 10;
+        let tmp = tempfile::tempdir().unwrap();
+        let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
+        let w = &s.last_window;
+        assert!(w.success_rate >= 0.95, "{} seed {seed}: {w:?}", method.name());
+        assert!(w.mean_steps <= 2.7, "{} seed {seed}: mean team time {} (optimum 2.5)", method.name(), w.mean_steps);
+    }
+}
+
+/// The 2-agent simple_spread: every baseline ends clearly above a uniformly random team
+/// (measured at 3000 episodes, seed 0: random -0.87 per step, the baselines -0.33 to -0.68).
+fn beats_random_on_simple_spread(methods: &[Method]) {
+    let run = |c: &TrainConfig| {
+        let tmp = tempfile::tempdir().unwrap();
+        train_in_process(c, tmp.path(), &quiet()).unwrap().last_window.score
+    };
+    let config = |method: Method| {
+        let mut c = small(method, EnvKind::SimpleSpread, 3000);
+        c.seed = 0;
+        c.marl.batch_episodes = 32;
+        c.marl.buffer_episodes = 5000;
+        c.marl.target_update_interval = 200;
+        c.marl.epsilon_anneal_steps = 20_000;
+        c.central_v.batch_episodes = 10;
+        c.maddpg.batch_size = 512;
+        c.maddpg.learning_starts = 5000;
+        c.maddpg.update_every = 25;
+        c
+    };
+    let mut random = config(Method::Iql);
+    random.marl.epsilon_start = 1.0;
+    random.marl.epsilon_finish = 1.0;
+    let floor = run(&random);
+    for &m in methods {
+        let score = run(&config(m));
+        assert!(score > floor + 0.15, "{}: score {score} against random {floor}", m.name());
+    }
+}
+
+#[test]
+fn value_decomposition_beats_random_on_simple_spread() {
+    beats_random_on_simple_spread(&[Method::Iql, Method::Vdn, Method::Qmix]);
+}
+
+#[test]
+fn qtran_and_maven_beat_random_on_simple_spread() {
+    beats_random_on_simple_spread(&[Method::QtranBase, Method::QtranAlt, Method::Maven]);
+}
+
+#[test]
+fn actor_critics_beat_random_on_simple_spread() {
+    beats_random_on_simple_spread(&[Method::CentralV, Method::Maddpg, Method::Matd3]);
+}

@@ -57,6 +57,11 @@ pub struct MarlConfig {
     pub discrim_size: usize,
     /// MAVEN's mixer hypernetwork width (`noise_embedding_dim`/`mixing_embed_dim` 32).
     pub noise_embed_dim: usize,
+    /// MAVEN's agents as the reference's (`noise_rnn_agent.py`): the output layer a
+    /// hypernetwork of `[z, agent id]`, `Q_i = h_i W`. Off by default: on our feed-forward
+    /// agents that head scored below random play on simple_spread (`agents/src/marl/maven.rs`
+    /// has the numbers), so by default `z` enters the agent network's input.
+    pub maven_hyper_head: bool,
 }
 
 impl Default for MarlConfig {
@@ -84,6 +89,7 @@ impl Default for MarlConfig {
             mi_loss: 1.0,
             discrim_size: 32,
             noise_embed_dim: 32,
+            maven_hyper_head: false,
         }
     }
 }

@@ -4,8 +4,10 @@
 //!
 //! - A latent `z`, one-hot of `noise_dim` (2), drawn uniformly once per episode
 //!   (`noise_bandit` false) and kept for every step of it (a test checks).
-//! - Agent: the shared body gives `h_i`; the output layer is a hypernetwork of `[z, onehot(i)]`:
-//!   `W = Linear(noise_dim + N, H * A)([z, id])`, `Q_i = h_i W` (no bias, as the reference).
+//! - Agent: the reference's output layer is a hypernetwork of `[z, onehot(i)]`:
+//!   `W = Linear(noise_dim + N, H * A)([z, id])`, `Q_i = h_i W` (no bias), `h_i` the GRU's
+//!   output; here `maven_hyper_head = true`. By default `z` enters the shared agent network's
+//!   input instead (`Q_i = AgentNet([x_i, onehot z])`): see the departures.
 //! - Mixer: QMIX ([`QmixMixer`]) with one-layer hypernetworks over `[s, z]`, embedding
 //!   `noise_embed_dim` 32, ELU hidden.
 //! - Discriminator: `Linear(N A + S, discrim_size) - ReLU - Linear(discrim_size, noise_dim)` of
@@ -16,7 +18,13 @@
 //!
 //! Departures: `noisemix_episode.yaml` sets no `rnn_discrim`; we use the feed-forward
 //! discriminator (`rnn_discrim: false`). The agent body is the MLP of the other baselines,
-//! not the GRU. `entropy_scaling` only matters with `noise_bandit`, which is off.
+//! not the GRU, so `h_i` is a ReLU output (never negative) where the reference's lies in
+//! (-1, 1); with that body the reference's bias-free hypernetwork head did worse than random
+//! on the 2-agent simple_spread (score -1.41 per step over the last 300 of 3000 episodes,
+//! seed 0, against -0.84 to -0.87 for random play), the input-conditioned agent -0.59 in the
+//! same run. So `z` conditions the
+//! agents through their input by default, and the reference's head is one flag away.
+//! `entropy_scaling` only matters with `noise_bandit`, which is off.
 
 use std::path::Path;
 
@@ -32,46 +40,64 @@ use maal_shared::wire::{ActionData, Observation};
 
 use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
 use super::qmix::QmixMixer;
-use super::{argmax, check_finite, current_inputs, epsilon_greedy, Joint, JointTrainer, MarlError, Optimiser};
-use crate::nn::{
-    clip_grad_norm, gather_rows, hard_update, hcat, loss, Activation, Linear, Mlp, MlpCache, Parameters, F,
+use super::{
+    argmax, check_finite, current_inputs, epsilon_greedy, AgentNet, Joint, JointTrainer, MarlError, Optimiser,
 };
+use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, loss, Activation, Linear, Mlp, Parameters, F};
 
-/// MAVEN's agent: the shared body and the `[z, id]` hypernetwork head.
+/// MAVEN's agent: the shared network of the other baselines ([`AgentNet`]) conditioned on the
+/// episode's latent, through its input (`Q_i = AgentNet([x_i, onehot z])`, the default) or
+/// through the reference's hypernetwork output layer (`maven_hyper_head`:
+/// `Q_i = h_i W([z, onehot i])`, no bias). The module doc says why the default departs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NoiseAgent {
-    pub body: Mlp,
-    pub hyper: Linear,
+    pub net: AgentNet,
+    /// `Linear(noise_dim + N, H * A)` of the hypernetwork head (`None` with the input head).
+    pub hyper: Option<Linear>,
+    pub noise_dim: usize,
     pub hidden: usize,
     pub actions: usize,
 }
 
 pub struct NoiseCache {
-    body: MlpCache,
+    net: super::AgentCache,
     zid: Array2<F>,
-    w: Array2<F>,
+    w: Option<Array2<F>>,
     pub q: Array2<F>,
 }
 
 impl NoiseAgent {
-    fn new(inputs: usize, hidden: usize, actions: usize, noise_dim: usize, n_agents: usize, rng: &mut Rng) -> Self {
-        NoiseAgent {
-            body: Mlp::new(&[inputs, hidden, hidden], Activation::Relu, Activation::Relu, rng),
-            hyper: Linear::new(noise_dim + n_agents, hidden * actions, rng),
-            hidden,
-            actions,
-        }
+    fn new(
+        inputs: usize,
+        hidden: usize,
+        actions: usize,
+        noise_dim: usize,
+        n_agents: usize,
+        hyper_head: bool,
+        rng: &mut Rng,
+    ) -> Self {
+        let extra = if hyper_head { 0 } else { noise_dim };
+        let net = AgentNet::new(inputs + extra, hidden, actions, rng);
+        let hyper = hyper_head.then(|| Linear::new(noise_dim + n_agents, hidden * actions, rng));
+        NoiseAgent { net, hyper, noise_dim, hidden, actions }
     }
 
     /// `zid`: `[onehot(z), onehot(i)]` per row.
     pub fn forward_cached(&self, x: &Array2<F>, zid: &Array2<F>) -> NoiseCache {
-        let body = self.body.forward_cached(x);
-        let w = self.hyper.forward(zid);
+        let Some(hyper) = &self.hyper else {
+            let z = zid.slice(ndarray::s![.., ..self.noise_dim]).to_owned();
+            let net = self.net.forward_cached(&hcat(x, &z));
+            let q = net.q.clone();
+            return NoiseCache { net, zid: zid.clone(), w: None, q };
+        };
+        let net = self.net.forward_cached(x);
+        let w = hyper.forward(zid);
         let (rows, h, a) = (x.nrows(), self.hidden, self.actions);
+        let hidden = net.hidden();
         let mut q = Array2::zeros((rows, a));
         for r in 0..rows {
             for k in 0..h {
-                let hk = body.out[[r, k]];
+                let hk = hidden[[r, k]];
                 if hk == 0.0 {
                     continue;
                 }
@@ -80,7 +106,7 @@ impl NoiseAgent {
                 }
             }
         }
-        NoiseCache { body, zid: zid.clone(), w, q }
+        NoiseCache { net, zid: zid.clone(), w: Some(w), q }
     }
 
     pub fn q(&self, x: &Array2<F>, zid: &Array2<F>) -> Array2<F> {
@@ -88,34 +114,50 @@ impl NoiseAgent {
     }
 
     pub fn backward(&mut self, c: &NoiseCache, gq: &Array2<F>) {
+        let (Some(hyper), Some(w)) = (self.hyper.as_mut(), c.w.as_ref()) else {
+            self.net.backward(&c.net, gq, None);
+            return;
+        };
         let (rows, h, a) = (gq.nrows(), self.hidden, self.actions);
-        let mut gw = Array2::zeros(c.w.raw_dim());
+        let hidden = c.net.hidden();
+        let mut gw = Array2::zeros(w.raw_dim());
         let mut gh = Array2::zeros((rows, h));
         for r in 0..rows {
             for k in 0..h {
-                let hk = c.body.out[[r, k]];
+                let hk = hidden[[r, k]];
                 let mut acc = 0.0;
                 for act in 0..a {
                     let g = gq[[r, act]];
                     gw[[r, k * a + act]] = g * hk;
-                    acc += g * c.w[[r, k * a + act]];
+                    acc += g * w[[r, k * a + act]];
                 }
                 gh[[r, k]] = acc;
             }
         }
-        self.hyper.backward(&c.zid, &gw);
-        self.body.backward(&c.body, &gh);
+        hyper.backward(&c.zid, &gw);
+        // the body only: the reference's head replaces the shared linear one
+        self.net.body.backward(&c.net.body, &gh);
     }
 }
 
 impl Parameters for NoiseAgent {
     fn visit(&mut self, f: &mut dyn FnMut(&mut [F], &mut [F])) {
-        self.body.visit(f);
-        self.hyper.visit(f);
+        match self.hyper.as_mut() {
+            Some(h) => {
+                self.net.body.visit(f);
+                h.visit(f);
+            }
+            None => self.net.visit(f),
+        }
     }
     fn values(&self, f: &mut dyn FnMut(&[F])) {
-        self.body.values(f);
-        self.hyper.values(f);
+        match self.hyper.as_ref() {
+            Some(h) => {
+                self.net.body.values(f);
+                h.values(f);
+            }
+            None => self.net.values(f),
+        }
     }
 }
 
@@ -148,7 +190,8 @@ impl Maven {
         let featurizer = Featurizer::new(spec, state_dim, true);
         let mut rng = trainer_rng(config.seed);
         let (n, s, zd) = (featurizer.n_agents, featurizer.state_dim(), cfg.noise_dim);
-        let agent = NoiseAgent::new(featurizer.agent_dim(), cfg.hidden, actions.n, zd, n, &mut rng);
+        let agent =
+            NoiseAgent::new(featurizer.agent_dim(), cfg.hidden, actions.n, zd, n, cfg.maven_hyper_head, &mut rng);
         let mixer = QmixMixer::new(s + zd, n, cfg.noise_embed_dim, 1, cfg.noise_embed_dim, &mut rng);
         let discriminator =
             Mlp::new(&[n * actions.n + s, cfg.discrim_size, zd], Activation::Relu, Activation::Identity, &mut rng);
@@ -342,8 +385,14 @@ mod tests {
 
     #[test]
     fn agent_gradients_match_finite_differences() {
+        for hyper_head in [true, false] {
+            agent_gradients(hyper_head);
+        }
+    }
+
+    fn agent_gradients(hyper_head: bool) {
         let mut rng = trainer_rng(4);
-        let a0 = NoiseAgent::new(3, 4, 3, 2, 2, &mut rng);
+        let a0 = NoiseAgent::new(3, 4, 3, 2, 2, hyper_head, &mut rng);
         let x = matrix(4, 3, 1);
         let mut zid = Array2::zeros((4, 4));
         for r in 0..4 {
