@@ -34,6 +34,26 @@ fn the_bundled_quick_sweep_expands_to_the_papers_grid() {
     let lstm_runs: Vec<_> = rec.iter().filter(|r| r.config.recognizer.name() == "lstm").collect();
     assert_eq!(lstm_runs.len(), 5);
     assert!(lstm_runs.iter().all(|r| sn.iter().any(|s| s.name == r.name && s.config == r.config)));
+    // the baselines' studies and their quick variants: every baseline is a centralized trainer
+    // named without beta or P^i, and runs at the paper's episode counts
+    for (file, runs, episodes) in [
+        ("baselines-maze.toml", 6 * 5, 250_000),
+        ("baselines-maze-quick.toml", 10 * 2, 3000),
+        ("baselines-navigation.toml", 10 * 5, 40_000),
+        ("baselines-navigation-quick.toml", 10 * 2, 500),
+    ] {
+        let r = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments").join(file)).unwrap();
+        assert_eq!(r.len(), runs, "{file}");
+        assert!(r.iter().all(|r| r.config.episodes == episodes), "{file}");
+        for run in r.iter().filter(|r| r.config.algorithm.is_joint()) {
+            assert!(
+                run.name.ends_with(&format!("_{}_seed{}", run.config.method_name(), run.config.seed)),
+                "{}",
+                run.name
+            );
+        }
+        assert!(r.iter().any(|r| r.config.algorithm.is_joint()) && r.iter().any(|r| r.config.is_maal()), "{file}");
+    }
 }
 
 #[test]

@@ -166,10 +166,11 @@ impl MarlConfig {
         Ok(())
     }
 
-    /// Epsilon after `steps` environment steps (PyMARL's linear `DecayThenFlatSchedule`).
+    /// Epsilon after `steps` environment steps: PyMARL's `DecayThenFlatSchedule`,
+    /// `max(finish, start - delta * t)`.
     pub fn epsilon(&self, steps: u64) -> f64 {
-        let frac = (steps as f64 / self.epsilon_anneal_steps.max(1) as f64).min(1.0);
-        self.epsilon_start - (self.epsilon_start - self.epsilon_finish) * frac
+        let delta = (self.epsilon_start - self.epsilon_finish) / self.epsilon_anneal_steps.max(1) as f64;
+        (self.epsilon_start - delta * steps as f64).max(self.epsilon_finish)
     }
 }
 
@@ -324,7 +325,7 @@ mod tests {
         let c = MarlConfig::default();
         assert_eq!(c.epsilon(0), 1.0);
         assert!((c.epsilon(25_000) - 0.525).abs() < 1e-12);
-        assert_eq!(c.epsilon(50_000), 0.05);
+        assert!((c.epsilon(50_000) - 0.05).abs() < 1e-12);
         assert_eq!(c.epsilon(1_000_000), 0.05);
     }
 

@@ -175,7 +175,7 @@ impl CentralV {
                 adv[j * n + i] = -d;
             }
         }
-        self.critic.backward(&vc, &gv);
+        self.critic.backward_params(&vc, &gv);
         clip_grad_norm(&mut self.critic, self.cfg.grad_norm_clip as F);
         self.critic_opt.step(&mut self.critic);
         // actor
@@ -203,7 +203,7 @@ impl CentralV {
                 }
             }
         }
-        self.actor.backward(&ac, &gl);
+        self.actor.backward_params(&ac, &gl);
         clip_grad_norm(&mut self.actor, self.cfg.grad_norm_clip as F);
         self.actor_opt.step(&mut self.actor);
         soft_update(&mut self.target_critic, &self.critic, self.cfg.tau as F);

@@ -235,7 +235,7 @@ impl Maddpg {
                 l += (dlt * dlt) as f64;
                 g[[k, 0]] = 2.0 * dlt / bsz as F;
             }
-            critic.backward(&cc, &g);
+            critic.backward_params(&cc, &g);
             clip_per_tensor(critic, clip);
             opt.step(critic);
             critic_loss += l / bsz as f64;
@@ -261,7 +261,7 @@ impl Maddpg {
                         soft[[k, act]] * (gs[act] - dot) / temp + reg * 2.0 * ac.out[[k, act]] / (bsz * a) as F;
                 }
             }
-            actor.backward(&ac, &gl);
+            actor.backward_params(&ac, &gl);
             clip_per_tensor(actor, clip);
             self.actor_opts[i].step(actor);
             let tau = self.cfg.tau as F;

@@ -134,9 +134,9 @@ impl NoiseAgent {
                 gh[[r, k]] = acc;
             }
         }
-        hyper.backward(&c.zid, &gw);
+        hyper.backward_params(&c.zid, &gw);
         // the body only: the reference's head replaces the shared linear one
-        self.net.body.backward(&c.net.body, &gh);
+        self.net.body.backward_params(&c.net.body, &gh);
     }
 }
 

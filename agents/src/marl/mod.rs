@@ -141,7 +141,7 @@ impl AgentNet {
         if let Some(gh) = gh {
             g += gh;
         }
-        self.body.backward(&c.body, &g);
+        self.body.backward_params(&c.body, &g);
     }
 }
 

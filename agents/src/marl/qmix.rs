@@ -137,10 +137,10 @@ impl QmixMixer {
                 gq[[r, i]] = acc;
             }
         }
-        self.hyper_w1.backward(&c.w1, &g_w1);
-        self.hyper_b1.backward(&c.s, &g_pre);
-        self.hyper_w2.backward(&c.w2, &g_w2);
-        self.hyper_v.backward(&c.v, gy);
+        self.hyper_w1.backward_params(&c.w1, &g_w1);
+        self.hyper_b1.backward_params(&c.s, &g_pre);
+        self.hyper_w2.backward_params(&c.w2, &g_w2);
+        self.hyper_v.backward_params(&c.v, gy);
         gq
     }
 

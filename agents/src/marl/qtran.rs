@@ -306,7 +306,7 @@ impl Qtran {
                 gq[[r, b.u[j * n + i]]] += gn;
             }
         }
-        nets.v_jt.backward(&vc, &g_v);
+        nets.v_jt.backward_params(&vc, &g_v);
         self.agent.backward(&cache, &gq, Some(&gh));
         Losses { td: td / k as f64, opt: opt / k as f64, nopt: nopt / k as f64 }
     }
@@ -402,8 +402,8 @@ impl Qtran {
                 }
             }
         }
-        nets.q_alt.backward(&qc, &g_alt);
-        nets.v.backward(&vc, &g_v);
+        nets.q_alt.backward_params(&qc, &g_alt);
+        nets.v.backward_params(&vc, &g_v);
         self.agent.backward(&cache, &gq, None);
         Losses { td: td / kn as f64, opt: opt / kn as f64, nopt: nopt / kn as f64 }
     }

@@ -62,6 +62,16 @@ impl Linear {
         gy.dot(&self.w)
     }
 
+    /// [`Linear::backward`] without the input's gradient (a network's first layer, whose input
+    /// is data): the same parameter gradients, one matrix product fewer.
+    pub fn backward_params(&mut self, x: &Array2<F>, gy: &Array2<F>) {
+        self.ensure_grads();
+        ndarray::linalg::general_mat_mul(1.0, &gy.t(), x, 1.0, &mut self.gw);
+        for row in gy.axis_iter(Axis(0)) {
+            self.gb += &row;
+        }
+    }
+
     /// Gradients are not checkpointed; a restored layer gets zeroed ones.
     pub(crate) fn ensure_grads(&mut self) {
         if self.gw.raw_dim() != self.w.raw_dim() {

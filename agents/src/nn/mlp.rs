@@ -85,6 +85,21 @@ impl Mlp {
         g
     }
 
+    /// [`Mlp::backward`] for a network whose input is data: the same parameter gradients,
+    /// without the input's gradient (the largest product for a wide one-hot input).
+    pub fn backward_params(&mut self, cache: &MlpCache, gy: &Array2<F>) {
+        let mut g = gy.clone();
+        for k in (0..self.layers.len()).rev() {
+            let y = if k + 1 == self.layers.len() { &cache.out } else { &cache.inputs[k + 1] };
+            self.activation(k).backward(&cache.pre[k], y, &mut g);
+            if k == 0 {
+                self.layers[0].backward_params(&cache.inputs[0], &g);
+            } else {
+                g = self.layers[k].backward(&cache.inputs[k], &g);
+            }
+        }
+    }
+
     /// The input's gradient for output gradient `gy`, leaving the parameter gradients alone
     /// (the DDPG actor's loss reaches the actor through the critic, whose weights it does not
     /// train): the same numbers as [`Mlp::backward`]'s return value.
@@ -154,6 +169,9 @@ mod tests {
             assert_eq!(cache.out, net.forward(&x));
             let gx = a.backward(&cache, &dir);
             assert_eq!(net.backward_input(&cache, &dir), gx, "backward_input is backward's dx");
+            let mut b = net.clone();
+            b.backward_params(&cache, &dir);
+            assert_eq!(flat(&mut b), flat(&mut a), "backward_params is backward's parameter part");
             // a smaller step for ReLU, whose kink a wide step may straddle
             let h = if hidden == Activation::Relu { 1e-3 } else { 1e-2 };
             let num = numeric_grad(&x, h, |x| dot(&net.forward(x), &dir));
