@@ -92,6 +92,9 @@ pub struct TableRow {
     pub ptr: (f64, f64),
     pub oracle_gap: Option<(f64, f64)>,
     pub estimator_error: (f64, f64),
+    /// The method recognises goals (false for the centralized baselines: no PCR, PTR or
+    /// estimator error to show).
+    pub recognition: bool,
 }
 
 fn groups(runs: &[RunData]) -> BTreeMap<String, Vec<&RunData>> {
@@ -122,6 +125,7 @@ pub fn table(runs: &[RunData]) -> Vec<TableRow> {
                 ptr: col(&|s| s.ptr),
                 oracle_gap: (!gaps.is_empty()).then(|| mean_std(&gaps)),
                 estimator_error: col(&|s| s.estimator_error),
+                recognition: rs.iter().any(|r| !r.config.algorithm.is_joint()),
             }
         })
         .collect()
@@ -138,15 +142,16 @@ pub fn table_text(rows: &[TableRow]) -> (String, String) {
     for r in rows {
         let wall = r.wall_time_s.map_or("-".into(), |w| format!("{w:.1}"));
         let gap = r.oracle_gap.map_or("-".into(), pm);
+        let rec = |v: (f64, f64)| if r.recognition { pm(v) } else { "-".into() };
         md.push_str(&format!(
             "| {} | {} | {wall} | {} | {} | {} | {} | {gap} | {} |\n",
             r.label,
             r.seeds,
             pm(r.score),
             pm(r.success),
-            pm(r.pcr),
-            pm(r.ptr),
-            pm(r.estimator_error)
+            rec(r.pcr),
+            rec(r.ptr),
+            rec(r.estimator_error)
         ));
         let g = r.oracle_gap.map_or((String::new(), String::new()), |g| (g.0.to_string(), g.1.to_string()));
         csv.push_str(&format!(

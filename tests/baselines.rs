@@ -112,6 +112,12 @@ fn launch_refuses_a_baseline_and_train_runs_it() {
     assert!(o.status.success(), "{}", common::text(&o));
     let t = common::text(&o);
     assert!(t.contains("method vdn, seed 0, 5 episodes"), "{t}");
+    // the report shows a baseline beside the MAAL methods, with no recognition columns
+    let o = common::maal(&["report", tmp.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", common::text(&o));
+    let row = common::text(&o).lines().find(|l| l.starts_with("| vdn |")).map(str::to_string);
+    let row = row.unwrap_or_else(|| panic!("no vdn row: {}", common::text(&o)));
+    assert_eq!(row.split('|').filter(|c| c.trim() == "-").count(), 4, "PCR, PTR, oracle gap, estimator error: {row}");
     // a sweep across processes refuses it before it starts anything
     let sweep = tmp.path().join("s.toml");
     std::fs::write(&sweep, "methods = [\"qmix\"]\nseeds = [0]\nepisodes = 3\n").unwrap();
