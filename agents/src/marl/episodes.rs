@@ -231,7 +231,13 @@ impl Collector {
         if obs[0].done() {
             self.current.terminated = obs[..n].iter().all(|o| o.terminated());
             self.episodes += 1;
-            return Some(std::mem::take(&mut self.current));
+            let mut e = std::mem::take(&mut self.current);
+            // a buffer holds thousands of these: no growth slack (it doubled the memory)
+            for v in [&mut e.obs, &mut e.state, &mut e.actions, &mut e.rewards] {
+                v.shrink_to_fit();
+            }
+            e.action_index.shrink_to_fit();
+            return Some(e);
         }
         None
     }
