@@ -245,7 +245,7 @@ impl JointTrainer for CentralV {
 #[cfg(test)]
 mod tests {
     use super::super::episodes::Episode;
-    use super::super::testing::{matrix_config, matrix_spec, play, PAYOFF};
+    use super::super::testing::{matrix_config, matrix_inputs, matrix_spec, play, PAYOFF};
     use super::*;
     use maal_shared::config::Algorithm;
 
@@ -290,11 +290,7 @@ mod tests {
         c.central_v.lr = 5e-3;
         let mut cv = CentralV::new(&matrix_spec(), &c, 1).unwrap();
         play(&mut cv, 4000);
-        let mut x = Array2::zeros((2, cv.featurizer.agent_dim()));
-        for i in 0..2 {
-            cv.featurizer.agent_input(&[1.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
-        }
-        let p = cv.policy(&x);
+        let p = cv.policy(&matrix_inputs(&cv.featurizer));
         // the expected payoff of the learnt joint policy beats uniform play (-4.44) by far
         let mut value = 0.0;
         for a in 0..3 {

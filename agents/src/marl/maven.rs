@@ -41,7 +41,8 @@ use maal_shared::wire::{ActionData, Observation};
 use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
 use super::qmix::QmixMixer;
 use super::{
-    argmax, check_finite, current_inputs, epsilon_greedy, AgentNet, Joint, JointTrainer, MarlError, Optimiser,
+    act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, Joint, JointTrainer, MarlError,
+    Optimiser,
 };
 use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, loss, Activation, Linear, Mlp, Parameters, F};
 
@@ -228,8 +229,7 @@ impl Maven {
 
     /// Every agent's greedy action under latent `z`.
     pub fn greedy(&self, x: &Array2<F>, z: usize) -> Vec<usize> {
-        let q = self.agent.q(x, &self.zid(&[z]));
-        q.rows().into_iter().map(|r| argmax(r.as_slice().expect("standard layout"))).collect()
+        greedy_rows(&self.agent.q(x, &self.zid(&[z])))
     }
 
     pub fn train(&mut self) -> f64 {
@@ -342,11 +342,7 @@ impl JointTrainer for Maven {
         let x = current_inputs(&self.featurizer, &self.collector);
         let q = self.agent.q(&x, &self.zid(&[self.collector.current.z]));
         let eps = self.cfg.epsilon(self.collector.env_steps);
-        for (i, a) in actions.iter_mut().enumerate().take(self.featurizer.n_agents) {
-            *a =
-                ActionData::discrete(epsilon_greedy(q.row(i).as_slice().expect("standard layout"), eps, &mut self.rng));
-        }
-        self.collector.record(actions);
+        act_epsilon_greedy(&q, eps, &mut self.rng, &mut self.collector, &mut actions[..self.featurizer.n_agents]);
         Ok(())
     }
 

@@ -217,6 +217,26 @@ pub fn epsilon_greedy(q: &[F], epsilon: f64, rng: &mut Rng) -> usize {
     }
 }
 
+/// Every row's greedy action (the first on ties).
+pub fn greedy_rows(q: &Array2<F>) -> Vec<usize> {
+    q.rows().into_iter().map(|r| argmax(r.as_slice().expect("standard layout"))).collect()
+}
+
+/// Every agent's epsilon-greedy action from its row of `q` (rows in agent order), written to
+/// `actions` and recorded as the current step's joint action.
+pub fn act_epsilon_greedy(
+    q: &Array2<F>,
+    epsilon: f64,
+    rng: &mut Rng,
+    collector: &mut episodes::Collector,
+    actions: &mut [ActionData],
+) {
+    for (a, row) in actions.iter_mut().zip(q.rows()) {
+        *a = ActionData::discrete(epsilon_greedy(row.as_slice().expect("standard layout"), epsilon, rng));
+    }
+    collector.record(actions);
+}
+
 /// Clip each parameter tensor's gradient to L2 norm `max_norm` separately (TensorFlow's
 /// `clip_by_norm` per variable, as openai/maddpg's `minimize_and_clip`).
 pub fn clip_per_tensor(net: &mut dyn Parameters, max_norm: F) {
@@ -316,6 +336,15 @@ pub(crate) mod testing {
             o2.iter_mut().for_each(|o| o.features[0] = 2.0);
             trainer.step(&o2, &[2.0], &mut actions).unwrap();
         }
+    }
+
+    /// Both agents' inputs for the matrix game's observation `[1]`.
+    pub fn matrix_inputs(f: &episodes::Featurizer) -> Array2<F> {
+        let mut x = Array2::zeros((2, f.agent_dim()));
+        for i in 0..2 {
+            f.agent_input(&[1.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
+        }
+        x
     }
 
     /// One episode of `len` steps with a constant observation and no reward, truncated at the

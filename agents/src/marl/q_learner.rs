@@ -31,7 +31,9 @@ use maal_shared::wire::{ActionData, Observation};
 
 use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
 use super::qmix::QmixMixer;
-use super::{argmax, check_finite, current_inputs, epsilon_greedy, AgentNet, JointTrainer, MarlError, Optimiser};
+use super::{
+    act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, JointTrainer, MarlError, Optimiser,
+};
 use crate::nn::{clip_grad_norm, gather_rows, hard_update, Parameters, F};
 
 /// How the agents' values are combined.
@@ -117,8 +119,7 @@ impl QLearner {
 
     /// Every agent's greedy action for inputs `x` `(n, agent_dim)`.
     pub fn greedy(&self, x: &Array2<F>) -> Vec<usize> {
-        let q = self.agent.q(x);
-        q.rows().into_iter().map(|r| argmax(r.as_slice().expect("standard layout"))).collect()
+        greedy_rows(&self.agent.q(x))
     }
 
     /// One train step on `batch_episodes` sampled episodes; returns the loss.
@@ -225,11 +226,7 @@ impl JointTrainer for QLearner {
         let x = current_inputs(&self.featurizer, &self.collector);
         let q = self.agent.q(&x);
         let eps = self.cfg.epsilon(self.collector.env_steps);
-        for (i, a) in actions.iter_mut().enumerate().take(self.featurizer.n_agents) {
-            *a =
-                ActionData::discrete(epsilon_greedy(q.row(i).as_slice().expect("standard layout"), eps, &mut self.rng));
-        }
-        self.collector.record(actions);
+        act_epsilon_greedy(&q, eps, &mut self.rng, &mut self.collector, &mut actions[..self.featurizer.n_agents]);
         Ok(())
     }
 
@@ -244,15 +241,11 @@ impl JointTrainer for QLearner {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{matrix_config, matrix_spec, play, play_two_steps, PAYOFF};
+    use super::super::testing::{matrix_config, matrix_inputs, matrix_spec, play, play_two_steps, PAYOFF};
     use super::*;
 
     fn greedy_joint(l: &QLearner) -> (usize, usize) {
-        let mut x = Array2::zeros((2, l.featurizer.agent_dim()));
-        for i in 0..2 {
-            l.featurizer.agent_input(&[1.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
-        }
-        let g = l.greedy(&x);
+        let g = l.greedy(&matrix_inputs(&l.featurizer));
         (g[0], g[1])
     }
 
@@ -295,11 +288,7 @@ mod tests {
             }
         }
         let want = row.0 / row.1 + col.0 / col.1 - all.0 / all.1;
-        let mut x = Array2::zeros((2, l.featurizer.agent_dim()));
-        for i in 0..2 {
-            l.featurizer.agent_input(&[1.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
-        }
-        let q = l.agent.q(&x);
+        let q = l.agent.q(&matrix_inputs(&l.featurizer));
         let total = (q[[0, 1]] + q[[1, 1]]) as f64;
         assert!((total - want).abs() < 0.5, "Q_1(1) + Q_2(1) = {total}, least squares {want}");
         let best = (q[[0, 0]] + q[[1, 0]]) as f64;

@@ -46,7 +46,8 @@ use maal_shared::wire::{ActionData, Observation};
 
 use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
 use super::{
-    argmax, check_finite, current_inputs, epsilon_greedy, AgentNet, Joint, JointTrainer, MarlError, Optimiser,
+    act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, Joint, JointTrainer, MarlError,
+    Optimiser,
 };
 use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, Activation, Mlp, Parameters, F};
 
@@ -189,8 +190,7 @@ impl Qtran {
     }
 
     pub fn greedy(&self, x: &Array2<F>) -> Vec<usize> {
-        let q = self.agent.q(x);
-        q.rows().into_iter().map(|r| argmax(r.as_slice().expect("standard layout"))).collect()
+        greedy_rows(&self.agent.q(x))
     }
 
     /// One train step on sampled episodes: the losses (unweighted) and the total.
@@ -423,11 +423,7 @@ impl JointTrainer for Qtran {
         let x = current_inputs(&self.featurizer, &self.collector);
         let q = self.agent.q(&x);
         let eps = self.cfg.epsilon(self.collector.env_steps);
-        for (i, a) in actions.iter_mut().enumerate().take(self.featurizer.n_agents) {
-            *a =
-                ActionData::discrete(epsilon_greedy(q.row(i).as_slice().expect("standard layout"), eps, &mut self.rng));
-        }
-        self.collector.record(actions);
+        act_epsilon_greedy(&q, eps, &mut self.rng, &mut self.collector, &mut actions[..self.featurizer.n_agents]);
         Ok(())
     }
 
@@ -442,15 +438,11 @@ impl JointTrainer for Qtran {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{matrix_config, matrix_spec, play, PAYOFF};
+    use super::super::testing::{matrix_config, matrix_inputs, matrix_spec, play, PAYOFF};
     use super::*;
 
     fn greedy_joint(l: &Qtran) -> (usize, usize) {
-        let mut x = Array2::zeros((2, l.featurizer.agent_dim()));
-        for i in 0..2 {
-            l.featurizer.agent_input(&[1.0], maal_shared::wire::NO_GOAL, i, x.row_mut(i).as_slice_mut().unwrap());
-        }
-        let g = l.greedy(&x);
+        let g = l.greedy(&matrix_inputs(&l.featurizer));
         (g[0], g[1])
     }
 
