@@ -81,6 +81,13 @@ pub struct TrainArgs {
     /// Checkpoint every N episodes (default 50000; always at the end)
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
+    /// Run greedy evaluation episodes (epsilon 0, no learning; eval.csv) after every N
+    /// training episodes and at the end (maze; default 0, off)
+    #[arg(long)]
+    pub eval_every: Option<u64>,
+    /// Episodes per evaluation block (default 20; the maze's goals take turns)
+    #[arg(long)]
+    pub eval_episodes: Option<u64>,
     /// Seconds to wait for a process's answer to one step before naming it stopped or hung
     /// (multi-process runs; default 30)
     #[arg(long)]
@@ -105,6 +112,8 @@ impl TrainArgs {
             || self.seed.is_some()
             || self.followers.is_some()
             || self.checkpoint_every.is_some()
+            || self.eval_every.is_some()
+            || self.eval_episodes.is_some()
             || self.step_timeout.is_some()
             || self.config.is_some()
     }
@@ -186,6 +195,12 @@ impl TrainArgs {
         }
         if let Some(k) = self.checkpoint_every {
             c.checkpoint_every = k;
+        }
+        if let Some(k) = self.eval_every {
+            c.eval_every = k;
+        }
+        if let Some(k) = self.eval_episodes {
+            c.eval_episodes = k;
         }
         if let Some(t) = self.step_timeout {
             c.step_timeout = t;

@@ -28,7 +28,20 @@ pub struct RunData {
     pub dir: PathBuf,
     pub config: TrainConfig,
     pub rows: Vec<EpisodeMetrics>,
+    /// `eval.csv`'s greedy evaluation episodes (empty without them); `episode` is the number
+    /// of training episodes done when each ran.
+    pub eval: Vec<EpisodeMetrics>,
     pub wall_time_s: Option<f64>,
+}
+
+impl RunData {
+    /// The evaluation blocks, in order: (training episodes done, the block's summary).
+    pub fn eval_blocks(&self) -> Vec<(u64, WindowSummary)> {
+        self.eval
+            .chunk_by(|a, b| a.episode == b.episode)
+            .map(|block| (block[0].episode, WindowSummary::of(block)))
+            .collect()
+    }
 }
 
 /// The label of a run's group: everything but the seed.
@@ -65,7 +78,8 @@ pub fn load_runs(dir: &Path) -> Result<Vec<RunData>> {
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .and_then(|v| v["wall_time_s"].as_f64());
-        runs.push(RunData { dir: d, config, rows, wall_time_s });
+        let eval = if d.join("eval.csv").exists() { read_metrics(&d.join("eval.csv"))? } else { Vec::new() };
+        runs.push(RunData { dir: d, config, rows, eval, wall_time_s });
     }
     if runs.is_empty() {
         bail!("{}: no run directories (folders with config.toml and metrics.csv)", dir.display());
@@ -95,6 +109,17 @@ pub struct TableRow {
     /// The method recognises goals (false for the centralized baselines: no PCR, PTR or
     /// estimator error to show).
     pub recognition: bool,
+    /// The last greedy evaluation block of every seed that has one.
+    pub greedy: Option<Greedy>,
+}
+
+/// Greedy evaluation (epsilon 0, no learning) at the end of training, over the seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Greedy {
+    pub seeds: usize,
+    pub success: (f64, f64),
+    pub score: (f64, f64),
+    pub oracle_gap: Option<(f64, f64)>,
 }
 
 fn groups(runs: &[RunData]) -> BTreeMap<String, Vec<&RunData>> {
@@ -115,6 +140,17 @@ pub fn table(runs: &[RunData]) -> Vec<TableRow> {
             let col = |f: &dyn Fn(&WindowSummary) -> f64| mean_std(&w.iter().map(f).collect::<Vec<_>>());
             let gaps: Vec<f64> = w.iter().filter_map(|s| s.oracle_gap).collect();
             let walls: Vec<f64> = rs.iter().filter_map(|r| r.wall_time_s).collect();
+            let last: Vec<WindowSummary> = rs.iter().filter_map(|r| r.eval_blocks().pop().map(|b| b.1)).collect();
+            let greedy = (!last.is_empty()).then(|| {
+                let col = |f: &dyn Fn(&WindowSummary) -> f64| mean_std(&last.iter().map(f).collect::<Vec<_>>());
+                let gaps: Vec<f64> = last.iter().filter_map(|s| s.oracle_gap).collect();
+                Greedy {
+                    seeds: last.len(),
+                    success: col(&|s| s.success_rate),
+                    score: col(&|s| s.score),
+                    oracle_gap: (!gaps.is_empty()).then(|| mean_std(&gaps)),
+                }
+            });
             TableRow {
                 label,
                 seeds: rs.len(),
@@ -126,6 +162,7 @@ pub fn table(runs: &[RunData]) -> Vec<TableRow> {
                 oracle_gap: (!gaps.is_empty()).then(|| mean_std(&gaps)),
                 estimator_error: col(&|s| s.estimator_error),
                 recognition: rs.iter().any(|r| !r.config.algorithm.is_joint()),
+                greedy,
             }
         })
         .collect()
@@ -137,14 +174,26 @@ fn pm(v: (f64, f64)) -> String {
 
 /// The table as Markdown and as CSV.
 pub fn table_text(rows: &[TableRow]) -> (String, String) {
-    let mut md = String::from("| method | seeds | training wall time (s) | score | success | PCR | PTR | oracle gap | P^i estimator error |\n|---|---|---|---|---|---|---|---|---|\n");
-    let mut csv = String::from("method,seeds,wall_time_s,score_mean,score_std,success_mean,success_std,pcr_mean,pcr_std,ptr_mean,ptr_std,oracle_gap_mean,oracle_gap_std,estimator_error_mean,estimator_error_std\n");
+    let greedy = rows.iter().any(|r| r.greedy.is_some());
+    let mut md = String::from(
+        "| method | seeds | training wall time (s) | score | success | PCR | PTR | oracle gap | P^i estimator error |",
+    );
+    let mut csv = String::from("method,seeds,wall_time_s,score_mean,score_std,success_mean,success_std,pcr_mean,pcr_std,ptr_mean,ptr_std,oracle_gap_mean,oracle_gap_std,estimator_error_mean,estimator_error_std");
+    if greedy {
+        md.push_str(
+            " greedy success | greedy score | greedy oracle gap |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        csv.push_str(",greedy_seeds,greedy_success_mean,greedy_success_std,greedy_score_mean,greedy_score_std,greedy_oracle_gap_mean,greedy_oracle_gap_std\n");
+    } else {
+        md.push_str("\n|---|---|---|---|---|---|---|---|---|\n");
+        csv.push('\n');
+    }
     for r in rows {
         let wall = r.wall_time_s.map_or("-".into(), |w| format!("{w:.1}"));
         let gap = r.oracle_gap.map_or("-".into(), pm);
         let rec = |v: (f64, f64)| if r.recognition { pm(v) } else { "-".into() };
         md.push_str(&format!(
-            "| {} | {} | {wall} | {} | {} | {} | {} | {gap} | {} |\n",
+            "| {} | {} | {wall} | {} | {} | {} | {} | {gap} | {} |",
             r.label,
             r.seeds,
             pm(r.score),
@@ -153,9 +202,19 @@ pub fn table_text(rows: &[TableRow]) -> (String, String) {
             rec(r.ptr),
             rec(r.estimator_error)
         ));
+        if greedy {
+            md.push_str(&match &r.greedy {
+                Some(g) => {
+                    format!(" {} | {} | {} |\n", pm(g.success), pm(g.score), g.oracle_gap.map_or("-".into(), pm))
+                }
+                None => " - | - | - |\n".into(),
+            });
+        } else {
+            md.push('\n');
+        }
         let g = r.oracle_gap.map_or((String::new(), String::new()), |g| (g.0.to_string(), g.1.to_string()));
         csv.push_str(&format!(
-            "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.label,
             r.seeds,
             r.wall_time_s.map_or(String::new(), |w| w.to_string()),
@@ -172,6 +231,21 @@ pub fn table_text(rows: &[TableRow]) -> (String, String) {
             r.estimator_error.0,
             r.estimator_error.1
         ));
+        if greedy {
+            csv.push_str(&match &r.greedy {
+                Some(g) => {
+                    let gap =
+                        g.oracle_gap.map_or((String::new(), String::new()), |v| (v.0.to_string(), v.1.to_string()));
+                    format!(
+                        ",{},{},{},{},{},{},{}\n",
+                        g.seeds, g.success.0, g.success.1, g.score.0, g.score.1, gap.0, gap.1
+                    )
+                }
+                None => ",,,,,,,\n".into(),
+            });
+        } else {
+            csv.push('\n');
+        }
     }
     (md, csv)
 }
@@ -221,6 +295,21 @@ fn curve(rs: &[&RunData], value: fn(&EpisodeMetrics) -> f64) -> Vec<(f64, f64, f
                 rs.iter().map(|r| r.rows[lo..hi].iter().map(value).sum::<f64>() / (hi - lo) as f64).collect();
             let (m, s) = mean_std(&per_seed);
             ((lo + hi) as f64 / 2.0, m, s)
+        })
+        .collect()
+}
+
+/// (training episodes done, mean over seeds, std) of each evaluation block all seeds ran;
+/// `pick` 0 is the success rate, 1 the score.
+fn eval_curve(rs: &[&RunData], pick: usize) -> Vec<(f64, f64, f64)> {
+    let blocks: Vec<Vec<(u64, WindowSummary)>> = rs.iter().map(|r| r.eval_blocks()).collect();
+    let n = blocks.iter().map(Vec::len).min().unwrap_or(0);
+    (0..n)
+        .map(|k| {
+            let v: Vec<f64> =
+                blocks.iter().map(|b| if pick == 0 { b[k].1.success_rate } else { b[k].1.score }).collect();
+            let (m, s) = mean_std(&v);
+            (blocks[0][k].0 as f64, m, s)
         })
         .collect()
 }
@@ -323,6 +412,20 @@ pub fn report(dir: &Path) -> Result<PathBuf> {
     for m in METRICS {
         let series: Series = g.iter().map(|(label, rs)| (label.clone(), curve(rs, m.value))).collect();
         picture(&out, m.file, m.title, "episode", m.y_label, &series)?;
+    }
+    // greedy evaluation: success and score of each block against the training episodes done
+    if g.values().flatten().any(|r| !r.eval.is_empty()) {
+        for (file, title, y, pick) in [
+            ("curve_greedy_success", "Greedy evaluation: success rate", "fraction of episodes", 0usize),
+            ("curve_greedy_score", "Greedy evaluation: score", "score", 1),
+        ] {
+            let series: Series = g
+                .iter()
+                .filter(|(_, rs)| rs.iter().all(|r| !r.eval.is_empty()))
+                .map(|(label, rs)| (label.clone(), eval_curve(rs, pick)))
+                .collect();
+            picture(&out, file, title, "training episodes", y, &series)?;
+        }
     }
     // PCR and PTR against beta: a line per (method, P^i mode); beta 0 is the method's own run
     // where it exists (ql for ql-maal)

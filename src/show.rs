@@ -143,14 +143,29 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
                 maze.follower_starts.len()
             )?;
             s.push_str(&maze.render(&marks));
+            let rules = maal_shared::config::MazeRules::default();
+            let follower = |g: usize| {
+                maze.follower_starts.iter().map(|&f| maze.distance(g, f).to_string()).collect::<Vec<_>>().join(", ")
+            };
             for (g, &e) in maze.exit_letters.iter().enumerate() {
                 writeln!(
                     s,
-                    "exit {e}: leader {} steps, oracle team {} steps",
+                    "exit {e}: leader {} steps, follower {} steps, oracle team {} steps, oracle score {:.4}",
                     maze.distance(g, maze.leader_start),
-                    maze.oracle_steps(g)
+                    follower(g),
+                    maze.oracle_steps(g),
+                    maze.oracle_score(g, &rules)
                 )?;
             }
+            let k = maze.n_exits() as f64;
+            writeln!(
+                s,
+                "oracle on average over the exits: team {:.2} steps, score {:.4} (move cost {}, success reward {})",
+                (0..maze.n_exits()).map(|g| maze.oracle_steps(g) as f64).sum::<f64>() / k,
+                (0..maze.n_exits()).map(|g| maze.oracle_score(g, &rules)).sum::<f64>() / k,
+                rules.move_cost,
+                rules.success_reward
+            )?;
         }
         Some(dir) => {
             let (maze, trajs) = greedy_trajectories(dir)?;

@@ -30,9 +30,28 @@ fn multi_process_runs_equal_in_process_runs() {
         let (mp, ip) = both(
             tmp.path(),
             tag,
-            &["--episodes", "400", "--seed", "4", "--pi", pi, "--followers", k, "--checkpoint-every", "200"],
+            &[
+                "--episodes",
+                "400",
+                "--seed",
+                "4",
+                "--pi",
+                pi,
+                "--followers",
+                k,
+                "--checkpoint-every",
+                "200",
+                "--eval-every",
+                "150",
+                "--eval-episodes",
+                "6",
+            ],
         );
         assert_eq!(read(&mp.join("metrics.csv")), read(&ip.join("metrics.csv")), "{tag}: metrics.csv differs");
+        // greedy evaluation blocks after 150, 300 and 400 episodes, the same across processes
+        let eval = read(&mp.join("eval.csv"));
+        assert_eq!(eval.lines().count(), 1 + 3 * 6, "{tag}");
+        assert_eq!(eval, read(&ip.join("eval.csv")), "{tag}: eval.csv differs");
         for agent in 0..=k.parse::<usize>().unwrap() {
             let ck = format!("checkpoints/ep-{:010}/agent-{agent}.bin", 400);
             assert_eq!(

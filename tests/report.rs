@@ -83,6 +83,48 @@ fn report_tables_match_a_hand_computation_and_pictures_are_valid() {
     assert!(std::fs::read_dir(&out).unwrap().flatten().all(|e| !e.file_name().to_string_lossy().contains(".tmp")));
 }
 
+/// `eval.csv`: the table's greedy columns come from each seed's last block, the greedy curves
+/// from every block; a group without evaluation shows dashes.
+#[test]
+fn report_uses_the_last_greedy_evaluation_block() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maal = |seed| TrainConfig { episodes: 10, seed, eval_every: 5, ..TrainConfig::for_method(Method::QlMaal) };
+    let names = vec!["leader".to_string(), "follower".to_string()];
+    // seed 0: blocks after 5 (0 of 2 succeed) and 10 episodes (2 of 2); seed 1: 1 of 2 at the end
+    for (seed, last) in [(0u64, [true, true]), (1, [true, false])] {
+        let name = format!("m{seed}");
+        fixture(tmp.path(), &name, &maal(seed), row(0, true, 1.0, 1.0, 0.25), 2.0);
+        let mut eval = vec![row(5, false, -0.5, 0.0, 1.0), row(5, false, -0.5, 0.0, 1.0)];
+        eval.extend(last.iter().map(|&ok| row(10, ok, if ok { 0.9 } else { -0.5 }, 1.0, 0.5)));
+        let p = tmp.path().join(&name).join("eval.csv");
+        MetricsWriter::start_eval(&p, &names, &MetricsLayout::default(), &eval).unwrap().flush().unwrap();
+    }
+    let iql = TrainConfig { episodes: 10, ..TrainConfig::for_method(Method::Iql) };
+    fixture(tmp.path(), "b0", &iql, row(0, true, 0.5, 1.0, 0.5), 1.0);
+    let runs = maal::report::load_runs(tmp.path()).unwrap();
+    let m0 = runs.iter().find(|r| r.dir.ends_with("m0")).unwrap();
+    assert_eq!(m0.eval_blocks().iter().map(|b| (b.0, b.1.success_rate)).collect::<Vec<_>>(), [(5, 0.0), (10, 1.0)]);
+    let rows = maal::report::table(&runs);
+    let g = rows.iter().find(|r| r.label.starts_with("ql-maal")).unwrap().greedy.clone().unwrap();
+    assert_eq!(g.seeds, 2);
+    assert_eq!(g.success, (0.75, 0.25));
+    // block scores 0.9 and 0.2: mean 0.55, std 0.35
+    assert!((g.score.0 - 0.55).abs() < 1e-12 && (g.score.1 - 0.35).abs() < 1e-12, "{g:?}");
+    assert!(rows.iter().find(|r| r.label == "iql").unwrap().greedy.is_none());
+    let out = maal::report::report(tmp.path()).unwrap();
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(md.contains("| greedy success | greedy score | greedy oracle gap |"), "{md}");
+    assert!(md.contains("| 0.750 ± 0.250 | 0.550 ± 0.350 | 2.000 ± 0.000 |\n"), "{md}");
+    assert!(md.lines().any(|l| l.starts_with("| iql |") && l.ends_with("| - | - | - |")), "{md}");
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",greedy_oracle_gap_std"), "{csv}");
+    assert!(csv.lines().all(|l| l.matches(',').count() == 21), "{csv}");
+    for name in ["curve_greedy_success", "curve_greedy_score"] {
+        let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
+        assert!(svg.contains("ql-maal"), "{name}.svg");
+    }
+}
+
 #[test]
 fn report_on_a_folder_without_runs_says_so() {
     let tmp = tempfile::tempdir().unwrap();

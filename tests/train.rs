@@ -108,6 +108,70 @@ fn resumed_run_equals_uninterrupted_run() {
     }
 }
 
+/// Greedy evaluation (`eval_every`) draws from its own generators and learns nothing: the
+/// training episodes and the agents' checkpoints are those of the same run without it, the
+/// blocks cover the goals in turn, and a resumed run writes the same `eval.csv`.
+#[test]
+fn greedy_evaluation_changes_no_training_episode_and_resumes_equal() {
+    for method in [Method::QlMaal, Method::SarsaMaal, Method::DqnMaal, Method::Iql] {
+        let off = TrainConfig {
+            episodes: 1000,
+            checkpoint_every: 500,
+            seed: 2,
+            pi: PiMode::ObserverModel,
+            ..TrainConfig::for_method(method)
+        };
+        let off =
+            if method == Method::DqnMaal { TrainConfig { episodes: 300, checkpoint_every: 150, ..off } } else { off };
+        let on = TrainConfig { eval_every: off.episodes * 3 / 10, eval_episodes: 8, ..off.clone() };
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        train_in_process(&off, a.path(), &quiet()).unwrap();
+        let s = train_in_process(&on, b.path(), &quiet()).unwrap();
+        let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+        assert_eq!(read(a.path(), "metrics.csv"), read(b.path(), "metrics.csv"), "{method:?}");
+        let ck = format!("checkpoints/ep-{:010}/agent-0.bin", off.episodes);
+        assert_eq!(read(a.path(), &ck), read(b.path(), &ck), "{method:?}: evaluation changed the leader");
+        assert!(!a.path().join("eval.csv").exists());
+        let eval = maal_shared::rundir::read_metrics(&b.path().join("eval.csv")).unwrap();
+        // blocks after 30%, 60%, 90% and at the end, 8 episodes each, goals A B C D A B C D
+        let e = on.eval_every;
+        let afters: Vec<u64> = eval.iter().map(|r| r.episode).collect();
+        let expected: Vec<u64> = [e, 2 * e, 3 * e, off.episodes].iter().flat_map(|&x| [x; 8]).collect();
+        assert_eq!(afters, expected, "{method:?}");
+        let goals: String = eval.iter().map(|r| r.goal.as_str()).collect();
+        assert_eq!(goals, "ABCDABCD".repeat(4), "{method:?}");
+        let last = s.eval.as_ref().expect("summary.json has the last block");
+        assert_eq!(last.after_episodes, off.episodes);
+        assert_eq!(last.window, maal_shared::metrics::WindowSummary::of(&eval[24..]));
+        // stopped after the second block and 100 episodes past the checkpoint, then resumed
+        let c = tempfile::tempdir().unwrap();
+        let stop = on.eval_every * 2 + off.episodes / 20;
+        train_in_process(&on, c.path(), &SessionOptions { quiet: true, stop_after: Some(stop), ..Default::default() })
+            .unwrap();
+        let r = train_in_process(&on, c.path(), &SessionOptions { quiet: true, resume: true, ..Default::default() })
+            .unwrap();
+        assert_eq!(r.resumed_from, Some(off.checkpoint_every));
+        assert_eq!(read(b.path(), "eval.csv"), read(c.path(), "eval.csv"), "{method:?}: resumed eval.csv");
+        assert_eq!(read(b.path(), "metrics.csv"), read(c.path(), "metrics.csv"), "{method:?}");
+    }
+}
+
+/// After learning the tiny maze, the greedy episodes succeed for both goals in the optimum's
+/// time (no exploration), where training's last window still carries epsilon's noise.
+#[test]
+fn greedy_evaluation_shows_the_learned_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let c =
+        TrainConfig { eval_every: 5000, eval_episodes: 4, ..tiny(Method::QlMaal, 0.01, PiMode::ObserverModel, 20_000) };
+    let s = train_in_process(&c, dir.path(), &quiet()).unwrap();
+    let w = &s.eval.as_ref().unwrap().window;
+    assert_eq!(w.episodes, 4);
+    assert_eq!(w.success_rate, 1.0, "{w:?}");
+    assert!(w.mean_steps <= 3.0, "{w:?}");
+    let text = s.to_text();
+    assert!(text.contains("greedy evaluation after 20000 episodes (4 episodes): success 1.000"), "{text}");
+}
+
 #[test]
 fn run_directory_holds_config_summary_and_named_columns() {
     let dir = tempfile::tempdir().unwrap();
@@ -171,6 +235,10 @@ fn cli_reports_bad_input_clearly() {
     assert!(!ok && msg.contains("config.toml is missing"), "{msg}");
     let (ok, msg) = maal(&["show", "--maze", bad.to_str().unwrap()]);
     assert!(!ok && msg.contains("ragged row"), "{msg}");
+    let (ok, msg) = maal(&["train", "--env", "simple-navigation", "--eval-every", "100"]);
+    assert!(!ok && msg.contains("eval_every: greedy evaluation is built for the maze"), "{msg}");
+    let (ok, msg) = maal(&["train", "--eval-every", "100", "--eval-episodes", "0"]);
+    assert!(!ok && msg.contains("eval_episodes"), "{msg}");
 }
 
 #[test]
@@ -203,6 +271,13 @@ fn cli_train_then_show_then_refuse_to_overwrite() {
         out.to_str().unwrap(),
     ]);
     assert!(!ok && msg.contains("--resume"), "{msg}");
+    // the default maze's oracle: each agent walks its own shortest route and pays for it
+    let (ok, msg) = maal(&["show"]);
+    assert!(
+        ok && msg.contains("exit A: leader 12 steps, follower 5 steps, oracle team 12 steps, oracle score 0.9150"),
+        "{msg}"
+    );
+    assert!(msg.contains("oracle on average over the exits: team 14.50 steps, score 0.8900"), "{msg}");
 }
 
 #[test]

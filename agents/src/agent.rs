@@ -108,6 +108,8 @@ struct Episode {
     prev_estimate: Option<Belief>,
     /// (state, action) taken at `t - 1`.
     prev: Option<(usize, usize)>,
+    /// A greedy evaluation episode (`FLAG_EVAL`): nothing is learned, nothing counted.
+    eval: bool,
     /// DQN: the input at `t - 1`, and scratch for the input at `t`.
     prev_input: Vec<F>,
     input: Vec<F>,
@@ -142,7 +144,12 @@ pub struct MaalAgent {
     /// The agent whose cell and goal a follower's tabular state includes.
     leader: Option<usize>,
     goal_model: Option<Box<dyn GoalModel + Send>>,
+    /// Greedy and frozen for good (`maal show`).
     evaluation: bool,
+    /// The generator of the current evaluation block, with the training episodes done when it
+    /// began; while an evaluation episode runs it sits in `state.rng` and the training
+    /// generator here.
+    eval_rng: Option<(u64, Rng)>,
     ep: Episode,
     /// `softmax(Q(s, .) / tau)` per state for the `observer-model` estimator, recomputed only
     /// after `Q(s, .)` changes (exactly the same numbers as computing it every step).
@@ -240,6 +247,7 @@ impl MaalAgent {
             leader,
             goal_model,
             evaluation: false,
+            eval_rng: None,
             policy_cache: Vec::new(),
             policy_valid: Vec::new(),
             ep: Episode {
@@ -255,6 +263,7 @@ impl MaalAgent {
                 estimate: None,
                 prev_estimate: None,
                 prev: None,
+                eval: false,
                 prev_input: Vec::new(),
                 input: Vec::new(),
                 report: StepReport::empty(id),
@@ -294,6 +303,11 @@ impl MaalAgent {
     /// Greedy actions, no learning, no recognizer updates (for `maal show`).
     pub fn set_evaluation(&mut self, on: bool) {
         self.evaluation = on;
+    }
+
+    /// No learning and epsilon 0: under `maal show`, and in evaluation episodes.
+    fn frozen(&self) -> bool {
+        self.evaluation || self.ep.eval
     }
 
     fn has_goal(&self) -> bool {
@@ -356,10 +370,11 @@ impl MaalAgent {
             self.update_beliefs(obs);
         }
         if obs.done() {
+            let frozen = self.frozen();
             for (j, rec) in self.state.recognizers.iter_mut().enumerate() {
                 if let Some(rec) = rec {
                     match obs.revealed_goals[j] {
-                        g if g != NO_GOAL && !self.evaluation => rec.reveal(g as usize),
+                        g if g != NO_GOAL && !frozen => rec.reveal(g as usize),
                         _ => rec.discard_episode(),
                     }
                 }
@@ -378,6 +393,17 @@ impl MaalAgent {
         let ng = self.spec.n_goals();
         self.ep.episode = obs.header.episode;
         self.ep.goal = obs.own_goal();
+        self.ep.eval = obs.is_eval();
+        if self.ep.eval {
+            // the block's own generator stands in for the training one until the episode ends
+            let after = obs.header.episode;
+            let mut rng = match self.eval_rng.take() {
+                Some((a, rng)) if a == after => rng,
+                _ => maal_shared::seeding::eval_rng(self.config.seed, after, Some(self.state.id)),
+            };
+            std::mem::swap(&mut rng, &mut self.state.rng);
+            self.eval_rng = Some((after, rng));
+        }
         for j in 0..n {
             self.ep.beliefs[j] = self.state.recognizers[j].as_ref().map(|_| Belief::uniform(ng));
             self.ep.estimates[j] = Belief::uniform(ng);
@@ -579,14 +605,14 @@ impl MaalAgent {
         self.fill_input(&cells, slot);
         let dqn = self.state.dqn.as_mut().expect("a DQN agent");
         let failed = |e: crate::dqn::DqnError| AgentError::Learner { agent: id, episode, message: e.to_string() };
-        if let (Some((_, a0)), false) = (self.ep.prev, self.evaluation) {
+        if let (Some((_, a0)), false) = (self.ep.prev, self.evaluation || self.ep.eval) {
             dqn.record(&self.ep.prev_input, a0, r_tilde, &self.ep.input, status.terminated(), &mut self.state.rng)
                 .map_err(failed)?;
         }
         if status.done() {
             return Ok(None);
         }
-        let eps = if self.evaluation { 0.0 } else { dqn.config.epsilon(episode, self.config.episodes) };
+        let eps = if self.evaluation || self.ep.eval { 0.0 } else { dqn.config.epsilon(episode, self.config.episodes) };
         let a = dqn.act(&self.ep.input, eps, &mut self.state.rng).map_err(failed)?;
         std::mem::swap(&mut self.ep.prev_input, &mut self.ep.input);
         Ok(Some(a))
@@ -616,14 +642,14 @@ impl MaalAgent {
             return Ok(self.finish_act(&obs, r_tilde, klg, estimate, action));
         }
         let s = self.encode_state();
-        let epsilon = if self.evaluation { 0.0 } else { self.config.epsilon(obs.header.episode) };
+        let epsilon = if self.frozen() { 0.0 } else { self.config.epsilon(obs.header.episode) };
         let done = obs.done();
         let action = if done && !(obs.truncated() && matches!(self.learner, Learner::Sarsa(_))) {
             None
         } else {
             Some(self.state.q.epsilon_greedy(s, epsilon, &mut self.state.rng))
         };
-        if let (Some((s0, a0)), false) = (self.ep.prev, self.evaluation) {
+        if let (Some((s0, a0)), false) = (self.ep.prev, self.frozen()) {
             if let Some(v) = self.policy_valid.get_mut(s0) {
                 *v = false;
             }
@@ -668,7 +694,14 @@ impl MaalAgent {
         }
         r.estimate = WireBelief::from(estimate.as_ref());
         if done {
-            self.state.next_episode = obs.header.episode + 1;
+            if self.ep.eval {
+                // the training generator comes back; the episode does not count
+                let (after, rng) = self.eval_rng.as_mut().expect("set at the episode's start");
+                debug_assert_eq!(*after, obs.header.episode);
+                std::mem::swap(rng, &mut self.state.rng);
+            } else {
+                self.state.next_episode = obs.header.episode + 1;
+            }
             return None;
         }
         action.map(ActionData::discrete)

@@ -26,8 +26,8 @@ use maal_shared::transport::{
     agent_node, Ipc, ObsService, QueryService, RunTransport, StepService, WaitStrategy, Waiter, Waker, ENV_NODE,
 };
 use maal_shared::wire::{
-    decode_spec, encode_step, step_len, ActionData, BeliefAnswer, BeliefQuery, MessageHeader, ObsHeader, Observation,
-    StepHeader, WireBelief, WireLayout, FLAG_SHUTDOWN, MAX_AGENTS, NO_GOAL,
+    decode_spec, encode_step, step_len, step_order, ActionData, BeliefAnswer, BeliefQuery, MessageHeader, ObsHeader,
+    Observation, StepHeader, WireBelief, WireLayout, FLAG_SHUTDOWN, MAX_AGENTS, NO_GOAL,
 };
 
 use crate::actor::Agent;
@@ -98,6 +98,9 @@ pub struct AgentProcess {
     connect_timeout: Duration,
     env_missing_since: Option<Instant>,
     step_timeout: Duration,
+    /// 0 in a training episode, `1 + k` in evaluation episode `k` of a block (counted from
+    /// the observations, alike in every process).
+    eval: u32,
 }
 
 /// Episodes between two learner notes (the progress line's period).
@@ -173,6 +176,7 @@ impl AgentProcess {
             connect_timeout,
             env_missing_since: None,
             step_timeout: Duration::from_secs(30),
+            eval: 0,
         })
     }
 
@@ -196,11 +200,11 @@ impl AgentProcess {
         if self.deferred.is_empty() {
             return Ok(progress);
         }
-        let now = self.agent.position();
+        let now = self.agent.position().map(|(e, t)| step_order(e, self.eval, t));
         let mut i = 0;
         while i < self.deferred.len() {
             let q = *self.deferred[i].payload();
-            let asked = (q.header.episode, q.header.step);
+            let asked = step_order(q.header.episode, q.eval, q.header.step);
             let answerable = now.is_some_and(|p| p >= asked);
             if !answerable {
                 i += 1;
@@ -211,6 +215,7 @@ impl AgentProcess {
             let answer = BeliefAnswer {
                 header: MessageHeader { episode: q.header.episode, step: q.header.step, agent: self.id as u32 },
                 about: q.about,
+                eval: q.eval,
                 belief: WireBelief::from(belief),
             };
             let req = self.deferred.swap_remove(i);
@@ -230,7 +235,7 @@ impl AgentProcess {
     fn finish_step(&mut self, obs: &Observation) -> Result<(), ProcessError> {
         let action = self.agent.act().map_err(|x| self.err(x.to_string()))?;
         let h = obs.header;
-        if obs.done() {
+        if obs.done() && !obs.is_eval() {
             let done = h.episode + 1;
             // the learner's last loss, for the env-server's progress line (every 1000 episodes
             // and at the end; written before this step's message, so it is there when read)
@@ -269,6 +274,7 @@ impl AgentProcess {
             let q = BeliefQuery {
                 header: MessageHeader { episode: h.episode, step: h.step, agent: self.id as u32 },
                 about: self.id as u32,
+                eval: self.eval,
             };
             let fail = |x: String| ProcessError { agent: self.id, message: format!("asking agent {j}: {x}") };
             let sample = c.loan_uninit().map_err(|x| fail(format!("{x:?}")))?;
@@ -292,6 +298,7 @@ impl AgentProcess {
                     if a.header.agent as usize != *j
                         || a.header.episode != h.episode
                         || a.header.step != h.step
+                        || a.eval != self.eval
                         || a.about as usize != self.id
                     {
                         return Err(self.err(format!("agent {j} answered (episode {}, step {}, about {}) to a question about (episode {}, step {}, about {})", a.header.episode, a.header.step, a.about, h.episode, h.step, self.id)));
@@ -377,6 +384,9 @@ impl AgentProcess {
                 let leaked = o.goal != NO_GOAL || (!o.done() && o.revealed_goals.iter().any(|&g| g != NO_GOAL));
                 if leaked && !self.agent.has_private_goal() {
                     self.stats.foreign_goals_seen += 1;
+                }
+                if o.header.step == 0 {
+                    self.eval = if o.is_eval() { self.eval + 1 } else { 0 };
                 }
                 self.agent.observe(&o).map_err(|x| self.err(x.to_string()))?;
                 // centralized P^i: the observers' beliefs at this step, the last one included

@@ -91,6 +91,13 @@ pub trait Environment: Goals {
     /// Start an episode and write observation 0 of every agent.
     fn reset(&mut self, rng: &mut Rng, obs: &mut Observations);
 
+    /// Start evaluation episode `k` of a block (drawn from the block's own generator). A
+    /// domain with few goals covers them in turn; by default the episode is drawn as in
+    /// training.
+    fn reset_eval(&mut self, _k: u64, rng: &mut Rng, obs: &mut Observations) {
+        self.reset(rng, obs)
+    }
+
     /// Apply the joint action (one per agent, in spec order), write observation `t + 1` and the
     /// outcome.
     fn step(&mut self, actions: &[ActionData], obs: &mut Observations, out: &mut Outcome) -> Result<(), EnvError>;

@@ -14,13 +14,15 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use maal_shared::config::TrainConfig;
-use maal_shared::metrics::{EpisodeRecorder, MetricsLayout, RunAccumulator, WindowSummary};
+use maal_shared::metrics::{
+    EpisodeMetrics, EpisodeRecorder, MetricsLayout, RunAccumulator, WindowAccumulator, WindowSummary,
+};
 use maal_shared::rundir::{load_checkpoint, read_metrics_prefix, save_checkpoint, MetricsWriter, RunDir, RunDirError};
 use maal_shared::seeding::{env_rng, Rng};
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{
-    ActionData, MessageHeader, Observation, StepReport, FLAG_SUCCESS, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS,
-    MAX_FEATURES, NO_GOAL,
+    ActionData, MessageHeader, Observation, StepReport, FLAG_EVAL, FLAG_SUCCESS, FLAG_TERMINATED, FLAG_TRUNCATED,
+    MAX_AGENTS, MAX_FEATURES, NO_GOAL,
 };
 
 use crate::env::{EnvError, Environment, Observations, Outcome};
@@ -119,6 +121,30 @@ pub struct RunSummary {
     /// launch`, the largest of the run's processes). Flat in the episode count.
     #[serde(default)]
     pub peak_rss_kib: Option<u64>,
+    /// The last block of greedy evaluation episodes (`eval_every > 0`; every block is in
+    /// `eval.csv`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval: Option<EvalSummary>,
+}
+
+/// One block of greedy evaluation episodes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalSummary {
+    /// Training episodes done when the block ran.
+    pub after_episodes: u64,
+    pub window: WindowSummary,
+}
+
+impl EvalSummary {
+    /// The summary's line, ending in a newline.
+    pub fn to_text(&self) -> String {
+        let w = &self.window;
+        let gap = w.oracle_gap.map_or("n/a (no success)".into(), |g| format!("{g:.3}"));
+        format!(
+            "greedy evaluation after {} episodes ({} episodes): success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {gap}  steps {:.2}\n",
+            self.after_episodes, w.episodes, w.success_rate, w.score, w.pcr, w.ptr, w.mean_steps
+        )
+    }
 }
 
 /// This process's peak resident memory in KiB (Linux's `VmHWM`), if the system says.
@@ -196,10 +222,11 @@ impl RunSummary {
         }
         format!(
             "method {} (beta {}, P^i {}), seed {}, {} episodes\n\
-             last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n\
+             last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n{}\
              wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s{}",
             self.method, self.beta, self.pi, self.seed, self.episodes,
             w.episodes, w.success_rate, w.score, w.pcr, w.ptr, gap, w.estimator_error, w.mean_steps,
+            self.eval.as_ref().map_or(String::new(), EvalSummary::to_text),
             self.wall_time_s, self.episodes_this_invocation, self.episodes_per_s, self.env_steps_per_s,
             self.peak_rss_kib.map_or(String::new(), |k| format!("\npeak memory {:.1} MiB", k as f64 / 1024.0))
         )
@@ -284,6 +311,84 @@ pub fn write_wire_observations(
     }
 }
 
+/// The buffers of the lockstep loop, and one episode of it.
+struct Player {
+    spec: EnvSpec,
+    recorder: EpisodeRecorder,
+    env_obs: Observations,
+    true_goals: [Option<usize>; MAX_AGENTS],
+    obs: [Observation; MAX_AGENTS],
+    actions: [ActionData; MAX_AGENTS],
+    reports: [StepReport; MAX_AGENTS],
+    latency: Latency,
+    measure: bool,
+    wants_state: bool,
+    state: Vec<f32>,
+}
+
+impl Player {
+    fn new(spec: &EnvSpec, config: &TrainConfig, wants_state: bool, measure: bool) -> Self {
+        let n = spec.n_agents();
+        Player {
+            spec: spec.clone(),
+            recorder: EpisodeRecorder::with_weights(spec, config.undecided_threshold, &config.observer_weights),
+            env_obs: Observations::for_spec(spec),
+            true_goals: [None; MAX_AGENTS],
+            obs: [Observation::empty(0, n); MAX_AGENTS],
+            actions: [ActionData::NONE; MAX_AGENTS],
+            reports: [StepReport::empty(0); MAX_AGENTS],
+            latency: Latency::new(),
+            measure,
+            wants_state,
+            state: Vec::new(),
+        }
+    }
+
+    /// Play the episode `env` was just reset to, numbered `e`; `eval` marks every observation
+    /// as part of a greedy evaluation episode. Returns its metrics and length.
+    fn episode(
+        &mut self,
+        env: &mut dyn Environment,
+        link: &mut dyn AgentLink,
+        e: u64,
+        eval: bool,
+    ) -> Result<(EpisodeMetrics, u32), SessionError> {
+        let n = self.spec.n_agents();
+        let mut outcome = Outcome::default();
+        let flag = if eval { FLAG_EVAL } else { 0 };
+        write_wire_observations(env, e, 0, &self.env_obs, &outcome, &self.actions, &mut self.obs[..n]);
+        self.obs[..n].iter_mut().for_each(|o| o.flags |= flag);
+        for (i, g) in self.true_goals.iter_mut().enumerate().take(n) {
+            *g = env.true_goal(i);
+        }
+        self.recorder.begin(&self.true_goals[..n]);
+        let mut t = 0u32;
+        loop {
+            if self.wants_state {
+                env.state(&mut self.state);
+                link.observe_state(&self.state);
+            }
+            let started = (self.measure && !eval).then(Instant::now);
+            link.exchange(&self.obs[..n], &mut self.actions[..n], &mut self.reports[..n])?;
+            if let Some(t) = started {
+                self.latency.add(t.elapsed());
+            }
+            for i in 0..n {
+                check_report(&self.spec, &self.obs[i], i, &self.reports[i])?;
+            }
+            self.recorder.record_step(t, &self.obs[..n], &self.reports[..n]);
+            if self.obs[0].done() {
+                break;
+            }
+            env.step(&self.actions[..n], &mut self.env_obs, &mut outcome)?;
+            t += 1;
+            write_wire_observations(env, e, t, &self.env_obs, &outcome, &self.actions, &mut self.obs[..n]);
+            self.obs[..n].iter_mut().for_each(|o| o.flags |= flag);
+        }
+        Ok((self.recorder.finish(e, t, &self.obs[0], env.oracle_steps()), t))
+    }
+}
+
 /// Run (or resume) training to `config.episodes` episodes, writing the run directory.
 pub fn run_session(
     config: &TrainConfig,
@@ -293,7 +398,6 @@ pub fn run_session(
     opts: &SessionOptions,
 ) -> Result<RunSummary, SessionError> {
     let spec = env.spec().clone();
-    let n = spec.n_agents();
     let names = spec.agent_names();
     let (start, mut rng, rows, resumed_from) = if opts.resume {
         let resume_err = |message: String| SessionError::Resume { dir: dir.root.clone(), message };
@@ -315,7 +419,24 @@ pub fn run_session(
         maal_shared::rundir::atomic_write(&dir.config(), config.to_toml().as_bytes())?;
         (0, env_rng(config.seed), Vec::new(), None)
     };
-    let mut writer = MetricsWriter::start(&dir.metrics(), &names, &MetricsLayout::of(&spec), &rows)?;
+    let layout = MetricsLayout::of(&spec);
+    let mut writer = MetricsWriter::start(&dir.metrics(), &names, &layout, &rows)?;
+    // eval.csv keeps the blocks up to the checkpoint (a killed run may have written more)
+    let (mut eval_writer, eval_summary) = if config.eval_every > 0 {
+        let kept = if opts.resume && dir.eval().exists() {
+            read_metrics_prefix(&dir.eval(), (config.eval_blocks_through(start) * config.eval_episodes) as usize)?
+        } else {
+            Vec::new()
+        };
+        let last = kept.last().map(|r| r.episode);
+        let summary = last.map(|after| EvalSummary {
+            after_episodes: after,
+            window: WindowSummary::of(&kept[kept.len() - config.eval_episodes as usize..]),
+        });
+        (Some(MetricsWriter::start_eval(&dir.eval(), &names, &layout, &kept)?), summary)
+    } else {
+        (None, None)
+    };
     let end = opts.stop_after.map_or(config.episodes, |s| s.min(config.episodes));
     // the summaries are streamed: no episode is kept past its row in metrics.csv
     let mut summaries = RunAccumulator::new(end as usize, config.summary_window);
@@ -343,52 +464,16 @@ pub fn run_session(
             spec.max_obs_dim()
         )));
     }
-    let mut recorder = EpisodeRecorder::with_weights(&spec, config.undecided_threshold, &config.observer_weights);
-    let mut env_obs = Observations::for_spec(&spec);
-    let mut outcome;
-    let mut true_goals = [None; MAX_AGENTS];
-    let mut obs = [Observation::empty(0, n); MAX_AGENTS];
-    let mut actions = [ActionData::NONE; MAX_AGENTS];
-    let mut reports = [StepReport::empty(0); MAX_AGENTS];
+    let mut play = Player::new(&spec, config, link.wants_state(), opts.measure_exchange);
     let mut recent_success = 0u32;
     let mut recent_score = (0.0, 0u32);
     let mut steps_total = 0u64;
-    let mut latency = Latency::new();
-    let wants_state = link.wants_state();
-    let mut state = Vec::new();
+    let mut last_eval = eval_summary;
     let t0 = Instant::now();
     for e in start..end {
-        env.reset(&mut rng, &mut env_obs);
-        outcome = Outcome::default();
-        write_wire_observations(env, e, 0, &env_obs, &outcome, &actions, &mut obs[..n]);
-        for (i, g) in true_goals.iter_mut().enumerate().take(n) {
-            *g = env.true_goal(i);
-        }
-        recorder.begin(&true_goals[..n]);
-        let mut t = 0u32;
-        loop {
-            if wants_state {
-                env.state(&mut state);
-                link.observe_state(&state);
-            }
-            let started = opts.measure_exchange.then(Instant::now);
-            link.exchange(&obs[..n], &mut actions[..n], &mut reports[..n])?;
-            if let Some(t) = started {
-                latency.add(t.elapsed());
-            }
-            for i in 0..n {
-                check_report(&spec, &obs[i], i, &reports[i])?;
-            }
-            recorder.record_step(t, &obs[..n], &reports[..n]);
-            if obs[0].done() {
-                break;
-            }
-            env.step(&actions[..n], &mut env_obs, &mut outcome)?;
-            t += 1;
-            write_wire_observations(env, e, t, &env_obs, &outcome, &actions, &mut obs[..n]);
-        }
+        env.reset(&mut rng, &mut play.env_obs);
+        let (m, t) = play.episode(env, link, e, false)?;
         steps_total += t as u64;
-        let m = recorder.finish(e, t, &obs[0], env.oracle_steps());
         recent_success += m.success as u32;
         if let Some(v) = m.score {
             recent_score = (recent_score.0 + v, recent_score.1 + 1);
@@ -409,6 +494,20 @@ pub fn run_session(
         bar.inc(1);
         if let Some(p) = &opts.progress {
             p.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        if config.is_eval(done) {
+            // greedy episodes from their own generators, numbered by the training episodes done
+            let mut eval_rng = maal_shared::seeding::eval_rng(config.seed, done, None);
+            let mut block = WindowAccumulator::new();
+            let evals = eval_writer.as_mut().expect("opened when eval_every > 0");
+            for k in 0..config.eval_episodes {
+                env.reset_eval(k, &mut eval_rng, &mut play.env_obs);
+                let (m, _) = play.episode(env, link, done, true)?;
+                evals.append(&m)?;
+                block.add(&m);
+            }
+            evals.flush()?;
+            last_eval = Some(EvalSummary { after_episodes: done, window: block.summary() });
         }
         if config.is_checkpoint(done) {
             writer.flush()?;
@@ -436,8 +535,9 @@ pub fn run_session(
         episodes_per_s: ran as f64 / wall.max(1e-9),
         env_steps_per_s: steps_total as f64 / wall.max(1e-9),
         resumed_from,
-        exchange_us: latency.summary(),
+        exchange_us: play.latency.summary(),
         peak_rss_kib: peak_rss_kib(),
+        eval: last_eval,
     };
     let json = serde_json::to_vec_pretty(&summary).expect("a summary serialises");
     maal_shared::rundir::atomic_write(&dir.summary(), &json)?;

@@ -642,6 +642,13 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// Fraction of the last episodes over which the summary is computed.
     pub summary_window: f64,
+    /// Run a block of greedy evaluation episodes (epsilon 0, no learning, no recognizer
+    /// update; `eval.csv`) after every this many training episodes and at the end; 0 is off.
+    /// Evaluation draws from its own generators: it changes no training episode.
+    pub eval_every: u64,
+    /// Episodes per evaluation block. The maze cycles through its exits as the goal, so a
+    /// multiple of the exit count weighs every goal alike.
+    pub eval_episodes: u64,
     /// Seconds the env-server of a multi-process run waits for an agent's answer to one step
     /// before it names the agent as stopped or hung and the run stops, resumable (an agent
     /// waits half of it for an observer's belief, twice it for the env-server). Does not
@@ -689,6 +696,8 @@ impl Default for TrainConfig {
             observer_weights: Vec::new(),
             checkpoint_every: 50_000,
             summary_window: 0.1,
+            eval_every: 0,
+            eval_episodes: 20,
             step_timeout: 30.0,
             policy_input: PolicyInput::OneHot,
             dqn: DqnConfig::default(),
@@ -949,6 +958,21 @@ impl TrainConfig {
         }
         self.env.validate()?;
         let field = |key: &str, message: String| Err(ConfigError::Field { key: key.into(), message });
+        if self.eval_every > 0 {
+            if self.eval_episodes == 0 {
+                return field("eval_episodes", "an evaluation block needs at least 1 episode".into());
+            }
+            if self.env.kind != EnvKind::Maze || self.algorithm.is_joint() {
+                return field(
+                    "eval_every",
+                    format!(
+                        "greedy evaluation is built for the maze's MAAL agents (tabular and dqn), not yet for {} on the {}; set eval_every = 0",
+                        self.method_name(),
+                        self.env.kind.name()
+                    ),
+                );
+            }
+        }
         let key = if self.method.is_some() { "method" } else { "algorithm" };
         match (self.env.kind, self.algorithm) {
             (EnvKind::SimpleNavigation, a) if a.is_tabular() => {
@@ -1034,6 +1058,20 @@ impl TrainConfig {
     /// decide it alike, so their checkpoint files always belong together.
     pub fn is_checkpoint(&self, done: u64) -> bool {
         done.is_multiple_of(self.checkpoint_every) || done == self.episodes
+    }
+
+    /// Whether a greedy evaluation block runs once `done` training episodes are complete
+    /// (every `eval_every` episodes, and at the end).
+    pub fn is_eval(&self, done: u64) -> bool {
+        self.eval_every > 0 && (done.is_multiple_of(self.eval_every) || done == self.episodes)
+    }
+
+    /// How many evaluation blocks a run has written once `done` training episodes are complete.
+    pub fn eval_blocks_through(&self, done: u64) -> u64 {
+        if self.eval_every == 0 {
+            return 0;
+        }
+        done / self.eval_every + (done == self.episodes && !done.is_multiple_of(self.eval_every)) as u64
     }
 
     /// Epsilon at `episode` (linear decay, then constant).

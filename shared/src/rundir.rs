@@ -87,6 +87,11 @@ impl RunDir {
     pub fn metrics(&self) -> PathBuf {
         self.root.join("metrics.csv")
     }
+    /// The greedy evaluation episodes (`eval_every > 0`).
+    pub fn eval(&self) -> PathBuf {
+        self.root.join("eval.csv")
+    }
+
     pub fn summary(&self) -> PathBuf {
         self.root.join("summary.json")
     }
@@ -222,9 +227,26 @@ impl MetricsWriter {
         layout: &MetricsLayout,
         rows: &[EpisodeMetrics],
     ) -> Result<Self, RunDirError> {
+        Self::start_with(path, metrics_header(agents, layout), rows)
+    }
+
+    /// Start `eval.csv`: the columns of `metrics.csv`, except that the first, `after_episodes`,
+    /// is the number of training episodes done when the evaluation episode ran.
+    pub fn start_eval(
+        path: &Path,
+        agents: &[String],
+        layout: &MetricsLayout,
+        rows: &[EpisodeMetrics],
+    ) -> Result<Self, RunDirError> {
+        let mut header = metrics_header(agents, layout);
+        header[0] = "after_episodes".into();
+        Self::start_with(path, header, rows)
+    }
+
+    fn start_with(path: &Path, header: Vec<String>, rows: &[EpisodeMetrics]) -> Result<Self, RunDirError> {
         let csv_err = |e: csv::Error| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() };
         let mut w = csv::Writer::from_writer(Vec::new());
-        w.write_record(metrics_header(agents, layout)).map_err(csv_err)?;
+        w.write_record(header).map_err(csv_err)?;
         for m in rows {
             w.write_record(metrics_record(m)).map_err(csv_err)?;
         }

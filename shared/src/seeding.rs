@@ -17,6 +17,9 @@ const ENV_STREAM: u64 = (1 << 63) | 0x656e76;
 /// Stream id of a centralized trainer's generator ("joint"), top bit set like the env's.
 const TRAINER_STREAM: u64 = (1 << 63) | 0x6a6f696e74;
 
+/// Stream id of the evaluation environment's generator ("eval"), top bit set like the env's.
+const EVAL_STREAM: u64 = (1 << 63) | 0x6576616c;
+
 fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -43,6 +46,14 @@ pub fn trainer_rng(run_seed: u64) -> Rng {
     stream_rng(run_seed, TRAINER_STREAM)
 }
 
+/// The generator of the greedy evaluation block run after `after` training episodes: the
+/// environment's (`agent = None`) or agent `id`'s. Apart from every training stream, so turning
+/// evaluation on changes no training episode.
+pub fn eval_rng(run_seed: u64, after: u64, agent: Option<usize>) -> Rng {
+    let who = agent.map_or(EVAL_STREAM, |id| EVAL_STREAM ^ splitmix64(id as u64 + 1));
+    stream_rng(run_seed, splitmix64(who) ^ after)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -55,5 +66,11 @@ mod tests {
         assert_ne!(a, agent_rng(7, 1).random::<u64>());
         assert_ne!(a, env_rng(7).random::<u64>());
         assert_ne!(a, agent_rng(8, 0).random::<u64>());
+        let e: u64 = eval_rng(7, 100, None).random();
+        assert_eq!(e, eval_rng(7, 100, None).random::<u64>());
+        assert_ne!(e, eval_rng(7, 200, None).random::<u64>());
+        assert_ne!(e, eval_rng(7, 100, Some(0)).random::<u64>());
+        assert_ne!(eval_rng(7, 100, Some(0)).random::<u64>(), eval_rng(7, 100, Some(1)).random::<u64>());
+        assert_ne!(e, env_rng(7).random::<u64>());
     }
 }

@@ -42,6 +42,10 @@ pub const FLAG_TRUNCATED: u32 = 2;
 pub const FLAG_SUCCESS: u32 = 4;
 /// The run is over: the agent process exits (the observation carries nothing else).
 pub const FLAG_SHUTDOWN: u32 = 8;
+/// A greedy evaluation episode: the agent acts with epsilon 0 from its evaluation generator,
+/// learns nothing, updates no recognizer and does not count the episode (its header carries the
+/// number of training episodes done).
+pub const FLAG_EVAL: u32 = 16;
 
 /// Identifies a message in the lockstep: the receiver rejects anything that does not match.
 #[repr(C)]
@@ -130,6 +134,11 @@ impl Observation {
 
     pub fn success(&self) -> bool {
         self.flags & FLAG_SUCCESS != 0
+    }
+
+    /// Part of a greedy evaluation episode (see [`FLAG_EVAL`]).
+    pub fn is_eval(&self) -> bool {
+        self.flags & FLAG_EVAL != 0
     }
 
     /// The episode is over (terminated or truncated): no action is expected.
@@ -270,6 +279,16 @@ impl Default for Observation {
 pub struct BeliefQuery {
     pub header: MessageHeader,
     pub about: u32,
+    /// 0 in a training episode; `1 + k` in evaluation episode `k` of the block run after
+    /// `header.episode` training episodes (those episodes share the header's number).
+    pub eval: u32,
+}
+
+/// Where an agent stands in the run's order of steps: evaluation episode `k` after `done`
+/// training episodes (header episode `done`, `eval = 1 + k`) comes after every step of
+/// training episode `done - 1` and before training episode `done`.
+pub fn step_order(episode: u64, eval: u32, step: u32) -> (u64, u32, u32) {
+    (if eval > 0 { episode.saturating_sub(1) } else { episode }, eval, step)
 }
 
 /// The answer: the observer's actual belief at exactly that step. `header.agent` is the
@@ -280,6 +299,8 @@ pub struct BeliefQuery {
 pub struct BeliefAnswer {
     pub header: MessageHeader,
     pub about: u32,
+    /// The question's `eval`.
+    pub eval: u32,
     pub belief: WireBelief,
 }
 

@@ -140,6 +140,11 @@ impl Environment for LeadFollowMaze {
         self.reset_with_goal(goal, obs);
     }
 
+    /// Evaluation episode `k` has goal `k mod exits`: a block covers the exits in turn.
+    fn reset_eval(&mut self, k: u64, _rng: &mut Rng, obs: &mut Observations) {
+        self.reset_with_goal((k % self.maze.n_exits() as u64) as usize, obs);
+    }
+
     fn step(&mut self, actions: &[ActionData], obs: &mut Observations, out: &mut Outcome) -> Result<(), EnvError> {
         if self.done {
             return Err(EnvError::EpisodeOver);

@@ -289,6 +289,14 @@ impl Maze {
             .unwrap_or(0)
     }
 
+    /// The oracle team's score for `goal` under `rules`: every agent walks its shortest route
+    /// and pays for its own moves, and the team succeeds (the mean return per agent).
+    pub fn oracle_score(&self, goal: usize, rules: &maal_shared::config::MazeRules) -> f64 {
+        let starts: Vec<u32> = std::iter::once(self.leader_start).chain(self.follower_starts.iter().copied()).collect();
+        let moves: u32 = starts.iter().map(|&c| self.distance(goal, c)).sum();
+        rules.success_reward + rules.move_cost * moves as f64 / starts.len() as f64
+    }
+
     /// The map as text, with `marks` drawn over it (later marks win).
     pub fn render(&self, marks: &[(u32, char)]) -> String {
         let mut out = String::with_capacity((self.cols + 1) * self.rows);
@@ -335,6 +343,10 @@ mod tests {
         assert_eq!(m.distance(1, f), 4 + 13 + 1);
         assert_eq!(m.distance(2, f), 3 + 13 + 1);
         assert_eq!(m.oracle_steps(1), 18);
+        // each agent pays -0.01 per move of its own route: A 1 - 0.01 * (12 + 5) / 2
+        let rules = maal_shared::config::MazeRules::default();
+        assert!((m.oracle_score(0, &rules) - 0.915).abs() < 1e-12);
+        assert!((m.oracle_score(1, &rules) - 0.855).abs() < 1e-12);
         assert_eq!(m.oracle_steps(3), 11);
     }
 
