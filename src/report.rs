@@ -49,6 +49,10 @@ pub fn group_label(c: &TrainConfig) -> String {
     let maze =
         c.maze.as_ref().and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
     let maze = if maze == "default" { String::new() } else { format!(" [{maze}]") };
+    let maze = match &c.tag {
+        Some(t) => format!(" {{{t}}}{maze}"),
+        None => maze,
+    };
     if c.is_maal() {
         format!("{} beta={} {}{maze}", c.method_name(), c.beta, c.pi.name())
     } else {

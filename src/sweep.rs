@@ -45,6 +45,22 @@ struct SweepFile {
     episodes: Option<u64>,
     #[serde(default)]
     base: Option<toml::Table>,
+    /// Named variants of `[base]` (an ablation): `[variants.NAME]` holds `TrainConfig` fields
+    /// laid over `[base]` (tables merge key by key); every other axis runs for each variant.
+    #[serde(default)]
+    variants: Option<toml::Table>,
+}
+
+/// `over`'s keys laid over `into`, merging tables key by key.
+fn merge(into: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (into.get_mut(k), v) {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
+            _ => {
+                into.insert(k.clone(), v.clone());
+            }
+        }
+    }
 }
 
 /// One run of a sweep.
@@ -111,15 +127,74 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
         parse_names(&f.recognizers, RecognizerKind::parse, "recognizer", &RecognizerKind::ALL.map(|m| m.name()), &at)?;
     let seeds = if f.seeds.is_empty() { vec![0] } else { f.seeds.clone() };
     let mazes = if f.mazes.is_empty() { vec!["default".to_string()] } else { f.mazes.clone() };
-    let base: TrainConfig = match &f.base {
-        Some(t) => t.clone().try_into().map_err(|e| anyhow::anyhow!("sweep file {}: [base]: {e}", path.display()))?,
-        None => TrainConfig::default(),
-    };
-    // a recognizer `[base]` names is kept (else each method brings its own)
-    let base_recognizer = f.base.as_ref().filter(|t| t.contains_key("recognizer")).map(|_| base.recognizer);
-    let dir = path.parent().unwrap_or(Path::new("."));
+    let base_table = f.base.clone().unwrap_or_default();
+    // one unnamed variant without `[variants]`
+    let mut variants: Vec<(Option<String>, toml::Table)> = Vec::new();
+    match &f.variants {
+        None => variants.push((None, base_table.clone())),
+        Some(v) => {
+            if v.is_empty() {
+                bail!("{}: [variants] names no variant", path.display());
+            }
+            for (name, over) in v {
+                let ok = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || "-.".contains(c));
+                if !ok {
+                    bail!("{}: variant name {name:?}: use letters, digits, '-' and '.'", path.display());
+                }
+                let toml::Value::Table(over) = over else {
+                    bail!("{}: [variants.{name}] must be a table of TrainConfig fields", path.display());
+                };
+                let mut t = base_table.clone();
+                merge(&mut t, over);
+                variants.push((Some(name.clone()), t));
+            }
+        }
+    }
     let mut runs = Vec::new();
-    for maze in &mazes {
+    for (variant, table) in &variants {
+        let what = variant.as_ref().map_or("[base]".to_string(), |v| format!("[variants.{v}] over [base]"));
+        let base: TrainConfig =
+            table.clone().try_into().map_err(|e| anyhow::anyhow!("sweep file {}: {what}: {e}", path.display()))?;
+        let base = TrainConfig { tag: variant.clone(), ..base };
+        let base_recognizer = table.contains_key("recognizer").then_some(base.recognizer);
+        expand_variant(
+            path,
+            &text,
+            &f,
+            &base,
+            base_recognizer,
+            &methods,
+            &betas,
+            &pis,
+            &recognizers,
+            &seeds,
+            &mazes,
+            &mut runs,
+        )?;
+    }
+    Ok(runs)
+}
+
+/// The runs of one variant (`base` already holds it), appended to `runs`.
+#[allow(clippy::too_many_arguments)]
+fn expand_variant(
+    path: &Path,
+    text: &str,
+    f: &SweepFile,
+    base: &TrainConfig,
+    base_recognizer: Option<RecognizerKind>,
+    methods: &[Method],
+    betas: &[f64],
+    pis: &[PiMode],
+    recognizers: &[(RecognizerKind, std::ops::Range<usize>)],
+    seeds: &[u64],
+    mazes: &[String],
+    runs: &mut Vec<SweepRun>,
+) -> Result<()> {
+    let at = |span: std::ops::Range<usize>| format!("{}, line {}", path.display(), line_of(text, span.start));
+    let variant = base.tag.as_ref().map_or(String::new(), |v| format!("_{v}"));
+    let dir = path.parent().unwrap_or(Path::new("."));
+    for maze in mazes {
         let (maze_path, maze_tag) = if base.env.kind == maal_shared::config::EnvKind::SimpleNavigation {
             (None, base.env.kind.name().to_string())
         } else if maze == "default" {
@@ -129,7 +204,7 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
             let tag = p.file_stem().map_or("maze".into(), |s| s.to_string_lossy().to_string());
             (Some(p), tag)
         };
-        for &method in &methods {
+        for &method in methods {
             let combos: Vec<(f64, PiMode)> = if method.is_maal() {
                 betas.iter().flat_map(|&b| pis.iter().map(move |&p| (b, p))).collect()
             } else {
@@ -141,7 +216,7 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
                 vec![base_recognizer.filter(|r| offered.contains(r)).unwrap_or(own)]
             } else {
                 let mut v = Vec::new();
-                for (kind, span) in &recognizers {
+                for (kind, span) in recognizers {
                     if offered.contains(kind) {
                         v.push(*kind);
                     } else if recognizers.len() == 1 {
@@ -163,7 +238,7 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
             };
             for (beta, pi) in combos {
                 for &recognizer in &method_recognizers {
-                    for &seed in &seeds {
+                    for &seed in seeds {
                         let mut c = base.clone();
                         c.apply_method(method);
                         c.recognizer = recognizer;
@@ -182,9 +257,9 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
                         let tag = if recognizer == own { String::new() } else { format!("_{}", recognizer.name()) };
                         let name = if algorithm.is_joint() {
                             // a baseline has no beta, no P^i and no recognizer
-                            format!("{maze_tag}_{}_seed{seed}", method.name())
+                            format!("{maze_tag}{variant}_{}_seed{seed}", method.name())
                         } else {
-                            format!("{maze_tag}_{}{tag}_beta{beta}_{}_seed{seed}", method.name(), pi.name())
+                            format!("{maze_tag}{variant}_{}{tag}_beta{beta}_{}_seed{seed}", method.name(), pi.name())
                         };
                         runs.push(SweepRun { name, config: c });
                     }
@@ -192,7 +267,7 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
             }
         }
     }
-    Ok(runs)
+    Ok(())
 }
 
 /// What to do with a run's folder.

@@ -122,6 +122,46 @@ fn an_interrupted_sweep_finishes_with_the_same_results() {
     assert!(again.iter().all(|s| s.1 == RunState::Finished));
 }
 
+/// `[variants.NAME]` lays its fields over `[base]` (tables merge key by key), names the runs
+/// and tags their configs, so `maal report` keeps the variants apart.
+#[test]
+fn variants_lay_their_fields_over_base_and_are_reported_apart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("v.toml");
+    std::fs::write(
+        &file,
+        "methods = [\"ql-maal\", \"iql\"]\nseeds = [0, 1]\nepisodes = 300\n[base]\neval_every = 100\n[base.learner]\nalpha = 0.3\ngamma = 0.9\n\
+         [variants.paper]\nlearner = { alpha = 0.1 }\n[variants.fast]\nlearner = { alpha = 0.5, hindsight = true }\n",
+    )
+    .unwrap();
+    let runs = expand(&file).unwrap();
+    assert_eq!(runs.len(), 2 * 2 * 2);
+    let paper = runs.iter().find(|r| r.name == "default_paper_ql-maal_beta0.01_observer-model_seed1").unwrap();
+    assert_eq!((paper.config.learner.alpha, paper.config.learner.gamma, paper.config.eval_every), (0.1, 0.9, 100));
+    assert_eq!(paper.config.tag.as_deref(), Some("paper"));
+    let fast = runs.iter().find(|r| r.name == "default_fast_iql_beta0_observer-model_seed0").unwrap();
+    assert_eq!((fast.config.learner.alpha, fast.config.learner.gamma), (0.5, 0.9));
+    run(&runs, &opts(tmp.path().join("out").as_path())).unwrap();
+    let rows = maal::report::table(&maal::report::load_runs(&tmp.path().join("out")).unwrap());
+    let labels: Vec<&str> = rows.iter().map(|r| r.label.as_str()).collect();
+    assert_eq!(
+        labels,
+        [
+            "iql {fast}",
+            "iql {paper}",
+            "ql-maal beta=0.01 observer-model {fast}",
+            "ql-maal beta=0.01 observer-model {paper}"
+        ]
+    );
+    assert!(rows.iter().all(|r| r.seeds == 2 && r.greedy.is_some()));
+    std::fs::write(&file, "methods = [\"ql\"]\n[variants.\"a b\"]\nlearner = { alpha = 0.5 }\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("variant name \"a b\""), "{e}");
+    std::fs::write(&file, "methods = [\"ql\"]\n[variants.x]\nlearner = { alpah = 0.5 }\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("[variants.x] over [base]") && e.contains("alpah"), "{e}");
+}
+
 #[test]
 fn bad_sweep_files_name_the_line() {
     let tmp = tempfile::tempdir().unwrap();

@@ -110,10 +110,21 @@ struct Episode {
     prev: Option<(usize, usize)>,
     /// A greedy evaluation episode (`FLAG_EVAL`): nothing is learned, nothing counted.
     eval: bool,
+    /// The episode's tabular transitions, for `backward_replay` and `hindsight`.
+    trace: Vec<Transition>,
     /// DQN: the input at `t - 1`, and scratch for the input at `t`.
     prev_input: Vec<F>,
     input: Vec<F>,
     report: StepReport,
+}
+
+/// One tabular transition `(s, a, r_tilde, s', a')`; `next = None` when `s'` is terminal.
+#[derive(Debug, Clone, Copy)]
+struct Transition {
+    s: usize,
+    a: usize,
+    r: f64,
+    next: Option<(usize, Option<usize>)>,
 }
 
 /// The fields of the current observation that `act` needs after it borrowed the agent mutably.
@@ -192,8 +203,10 @@ impl MaalAgent {
         };
         let recognizers = (0..n)
             .map(|j| {
-                (j != id && spec.has_private_goal(j))
-                    .then(|| Recognizer::new(n_cells, n_goals, n_actions, config.recognizer_prior))
+                (j != id && spec.has_private_goal(j)).then(|| {
+                    Recognizer::new(n_cells, n_goals, n_actions, config.recognizer_prior)
+                        .with_decay(config.recognizer_decay)
+                })
             })
             .collect();
         let observers: Vec<usize> = (0..n).filter(|&j| j != id).collect();
@@ -264,6 +277,7 @@ impl MaalAgent {
                 prev_estimate: None,
                 prev: None,
                 eval: false,
+                trace: Vec::new(),
                 prev_input: Vec::new(),
                 input: Vec::new(),
                 report: StepReport::empty(id),
@@ -411,6 +425,7 @@ impl MaalAgent {
         self.ep.estimate = None;
         self.ep.prev_estimate = None;
         self.ep.prev = None;
+        self.ep.trace.clear();
         for rec in self.state.recognizers.iter_mut().flatten() {
             rec.discard_episode();
         }
@@ -650,24 +665,60 @@ impl MaalAgent {
             Some(self.state.q.epsilon_greedy(s, epsilon, &mut self.state.rng))
         };
         if let (Some((s0, a0)), false) = (self.ep.prev, self.frozen()) {
-            if let Some(v) = self.policy_valid.get_mut(s0) {
-                *v = false;
+            let step = Transition { s: s0, a: a0, r: r_tilde, next: (!obs.terminated()).then_some((s, action)) };
+            self.learn(step);
+            let l = &self.config.learner;
+            if l.backward_replay || l.hindsight {
+                self.ep.trace.push(step);
             }
-            let q = &mut self.state.q;
-            match self.learner {
-                Learner::Q(l) => l.update(q, s0, a0, r_tilde, (!obs.terminated()).then_some(s)),
-                Learner::Sarsa(l) => l.update(
-                    q,
-                    s0,
-                    a0,
-                    r_tilde,
-                    if obs.terminated() { None } else { Some((s, action.expect("chosen above"))) },
-                ),
-                Learner::Dqn => unreachable!("DQN steps in dqn_step"),
+            if done {
+                self.replay_episode();
             }
         }
         self.ep.prev = action.map(|a| (s, a));
         Ok(self.finish_act(&obs, r_tilde, klg, estimate, action))
+    }
+
+    /// One tabular update (Q-learning or SARSA) for `t`.
+    fn learn(&mut self, t: Transition) {
+        if let Some(v) = self.policy_valid.get_mut(t.s) {
+            *v = false;
+        }
+        let q = &mut self.state.q;
+        let alpha = self.config.alpha(self.ep.episode);
+        match self.learner {
+            Learner::Q(l) => QLearning { alpha, ..l }.update(q, t.s, t.a, t.r, t.next.map(|(s, _)| s)),
+            Learner::Sarsa(l) => {
+                let l = Sarsa { alpha, ..l };
+                l.update(q, t.s, t.a, t.r, t.next.map(|(s, a)| (s, a.expect("SARSA picks an action on truncation"))))
+            }
+            Learner::Dqn => unreachable!("DQN steps in dqn_step"),
+        }
+    }
+
+    /// The episode is over: replay its transitions from the last to the first
+    /// (`backward_replay`), and for a follower also relabelled with the revealed goal as its
+    /// prediction (`hindsight`; the state is `joint * (goals + 1) + prediction`).
+    fn replay_episode(&mut self) {
+        let mut trace = std::mem::take(&mut self.ep.trace);
+        let ng = self.spec.n_goals();
+        let revealed = match (self.has_goal(), self.leader) {
+            (false, Some(l)) if self.config.learner.hindsight && self.config.recognition_in_policy => {
+                Some(self.ep.obs.revealed_goals[l]).filter(|&g| g != NO_GOAL).map(|g| g as usize)
+            }
+            _ => None,
+        };
+        let relabel = |s: usize, g: usize| s - s % (ng + 1) + g;
+        for &t in trace.iter().rev() {
+            if self.config.learner.backward_replay {
+                self.learn(t);
+            }
+            if let Some(g) = revealed {
+                self.learn(Transition { s: relabel(t.s, g), next: t.next.map(|(s, a)| (relabel(s, g), a)), ..t });
+            }
+        }
+        trace.clear();
+        self.ep.trace = trace;
     }
 
     /// The bookkeeping after the action is chosen: the report, and the episode's end.
@@ -872,6 +923,76 @@ mod tests {
         let klg = (b / 0.5f64).ln();
         assert!((agent.report().legibility_gain - klg).abs() < 1e-12);
         assert!((agent.report().shaped_reward - 0.5 * klg).abs() < 1e-12);
+    }
+
+    /// A 2-step episode ending in reward 1, seen by agent `id` (the follower sees no goal; the
+    /// last observation reveals goal B).
+    fn play_episode(agent: &mut MaalAgent, id: usize) {
+        for (t, cells) in [[0, 0], [1, 1], [2, 2]].into_iter().enumerate() {
+            let mut o = obs(t as u32, cells, [1, 1]);
+            o.header.agent = id as u32;
+            if id != 0 {
+                o.goal = NO_GOAL;
+            }
+            if t == 2 {
+                o.reward = 1.0;
+                o.flags = FLAG_TERMINATED;
+                o.revealed_goals[0] = 1;
+            }
+            agent.observe(&o).unwrap();
+            agent.act().unwrap();
+        }
+    }
+
+    fn replay_config(backward_replay: bool, hindsight: bool) -> TrainConfig {
+        let mut c = TrainConfig { beta: 0.0, undecided_threshold: 0.9, ..Default::default() };
+        c.learner = maal_shared::config::LearnerConfig {
+            alpha: 1.0,
+            gamma: 1.0,
+            epsilon_start: 0.0,
+            epsilon_end: 0.0,
+            initial_q: 0.0,
+            backward_replay,
+            hindsight,
+            ..Default::default()
+        };
+        c
+    }
+
+    /// One-step Q-learning moves the final reward back one state per episode; the backward
+    /// replay carries it to the first state at once. Leader states are `joint * 2 + goal`, the
+    /// joint cell `leader + 3 * follower`.
+    #[test]
+    fn backward_replay_carries_the_reward_to_the_first_state() {
+        for replay in [false, true] {
+            let mut a = MaalAgent::new(0, &spec(), &replay_config(replay, false), None).unwrap();
+            play_episode(&mut a, 0);
+            let q = &a.state().q;
+            let (s0, s1) = (1, (1 + 3) * 2 + 1); // joint 0 and 4, goal B
+            let a0 = (0..2).find(|&k| q.get(s1, k) == 1.0).expect("the last step learned its reward");
+            let first = q.row(s0).iter().copied().fold(f64::MIN, f64::max);
+            assert_eq!(first, if replay { 1.0 } else { 0.0 }, "replay {replay}: {a0}");
+        }
+    }
+
+    /// A follower that stayed undecided learns, in hindsight, what to do when it predicts the
+    /// revealed goal: states `joint * 3 + B` gain the episode's values; the undecided ones keep
+    /// only what the episode itself taught.
+    #[test]
+    fn hindsight_teaches_the_revealed_goal_slot() {
+        for hindsight in [false, true] {
+            let mut f = MaalAgent::new(1, &spec(), &replay_config(false, hindsight), None).unwrap();
+            play_episode(&mut f, 1);
+            let q = &f.state().q;
+            let best = |s: usize| q.row(s).iter().copied().fold(f64::MIN, f64::max);
+            let (j0, j1) = (0, 1 + 3);
+            // what happened: undecided (slot 2) at both steps
+            assert_eq!(best(j1 * 3 + 2), 1.0);
+            assert_eq!(best(j0 * 3 + 2), 0.0, "one-step learning");
+            // relabelled with goal B (slot 1), replayed from the last step
+            assert_eq!((best(j1 * 3 + 1), best(j0 * 3 + 1)), if hindsight { (1.0, 1.0) } else { (0.0, 0.0) });
+            assert_eq!(best(j0 * 3), 0.0, "goal A's slot is untouched");
+        }
     }
 
     #[test]

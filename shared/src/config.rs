@@ -338,8 +338,12 @@ impl Method {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LearnerConfig {
-    /// Step size alpha.
+    /// Step size alpha (at the first episode).
     pub alpha: f64,
+    /// Step size at the last episode: alpha falls linearly from `alpha` to `alpha_end` over
+    /// the run (`None` keeps it constant).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha_end: Option<f64>,
     /// Discount gamma.
     pub gamma: f64,
     /// Exploration rate at the first episode.
@@ -352,17 +356,29 @@ pub struct LearnerConfig {
     /// cost and a reward only when the whole team arrives, a zero-initialised table learns to
     /// stand still before random exploration ever finds the team's success.
     pub initial_q: f64,
+    /// At the episode's end, replay its transitions once more from the last to the first
+    /// (tabular learners): a success reaches the episode's first state in one pass, where
+    /// one-step updates move it back one state per visit.
+    pub backward_replay: bool,
+    /// At the episode's end, a follower also learns from its transitions relabelled with the
+    /// revealed goal as its predicted goal: what to do when its prediction is right, from
+    /// every episode, right or wrong. Tabular learners whose policy sees the prediction only
+    /// (under `iql` there is nothing to relabel, and it does nothing).
+    pub hindsight: bool,
 }
 
 impl Default for LearnerConfig {
     fn default() -> Self {
         LearnerConfig {
             alpha: 0.1,
+            alpha_end: None,
             gamma: 0.95,
             epsilon_start: 1.0,
             epsilon_end: 0.01,
             epsilon_decay_fraction: 0.5,
             initial_q: 1.0,
+            backward_replay: false,
+            hindsight: false,
         }
     }
 }
@@ -604,6 +620,10 @@ impl EnvConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
+    /// A free label (a sweep's variant name): `maal report` groups runs by it; it changes
+    /// nothing in the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tag: Option<String>,
     /// Shorthand for `algorithm`, `recognizer` and `recognition_in_policy` (and whether the
     /// legibility reward is on); absent when those were chosen one by one.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -630,6 +650,10 @@ pub struct TrainConfig {
     pub learner: LearnerConfig,
     /// Dirichlet prior (pseudo-count per action) of the recognizer's `pi_hat`.
     pub recognizer_prior: f64,
+    /// Forgetting of the Dirichlet recognizer: at every revealed episode the counts so far are
+    /// multiplied by `1 - recognizer_decay`, so `pi_hat` follows the observed agent's current
+    /// policy (an effective memory of about `1 / recognizer_decay` episodes); 0 keeps all.
+    pub recognizer_decay: f64,
     /// Softmax temperature of the leader's own policy in the `observer-model` estimator.
     pub observer_model_temperature: f64,
     /// Boltzmann temperature of the goal-directed observer model in `action-inference`.
@@ -676,6 +700,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
+            tag: None,
             method: Some(Method::QlMaal),
             algorithm: Algorithm::QLearning,
             recognizer: RecognizerKind::Dirichlet,
@@ -690,6 +715,7 @@ impl Default for TrainConfig {
             rules: MazeRules::default(),
             learner: LearnerConfig::default(),
             recognizer_prior: 0.1,
+            recognizer_decay: 0.0,
             observer_model_temperature: 0.05,
             action_inference_temperature: 0.5,
             undecided_threshold: crate::belief::DEFAULT_UNDECIDED_THRESHOLD,
@@ -917,6 +943,11 @@ impl TrainConfig {
         if !(l.alpha > 0.0 && l.alpha <= 1.0) {
             return bad(format!("learner.alpha must be in (0, 1], got {}", l.alpha));
         }
+        if let Some(a) = l.alpha_end {
+            if !(a > 0.0 && a <= 1.0) {
+                return bad(format!("learner.alpha_end must be in (0, 1], got {a}"));
+            }
+        }
         if !l.initial_q.is_finite() {
             return bad(format!("learner.initial_q must be a number, got {}", l.initial_q));
         }
@@ -940,6 +971,9 @@ impl TrainConfig {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{k} must be positive, got {v}"));
             }
+        }
+        if !(0.0..1.0).contains(&self.recognizer_decay) {
+            return bad(format!("recognizer_decay must be in [0, 1), got {}", self.recognizer_decay));
         }
         if !(self.undecided_threshold > 0.0 && self.undecided_threshold <= 1.0) {
             return bad(format!("undecided_threshold must be in (0, 1], got {}", self.undecided_threshold));
@@ -1074,6 +1108,18 @@ impl TrainConfig {
         done / self.eval_every + (done == self.episodes && !done.is_multiple_of(self.eval_every)) as u64
     }
 
+    /// The tabular step size at `episode` (see [`LearnerConfig::alpha_end`]).
+    pub fn alpha(&self, episode: u64) -> f64 {
+        let l = &self.learner;
+        match l.alpha_end {
+            None => l.alpha,
+            Some(end) => {
+                let frac = (episode as f64 / (self.episodes.max(2) - 1) as f64).min(1.0);
+                l.alpha + (end - l.alpha) * frac
+            }
+        }
+    }
+
     /// Epsilon at `episode` (linear decay, then constant).
     pub fn epsilon(&self, episode: u64) -> f64 {
         let l = &self.learner;
@@ -1204,6 +1250,23 @@ mod tests {
         assert_eq!((c.method, c.recognizer), (Some(Method::Scripted), RecognizerKind::Boltzmann));
         let c = read("algorithm = \"scripted\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
         assert_eq!((c.recognizer, c.method_name().as_str()), (RecognizerKind::Boltzmann, "scripted"));
+    }
+
+    #[test]
+    fn alpha_schedule() {
+        let mut c = TrainConfig { episodes: 101, ..Default::default() };
+        assert_eq!((c.alpha(0), c.alpha(100)), (0.1, 0.1));
+        c.learner.alpha = 0.5;
+        c.learner.alpha_end = Some(0.1);
+        assert_eq!(c.alpha(0), 0.5);
+        assert!((c.alpha(50) - 0.3).abs() < 1e-12);
+        assert!((c.alpha(100) - 0.1).abs() < 1e-12);
+        c.learner.alpha_end = Some(0.0);
+        assert!(c.validate().unwrap_err().to_string().contains("learner.alpha_end"));
+        let back: TrainConfig =
+            toml::from_str(&TrainConfig { recognizer_decay: 0.01, ..Default::default() }.to_toml()).unwrap();
+        assert_eq!(back.recognizer_decay, 0.01);
+        assert!(TrainConfig { recognizer_decay: 1.0, ..Default::default() }.validate().is_err());
     }
 
     #[test]
