@@ -95,37 +95,81 @@ fn tempfile_dir() -> Result<std::path::PathBuf> {
     Ok(d)
 }
 
-/// `maal bench ipc`: the multi-process runtime against the in-process run of the same training.
+/// `maal bench ipc`: per row, a raw iceoryx2 lockstep of the same shape (processes, services,
+/// payload lengths, wait strategy; no MAAL work; [`crate::bench_raw`]), then the multi-process
+/// runtime on the same training, then the in-process run. The figure that counts is the ratio
+/// of the runtime's median step to the raw one's, measured back to back in the same command
+/// (absolute times on these machines move by 2x from run to run).
 pub fn run_ipc(episodes: u64) -> Result<String> {
+    use crate::bench_raw::{run_env, RawCase};
     use crate::launch::{fresh_run_id, launch, sibling_bin_dir, LaunchPlan};
+    use maal_shared::config::EnvKind;
     use maal_shared::transport::WaitStrategy;
+    use maal_shared::wire::WireLayout;
 
     let mut out = format!(
-        "maal bench ipc --episodes {episodes}   (ql-maal beta 0.01, default maze; env-server + k agent processes on this machine)\n"
+        "maal bench ipc --episodes {episodes}   (ql-maal beta 0.01 on the default maze, scripted on Simple Navigation; env-server + one process per agent on this machine)\n"
     );
     out.push_str(&format!(
-        "{:<4} {:<17} {:<6} {:>10} {:>10} {:>12} {:>10} {:>14}\n",
-        "k", "P^i", "wait", "median us", "p99 us", "env steps/s", "seconds", "vs in-process"
+        "{:<6} {:<3} {:<15} {:<6} {:>10} {:>9} {:>10} {:>9} {:>7} {:>7} {:>12} {:>9} {:>8}\n",
+        "domain",
+        "k",
+        "P^i",
+        "wait",
+        "raw med",
+        "raw p99",
+        "maal med",
+        "maal p99",
+        "med x",
+        "p99 x",
+        "env steps/s",
+        "seconds",
+        "vs in-p"
     ));
     let tmp = tempfile_dir()?;
     let mut per_250k = Vec::new();
-    let cases: Vec<(usize, PiMode, WaitStrategy)> = [1, 2, 4]
-        .into_iter()
-        .flat_map(|k| [WaitStrategy::Yield, WaitStrategy::Event].map(move |w| (k, PiMode::ObserverModel, w)))
-        .chain([(1, PiMode::Centralized, WaitStrategy::Yield)])
-        .collect();
-    for (k, pi, wait) in cases {
-        let config = TrainConfig { pi, episodes, followers: Some(k), checkpoint_every: episodes, ..Default::default() };
+    let mut cases: Vec<(EnvKind, usize, PiMode, WaitStrategy)> = Vec::new();
+    for k in [1, 4] {
+        for pi in [PiMode::ObserverModel, PiMode::Centralized] {
+            for w in [WaitStrategy::Yield, WaitStrategy::Event] {
+                cases.push((EnvKind::Maze, k, pi, w));
+            }
+        }
+    }
+    for w in [WaitStrategy::Yield, WaitStrategy::Event] {
+        cases.push((EnvKind::SimpleNavigation, 2, PiMode::ObserverModel, w));
+    }
+    for (domain, k, pi, wait) in cases {
+        let config = match domain {
+            EnvKind::Maze => {
+                TrainConfig { pi, episodes, followers: Some(k), checkpoint_every: episodes, ..Default::default() }
+            }
+            _ => {
+                let mut c = TrainConfig { episodes: episodes / 10, checkpoint_every: episodes, ..Default::default() };
+                c.env.kind = domain;
+                c.apply_method(Method::Scripted);
+                c.beta = 0.01;
+                c.pi = pi;
+                c.fit_action_space();
+                c
+            }
+        };
+        let spec = maal_env_server::domains::build(&config)?.spec().clone();
+        let layout = WireLayout::of(&spec);
+        let n = spec.n_agents();
+        let raw = RawCase { layout, wait, query: pi == PiMode::Centralized, steps: 20_000 };
+        let raw = run_env(&raw, &fresh_run_id(), &std::env::current_exe()?);
         let t0 = Instant::now();
+        let name = format!("{}-{k}-{}-{}", domain.name(), pi.name(), wait.name());
         let inproc = train_in_process(
             &config,
-            &tmp.join(format!("ip-{k}-{}", pi.name())),
+            &tmp.join(format!("ip-{name}")),
             &SessionOptions { quiet: true, ..Default::default() },
         );
         let in_secs = t0.elapsed().as_secs_f64();
         let plan = LaunchPlan {
-            config,
-            out: tmp.join(format!("mp-{k}-{}-{}", pi.name(), wait.name())),
+            config: config.clone(),
+            out: tmp.join(format!("mp-{name}")),
             resume: false,
             run_id: fresh_run_id(),
             wait,
@@ -134,8 +178,15 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
             measure_exchange: true,
         };
         let t0 = Instant::now();
-        match (inproc, launch(&plan)) {
-            (Ok(_), Ok(s)) => {
+        let label = format!(
+            "{:<6} {:<3} {:<15} {:<6}",
+            if domain == EnvKind::Maze { "maze" } else { "nav" },
+            n - 1,
+            pi.name(),
+            wait.name()
+        );
+        match (raw, inproc, launch(&plan)) {
+            (Ok(r), Ok(_), Ok(s)) => {
                 let secs = t0.elapsed().as_secs_f64();
                 let l = s.exchange_us.unwrap_or(maal_env_server::session::LatencySummary {
                     median: 0.0,
@@ -143,27 +194,33 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
                     samples: 0,
                 });
                 out.push_str(&format!(
-                    "{k:<4} {:<17} {:<6} {:>10.1} {:>10.1} {:>12.0} {:>10.2} {:>13.1}x\n",
-                    pi.name(),
-                    wait.name(),
+                    "{label} {:>10.1} {:>9.1} {:>10.1} {:>9.1} {:>6.2}x {:>6.2}x {:>12.0} {:>9.2} {:>7.1}x\n",
+                    r.median,
+                    r.p99,
                     l.median,
                     l.p99,
+                    l.median / r.median.max(1e-9),
+                    l.p99 / r.p99.max(1e-9),
                     s.env_steps_per_s,
                     secs,
                     secs / in_secs
                 ));
-                if k == 1 && wait == WaitStrategy::Yield {
-                    per_250k.push((pi, secs * 250_000.0 / episodes as f64));
+                if domain == EnvKind::Maze && k == 1 && wait == WaitStrategy::Yield {
+                    per_250k.push((pi, secs * 250_000.0 / config.episodes as f64));
                 }
             }
-            (a, b) => {
-                let why = a.err().or(b.err()).map(|e| format!("{e:#}")).unwrap_or_default();
-                out.push_str(&format!("{k:<4} {:<17} {:<6} failed: {why}\n", pi.name(), wait.name()));
+            (a, b, c) => {
+                let why = a.err().or(b.err()).or(c.err()).map(|e| format!("{e:#}")).unwrap_or_default();
+                out.push_str(&format!("{label} failed: {why}\n"));
             }
         }
     }
+    out.push_str("raw: a bare iceoryx2 lockstep of the same processes, services, payloads and wait; maal: the env-server's round trip of a real step (observations out, every action and report back); x: maal / raw\n");
     for (pi, s) in per_250k {
-        out.push_str(&format!("k 1, yield, {}: {s:.0} s per 250k episodes (extrapolated; target < 60 s decentralized, < 90 s centralized)\n", pi.name()));
+        out.push_str(&format!(
+            "maze, k 1, yield, {}: {s:.0} s per 250k episodes (extrapolated from this run; target <= 30 s)\n",
+            pi.name()
+        ));
     }
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(out)

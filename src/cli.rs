@@ -208,6 +208,7 @@ impl TrainArgs {
         if let Some(m) = &self.maze {
             c.maze = Some(m.clone());
         }
+        c.apply_smoke_cap();
         c.validate().map_err(|e| {
             anyhow::anyhow!(
                 "{e} (check the flags{})",

@@ -190,6 +190,8 @@ pub fn launch_claimed(plan: &LaunchPlan, _claim: RunIdClaim) -> Result<RunSummar
     if plan.measure_exchange {
         env_args.push("--measure-exchange".into());
     }
+    // the launcher prints the run's summary itself, once
+    env_args.push("--no-summary".into());
     procs.push(spawn(&plan.bin_dir.join("env-server"), &env_args, "env-server")?);
     for (k, a) in spec.agents.iter().enumerate() {
         let role = if a.role == Role::Leader { "leader" } else { "follower" };

@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod bench_nn;
+pub mod bench_raw;
 pub mod cli;
 pub mod joint;
 pub mod launch;

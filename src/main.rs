@@ -123,6 +123,22 @@ enum Command {
         #[arg(long)]
         updates: Option<u32>,
     },
+    /// One agent process of `maal bench ipc`'s raw iceoryx2 lockstep (started by the bench)
+    #[command(hide = true)]
+    BenchRawAgent {
+        #[arg(long)]
+        run_id: String,
+        #[arg(long)]
+        id: usize,
+        #[arg(long)]
+        agents: usize,
+        #[arg(long)]
+        wait: maal_shared::transport::WaitStrategy,
+        #[arg(long)]
+        step_len: usize,
+        #[arg(long)]
+        query: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -226,13 +242,21 @@ fn run() -> Result<()> {
         Command::Particle { command: ParticleCommand::Replay { traces } } => {
             print!("{}", maal::particle::replay_traces(&traces)?)
         }
+        Command::BenchRawAgent { run_id, id, agents, wait, step_len, query } => {
+            maal::bench_raw::run_agent(&run_id, id, agents, wait, step_len, query)?
+        }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
-        Command::Bench { target, episodes, updates } => match target.as_str() {
-            "nn" => print!("{}", maal::bench_nn::bench(updates.unwrap_or(2000))?),
-            "ipc" => print!("{}", maal::bench::run_ipc(episodes.unwrap_or(3000))?),
-            "particle" => print!("{}", maal::particle::bench(episodes.unwrap_or(20_000))?),
-            _ => print!("{}", maal::bench::run(episodes.unwrap_or(250_000))?),
-        },
+        Command::Bench { target, episodes, updates } => {
+            // the README check's smoke form caps the defaults (MAAL_SMOKE_EPISODES)
+            let cap =
+                |default: u64| episodes.unwrap_or(maal_shared::config::smoke_cap().map_or(default, |k| k.min(default)));
+            match target.as_str() {
+                "nn" => print!("{}", maal::bench_nn::bench(updates.unwrap_or(cap(2000) as u32))?),
+                "ipc" => print!("{}", maal::bench::run_ipc(cap(3000))?),
+                "particle" => print!("{}", maal::particle::bench(cap(20_000))?),
+                _ => print!("{}", maal::bench::run(cap(250_000))?),
+            }
+        }
     }
     Ok(())
 }

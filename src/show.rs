@@ -122,6 +122,49 @@ pub fn draw(maze: &Maze, t: &Trajectory) -> String {
     maze.render(&marks)
 }
 
+/// The agents' names in a trajectory: `leader`, then `follower` or `follower1`...
+fn agent_names(t: &Trajectory) -> Vec<String> {
+    let n = t.cells.first().map_or(0, |c| c.len());
+    (0..n)
+        .map(|k| match (k, n) {
+            (0, _) => "leader".to_string(),
+            (_, 2) => "follower".to_string(),
+            _ => format!("follower{k}"),
+        })
+        .collect()
+}
+
+/// A route as `(row,col)` cells (an exit as its letter, a start as `L`/`F` with its cell), a
+/// stay of several steps as `x<steps>`: `L(1,3) (1,4)=B`.
+pub fn route(maze: &Maze, cells: impl Iterator<Item = u32>) -> String {
+    let mut parts: Vec<(u32, usize)> = Vec::new();
+    for c in cells {
+        match parts.last_mut() {
+            Some((last, k)) if *last == c => *k += 1,
+            _ => parts.push((c, 1)),
+        }
+    }
+    parts
+        .iter()
+        .map(|&(c, k)| {
+            let (r, col) = maze.position(c);
+            let mut p = format!("({r},{col})");
+            if let Some(g) = maze.exit_of(c) {
+                p.push_str(&format!("={}", maze.exit_letters[g]));
+            } else if c == maze.leader_start {
+                p = format!("L{p}");
+            } else if maze.follower_starts.contains(&c) {
+                p = format!("F{p}");
+            }
+            if k > 1 {
+                p.push_str(&format!("x{k}"));
+            }
+            p
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// The text `maal show` prints.
 pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String> {
     let mut s = String::new();
@@ -185,6 +228,10 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
                     }
                 )?;
                 s.push_str(&draw(&maze, t));
+                // every cell in words too: a route over start and exit cells leaves no mark
+                for (k, name) in agent_names(t).iter().enumerate() {
+                    writeln!(s, "{name} route: {}", route(&maze, t.cells.iter().map(|c| c[k])))?;
+                }
                 s.push('\n');
             }
             s.push_str("* leader, + follower, @ both\n");

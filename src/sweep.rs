@@ -253,6 +253,7 @@ fn expand_variant(
                         if let Some(e) = f.episodes {
                             c.episodes = e;
                         }
+                        c.apply_smoke_cap();
                         c.validate().map_err(|e| anyhow::anyhow!("sweep file {}: {e}", path.display()))?;
                         let tag = if recognizer == own { String::new() } else { format!("_{}", recognizer.name()) };
                         let name = if algorithm.is_joint() {

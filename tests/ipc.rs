@@ -81,6 +81,28 @@ fn multi_process_runs_equal_in_process_runs() {
     }
 }
 
+/// `maal bench ipc`'s raw baseline: a bare lockstep of the real shape (env + one process per
+/// agent, the run's services and payload lengths) times every step, with and without the
+/// centralized query, in both wait strategies, and leaves no process or file behind.
+#[test]
+fn the_raw_lockstep_baseline_runs_every_step_and_cleans_up() {
+    use maal::bench_raw::{run_env, RawCase};
+    use maal_shared::transport::WaitStrategy;
+    let _serial = serial();
+    let config = maal_shared::config::TrainConfig { followers: Some(2), ..Default::default() };
+    let spec = maal_env_server::domains::build(&config).unwrap().spec().clone();
+    let layout = maal_shared::wire::WireLayout::of(&spec);
+    for (wait, query) in [(WaitStrategy::Yield, false), (WaitStrategy::Yield, true), (WaitStrategy::Event, true)] {
+        let id = run_id(&format!("raw-{}-{query}", wait.name()));
+        let case = RawCase { layout: layout.clone(), wait, query, steps: 500 };
+        let l = run_env(&case, &id, &bin("maal")).unwrap();
+        assert_eq!(l.samples, 500, "{wait:?} {query}");
+        assert!(l.median > 0.0 && l.p99 >= l.median, "{l:?}");
+        assert!(run_files(&id).is_empty(), "iceoryx2 files of {id} left: {:?}", run_files(&id));
+        assert_eq!(processes_of(&id), 0, "raw agents of {id} still running");
+    }
+}
+
 #[test]
 fn two_runs_at_once_do_not_see_each_other() {
     let _serial = serial();

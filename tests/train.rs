@@ -260,6 +260,13 @@ fn cli_train_then_show_then_refuse_to_overwrite() {
     assert!(msg.contains("PCR") && msg.contains("episodes/s"), "{msg}");
     let (ok, msg) = maal(&["show", "--run", out.to_str().unwrap()]);
     assert!(ok && msg.contains("goal A: success in") && msg.contains("goal B: success in"), "{msg}");
+    // the tiny maze has only start and exit cells, so the routes are also spelled out
+    assert!(msg.contains("leader route: L(1,3)") && msg.contains("follower route: F(1,2)"), "{msg}");
+    for goal in ["A", "B"] {
+        let block = msg.split(&format!("goal {goal}: ")).nth(1).unwrap();
+        let leader = block.lines().find(|l| l.starts_with("leader route:")).unwrap();
+        assert!(leader.split_whitespace().last().unwrap().contains(&format!("={goal}")), "{leader}");
+    }
     let (ok, msg) = maal(&[
         "train",
         "--maze",

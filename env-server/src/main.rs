@@ -40,6 +40,9 @@ struct Args {
     /// Time every lockstep round trip (median and p99 go to summary.json)
     #[arg(long)]
     measure_exchange: bool,
+    /// Print no closing summary (`maal launch` prints its own, with every process's memory)
+    #[arg(long)]
+    no_summary: bool,
 }
 
 /// Exit code after SIGINT/SIGTERM.
@@ -62,7 +65,7 @@ fn run(args: &Args) -> Result<()> {
     let result = run_session(&config, env.as_mut(), &mut link, &dir, &opts);
     link.shutdown();
     let summary = result.with_context(|| format!("run {} ({})", args.run_id, args.run_dir.display()))?;
-    if !args.quiet {
+    if !args.quiet && !args.no_summary {
         println!("{}", summary.to_text());
     }
     Ok(())

@@ -369,16 +369,19 @@ pub struct LearnerConfig {
 
 impl Default for LearnerConfig {
     fn default() -> Self {
+        // alpha 0.5 -> 0.05, epsilon over 20% of the run, hindsight: issue 10's ablation
+        // (experiments/maze-ablation.toml, experiments/RESULTS.md); the paper's learner was
+        // alpha 0.1 constant and epsilon over half the run
         LearnerConfig {
-            alpha: 0.1,
-            alpha_end: None,
+            alpha: 0.5,
+            alpha_end: Some(0.05),
             gamma: 0.95,
             epsilon_start: 1.0,
             epsilon_end: 0.01,
-            epsilon_decay_fraction: 0.5,
+            epsilon_decay_fraction: 0.2,
             initial_q: 1.0,
             backward_replay: false,
-            hindsight: false,
+            hindsight: true,
         }
     }
 }
@@ -715,7 +718,8 @@ impl Default for TrainConfig {
             rules: MazeRules::default(),
             learner: LearnerConfig::default(),
             recognizer_prior: 0.1,
-            recognizer_decay: 0.0,
+            // issue 10's ablation: the follower's recognizer forgets the early, random leader
+            recognizer_decay: 0.001,
             observer_model_temperature: 0.05,
             action_inference_temperature: 0.5,
             undecided_threshold: crate::belief::DEFAULT_UNDECIDED_THRESHOLD,
@@ -733,6 +737,25 @@ impl Default for TrainConfig {
             marl: MarlConfig::default(),
             central_v: CentralVConfig::default(),
             maddpg: MaddpgConfig::default(),
+        }
+    }
+}
+
+/// `MAAL_SMOKE_EPISODES`: the README check (`tools/check_readme.py`) sets it to run every
+/// example in a smoke form; every run `maal` starts (train, launch, sweep, bench) is then capped
+/// to that many episodes. Unset, or not a positive number, it changes nothing.
+pub const SMOKE_EPISODES_VAR: &str = "MAAL_SMOKE_EPISODES";
+
+/// The smoke cap on episodes, when [`SMOKE_EPISODES_VAR`] sets one.
+pub fn smoke_cap() -> Option<u64> {
+    std::env::var(SMOKE_EPISODES_VAR).ok()?.trim().parse().ok().filter(|&k: &u64| k > 0)
+}
+
+impl TrainConfig {
+    /// Cap the run to the smoke cap, if one is set (see [`SMOKE_EPISODES_VAR`]).
+    pub fn apply_smoke_cap(&mut self) {
+        if let Some(k) = smoke_cap() {
+            self.episodes = self.episodes.min(k);
         }
     }
 }
