@@ -103,6 +103,21 @@ fn the_raw_lockstep_baseline_runs_every_step_and_cleans_up() {
     }
 }
 
+/// Without `--quiet`, the launch prints the run's summary once (the launcher's, not the
+/// env-server's too).
+#[test]
+fn a_launch_prints_its_summary_once() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let id = run_id("once");
+    let out = tmp.path().join("r");
+    let o = maal(&["launch", "--run-id", &id, "--episodes", "30", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(stdout.matches("wall time").count(), 1, "{stdout}");
+    assert_eq!(stdout.matches("last 3 episodes").count(), 1, "{stdout}");
+}
+
 #[test]
 fn two_runs_at_once_do_not_see_each_other() {
     let _serial = serial();

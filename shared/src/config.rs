@@ -1278,6 +1278,11 @@ mod tests {
     #[test]
     fn alpha_schedule() {
         let mut c = TrainConfig { episodes: 101, ..Default::default() };
+        // the default: 0.5 falling to 0.05 over the run
+        assert_eq!(c.alpha(0), 0.5);
+        assert!((c.alpha(100) - 0.05).abs() < 1e-12);
+        c.learner.alpha = 0.1;
+        c.learner.alpha_end = None;
         assert_eq!((c.alpha(0), c.alpha(100)), (0.1, 0.1));
         c.learner.alpha = 0.5;
         c.learner.alpha_end = Some(0.1);
@@ -1294,7 +1299,10 @@ mod tests {
 
     #[test]
     fn epsilon_schedule() {
-        let c = TrainConfig { episodes: 100, ..Default::default() };
+        let mut c = TrainConfig { episodes: 100, ..Default::default() };
+        // the default: 1.0 to 0.01 over the first 20% of the episodes
+        assert!((c.epsilon(10) - 0.505).abs() < 1e-12);
+        c.learner.epsilon_decay_fraction = 0.5;
         assert_eq!(c.epsilon(0), 1.0);
         assert!((c.epsilon(25) - 0.505).abs() < 1e-12);
         assert!((c.epsilon(99) - 0.01).abs() < 1e-12);
