@@ -364,8 +364,11 @@ impl AgentProcess {
         // named after two (so that an agent does not blame it for another agent's stall). The
         // liveness check notes when the observation count last moved: no clock read per step.
         let (mut last_obs, mut seen) = (Instant::now(), 0);
+        // only a centralized run asks questions: otherwise the query server is never polled
+        let serves = self.agent.config().pi == maal_shared::config::PiMode::Centralized;
+        let mut idle = 0u32;
         loop {
-            let mut progress = self.serve_queries()?;
+            let mut progress = serves && self.serve_queries()?;
             let next = match self.obs.receive().map_err(|x| self.err(format!("receiving obs/{}: {x:?}", self.id)))? {
                 None => None,
                 Some(s) => {
@@ -396,7 +399,9 @@ impl AgentProcess {
                 self.finish_step(&o)?;
             }
             if !progress {
-                if last_check.elapsed() > LIVENESS_EVERY {
+                // the clock is read every 16th idle turn (each turn yields or blocks)
+                idle = idle.wrapping_add(1);
+                if idle.is_multiple_of(16) && last_check.elapsed() > LIVENESS_EVERY {
                     last_check = Instant::now();
                     if !self.alive()? {
                         break;

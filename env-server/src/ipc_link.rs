@@ -274,6 +274,7 @@ impl AgentLink for IpcLink {
         // the step's deadline runs from the first time the link finds nothing to receive (no
         // clock read on a step that is answered at once)
         let mut waiting_since: Option<Instant> = None;
+        let mut idle = 0u32;
         let expect_actions = !obs[0].done();
         let mut got = [false; MAX_AGENTS];
         let mut n_got = 0;
@@ -315,8 +316,14 @@ impl AgentLink for IpcLink {
                 n_got += 1;
             }
             if !progress {
-                self.check_liveness()?;
-                if waiting_since.get_or_insert_with(Instant::now).elapsed() > self.step_timeout {
+                // the clocks are read every 16th idle turn (each turn yields or blocks)
+                idle = idle.wrapping_add(1);
+                if idle.is_multiple_of(16) {
+                    self.check_liveness()?;
+                }
+                if idle.is_multiple_of(16)
+                    && waiting_since.get_or_insert_with(Instant::now).elapsed() > self.step_timeout
+                {
                     // alive (the check above) but silent: stopped, hung, or swapped out
                     let silent: Vec<usize> = (0..n).filter(|&k| !got[k]).collect();
                     let h = obs[silent[0]].header;
