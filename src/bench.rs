@@ -81,7 +81,7 @@ pub fn run(episodes: u64) -> Result<String> {
     if let Some(m) = maal_seconds {
         let per_250k = m * 250_000.0 / episodes as f64;
         out.push_str(&format!(
-            "ql-maal (observer-model): {per_250k:.2} s per 250k episodes (target < 5 s); the paper reports {PAPER_SECONDS_FOR_250K:.0} s: {:.0}x faster\n",
+            "ql-maal (observer-model): {per_250k:.2} s per 250k episodes (target <= 2 s); the paper reports {PAPER_SECONDS_FOR_250K:.0} s: {:.0}x faster\n",
             PAPER_SECONDS_FOR_250K / per_250k
         ));
     }
