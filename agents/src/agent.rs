@@ -112,6 +112,8 @@ struct Episode {
     eval: bool,
     /// The episode's tabular transitions, for `backward_replay` and `hindsight`.
     trace: Vec<Transition>,
+    /// The step size of this episode (`TrainConfig::alpha`).
+    alpha: f64,
     /// DQN: the input at `t - 1`, and scratch for the input at `t`.
     prev_input: Vec<F>,
     input: Vec<F>,
@@ -155,6 +157,9 @@ pub struct MaalAgent {
     /// The agent whose cell and goal a follower's tabular state includes.
     leader: Option<usize>,
     goal_model: Option<Box<dyn GoalModel + Send>>,
+    /// Whether the episode's transitions are kept for [`MaalAgent::replay_episode`]
+    /// (`backward_replay`, or `hindsight` for a follower whose policy sees the prediction).
+    replays: bool,
     /// Greedy and frozen for good (`maal show`).
     evaluation: bool,
     /// The generator of the current evaluation block, with the training episodes done when it
@@ -259,6 +264,8 @@ impl MaalAgent {
             observers,
             leader,
             goal_model,
+            replays: config.learner.backward_replay
+                || (config.learner.hindsight && !has_goal && config.recognition_in_policy && leader.is_some()),
             evaluation: false,
             eval_rng: None,
             policy_cache: Vec::new(),
@@ -278,6 +285,7 @@ impl MaalAgent {
                 prev: None,
                 eval: false,
                 trace: Vec::new(),
+                alpha: config.alpha(0),
                 prev_input: Vec::new(),
                 input: Vec::new(),
                 report: StepReport::empty(id),
@@ -426,6 +434,7 @@ impl MaalAgent {
         self.ep.prev_estimate = None;
         self.ep.prev = None;
         self.ep.trace.clear();
+        self.ep.alpha = self.config.alpha(self.ep.episode);
         for rec in self.state.recognizers.iter_mut().flatten() {
             rec.discard_episode();
         }
@@ -667,12 +676,11 @@ impl MaalAgent {
         if let (Some((s0, a0)), false) = (self.ep.prev, self.frozen()) {
             let step = Transition { s: s0, a: a0, r: r_tilde, next: (!obs.terminated()).then_some((s, action)) };
             self.learn(step);
-            let l = &self.config.learner;
-            if l.backward_replay || l.hindsight {
+            if self.replays {
                 self.ep.trace.push(step);
-            }
-            if done {
-                self.replay_episode();
+                if done {
+                    self.replay_episode();
+                }
             }
         }
         self.ep.prev = action.map(|a| (s, a));
@@ -685,7 +693,7 @@ impl MaalAgent {
             *v = false;
         }
         let q = &mut self.state.q;
-        let alpha = self.config.alpha(self.ep.episode);
+        let alpha = self.ep.alpha;
         match self.learner {
             Learner::Q(l) => QLearning { alpha, ..l }.update(q, t.s, t.a, t.r, t.next.map(|(s, _)| s)),
             Learner::Sarsa(l) => {
@@ -702,8 +710,9 @@ impl MaalAgent {
     fn replay_episode(&mut self) {
         let mut trace = std::mem::take(&mut self.ep.trace);
         let ng = self.spec.n_goals();
+        let hindsight = self.config.learner.hindsight && self.config.recognition_in_policy;
         let revealed = match (self.has_goal(), self.leader) {
-            (false, Some(l)) if self.config.learner.hindsight && self.config.recognition_in_policy => {
+            (false, Some(l)) if hindsight => {
                 Some(self.ep.obs.revealed_goals[l]).filter(|&g| g != NO_GOAL).map(|g| g as usize)
             }
             _ => None,
@@ -970,8 +979,7 @@ mod tests {
             let q = &a.state().q;
             let (s0, s1) = (1, (1 + 3) * 2 + 1); // joint 0 and 4, goal B
             let a0 = (0..2).find(|&k| q.get(s1, k) == 1.0).expect("the last step learned its reward");
-            let first = q.row(s0).iter().copied().fold(f64::MIN, f64::max);
-            assert_eq!(first, if replay { 1.0 } else { 0.0 }, "replay {replay}: {a0}");
+            assert_eq!(q.max(s0), if replay { 1.0 } else { 0.0 }, "replay {replay}: {a0}");
         }
     }
 
@@ -984,7 +992,7 @@ mod tests {
             let mut f = MaalAgent::new(1, &spec(), &replay_config(false, hindsight), None).unwrap();
             play_episode(&mut f, 1);
             let q = &f.state().q;
-            let best = |s: usize| q.row(s).iter().copied().fold(f64::MIN, f64::max);
+            let best = |s: usize| q.max(s);
             let (j0, j1) = (0, 1 + 3);
             // what happened: undecided (slot 2) at both steps
             assert_eq!(best(j1 * 3 + 2), 1.0);

@@ -318,12 +318,11 @@ impl AgentLink for IpcLink {
             if !progress {
                 // the clocks are read every 16th idle turn (each turn yields or blocks)
                 idle = idle.wrapping_add(1);
-                if idle.is_multiple_of(16) {
+                let check = idle.is_multiple_of(16);
+                if check {
                     self.check_liveness()?;
                 }
-                if idle.is_multiple_of(16)
-                    && waiting_since.get_or_insert_with(Instant::now).elapsed() > self.step_timeout
-                {
+                if check && waiting_since.get_or_insert_with(Instant::now).elapsed() > self.step_timeout {
                     // alive (the check above) but silent: stopped, hung, or swapped out
                     let silent: Vec<usize> = (0..n).filter(|&k| !got[k]).collect();
                     let h = obs[silent[0]].header;
