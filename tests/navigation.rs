@@ -120,8 +120,10 @@ fn observers_never_see_the_target_before_the_end() {
     }
     let (status, _, err) = wait_exit(&mut child, Duration::from_secs(10));
     assert!(status.success(), "{err}");
-    assert!(seen[1] > 1000 && seen[2] > 1000 && ends > 0, "saw {seen:?} observations, {ends} ends");
-    assert!(leader_with_goal > 1000, "the eavesdropper sees the target on agent1's own service");
+    // The eavesdropper polls beside the run and may miss samples on a slow machine (CI saw
+    // about 900 of each agent's observations): it needs enough to have looked, not all of them.
+    assert!(seen[1] > 100 && seen[2] > 100 && ends > 0, "saw {seen:?} observations, {ends} ends");
+    assert!(leader_with_goal > 100, "the eavesdropper sees the target on agent1's own service");
     assert_eq!(stats(&dir, 1)["foreign_goals_seen"], 0);
     assert_eq!(stats(&dir, 2)["foreign_goals_seen"], 0);
     drop((subs, svcs, t));
