@@ -37,7 +37,10 @@ impl<A: Agent> AgentLink for InProcessLink<A> {
             }
             // the query of docs/design.md §3, answered directly: observer j's actual belief about i now
             let mut got = [Belief::uniform(1); MAX_AGENTS];
-            let observers = self.agents[i].observers().to_vec();
+            let mut ids = [0usize; MAX_AGENTS];
+            let k_obs = self.agents[i].observers().len();
+            ids[..k_obs].copy_from_slice(self.agents[i].observers());
+            let observers = &ids[..k_obs];
             for (k, &j) in observers.iter().enumerate() {
                 got[k] = *self.agents[j]
                     .belief_about(i)
@@ -47,11 +50,18 @@ impl<A: Agent> AgentLink for InProcessLink<A> {
                 .receive_observer_beliefs(&got[..observers.len()])
                 .map_err(|e| LinkError::agent(i, e.to_string()))?;
         }
+        let n = self.agents.len();
         for (i, a) in self.agents.iter_mut().enumerate() {
             actions[i] = a.act().map_err(|e| LinkError::agent(i, e.to_string()))?.unwrap_or(ActionData::NONE);
-            reports[i] = *a.report();
+            reports[i].copy_from(a.report(), n);
         }
         Ok(())
+    }
+
+    fn beliefs_trusted(&self) -> bool {
+        // the agents are this process's own (maal-agents): their beliefs are normalised by
+        // construction (the multi-process runs validate the same agents' reports)
+        true
     }
 
     fn learner_note(&self) -> Option<String> {

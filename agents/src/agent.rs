@@ -23,18 +23,18 @@ use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::{Belief, Prediction};
 use maal_shared::config::{PiMode, TrainConfig};
-use maal_shared::legibility::{legibility_gain, shaped_reward};
+use maal_shared::legibility::{kl_to_goal, shaped_reward};
 use maal_shared::observers::ObserverWeights;
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, GoalModel};
 use maal_shared::wire::{
-    ActionData, MessageHeader, Observation, StepReport, WireBelief, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS,
-    MAX_GOALS, NO_GOAL,
+    ActionData, MessageHeader, Observation, StepReport, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS, MAX_GOALS, NO_GOAL,
 };
 
 use crate::dqn::Dqn;
 use crate::estimators::action_inference_update;
 use crate::nn::F;
+use crate::policy_cache::PolicyCache;
 use crate::q_learning::QLearning;
 use crate::recognizer::Recognizer;
 use crate::sarsa::Sarsa;
@@ -96,7 +96,7 @@ struct Episode {
     step: u32,
     observed: bool,
     acted: bool,
-    obs: Observation,
+    obs: Seen,
     goal: Option<usize>,
     /// `beliefs[j]`: `b^j_t`, this agent's belief about agent `j`'s goal.
     beliefs: [Option<Belief>; MAX_AGENTS],
@@ -104,16 +104,17 @@ struct Episode {
     estimates: [Belief; MAX_AGENTS],
     /// Centralized `b^{i|j}` as received for the current step.
     received: Option<Belief>,
-    estimate: Option<Belief>,
-    prev_estimate: Option<Belief>,
+    /// `KL(g^i || b_hat^i_{t-1})`, the first term of the next step's gain (Eq. KLG).
+    prev_kl: Option<f64>,
     /// (state, action) taken at `t - 1`.
     prev: Option<(usize, usize)>,
     /// A greedy evaluation episode (`FLAG_EVAL`): nothing is learned, nothing counted.
     eval: bool,
     /// The episode's tabular transitions, for `backward_replay` and `hindsight`.
     trace: Vec<Transition>,
-    /// The step size of this episode (`TrainConfig::alpha`).
+    /// The step size and exploration rate of this episode (`TrainConfig::alpha`, `epsilon`).
     alpha: f64,
+    epsilon: f64,
     /// DQN: the input at `t - 1`, and scratch for the input at `t`.
     prev_input: Vec<F>,
     input: Vec<F>,
@@ -129,13 +130,38 @@ struct Transition {
     next: Option<(usize, Option<usize>)>,
 }
 
-/// The fields of the current observation that `act` needs after it borrowed the agent mutably.
-struct ObsStatus {
+/// What the agent keeps of its last observation: not the whole wire message, and the cells
+/// decoded once.
+#[derive(Debug, Clone, Copy)]
+struct Seen {
     header: MessageHeader,
     flags: u32,
+    reward: f64,
+    cells: [u32; MAX_AGENTS],
+    revealed_goals: [u32; MAX_AGENTS],
 }
 
-impl ObsStatus {
+impl Seen {
+    fn empty(id: usize) -> Self {
+        Seen {
+            header: MessageHeader { agent: id as u32, ..Default::default() },
+            flags: 0,
+            reward: 0.0,
+            cells: [0; MAX_AGENTS],
+            revealed_goals: [NO_GOAL; MAX_AGENTS],
+        }
+    }
+
+    fn of(obs: &Observation) -> Self {
+        Seen {
+            header: obs.header,
+            flags: obs.flags,
+            reward: obs.reward,
+            cells: cells_of(obs),
+            revealed_goals: obs.revealed_goals,
+        }
+    }
+
     fn terminated(&self) -> bool {
         self.flags & FLAG_TERMINATED != 0
     }
@@ -167,10 +193,11 @@ pub struct MaalAgent {
     /// generator here.
     eval_rng: Option<(u64, Rng)>,
     ep: Episode,
-    /// `softmax(Q(s, .) / tau)` per state for the `observer-model` estimator, recomputed only
-    /// after `Q(s, .)` changes (exactly the same numbers as computing it every step).
-    policy_cache: Vec<f64>,
-    policy_valid: Vec<bool>,
+    /// `softmax(Q(s, .) / tau)` per state for the `observer-model` estimator, updated only
+    /// where `Q(s, .)` changed (exactly the same numbers as computing it every step).
+    policy: PolicyCache,
+    /// Scratch for a sparse table's softmax (too many states to cache).
+    scratch: Vec<f64>,
 }
 
 impl MaalAgent {
@@ -268,24 +295,24 @@ impl MaalAgent {
                 || (config.learner.hindsight && !has_goal && config.recognition_in_policy && leader.is_some()),
             evaluation: false,
             eval_rng: None,
-            policy_cache: Vec::new(),
-            policy_valid: Vec::new(),
+            policy: PolicyCache::default(),
+            scratch: Vec::new(),
             ep: Episode {
                 episode: 0,
                 step: 0,
                 observed: false,
                 acted: false,
-                obs: Observation::empty(id, n),
+                obs: Seen::empty(id),
                 goal: None,
                 beliefs: [None; MAX_AGENTS],
                 estimates: [Belief::uniform(n_goals); MAX_AGENTS],
                 received: None,
-                estimate: None,
-                prev_estimate: None,
+                prev_kl: None,
                 prev: None,
                 eval: false,
                 trace: Vec::new(),
                 alpha: config.alpha(0),
+                epsilon: config.epsilon(0),
                 prev_input: Vec::new(),
                 input: Vec::new(),
                 report: StepReport::empty(id),
@@ -402,7 +429,7 @@ impl MaalAgent {
                 }
             }
         }
-        self.ep.obs = *obs;
+        self.ep.obs = Seen::of(obs);
         self.ep.step = h.step;
         self.ep.observed = true;
         self.ep.acted = false;
@@ -430,11 +457,11 @@ impl MaalAgent {
             self.ep.beliefs[j] = self.state.recognizers[j].as_ref().map(|_| Belief::uniform(ng));
             self.ep.estimates[j] = Belief::uniform(ng);
         }
-        self.ep.estimate = None;
-        self.ep.prev_estimate = None;
+        self.ep.prev_kl = None;
         self.ep.prev = None;
         self.ep.trace.clear();
         self.ep.alpha = self.config.alpha(self.ep.episode);
+        self.ep.epsilon = self.config.epsilon(self.ep.episode);
         for rec in self.state.recognizers.iter_mut().flatten() {
             rec.discard_episode();
         }
@@ -442,7 +469,7 @@ impl MaalAgent {
 
     /// Plan recognition on the others' actions at `t - 1`, and the decentralized estimates.
     fn update_beliefs(&mut self, obs: &Observation) {
-        let prev_cells = cells_of(&self.ep.obs);
+        let prev_cells = self.ep.obs.cells;
         for (j, rec) in self.state.recognizers.iter_mut().enumerate() {
             if let (Some(rec), Some(b)) = (rec.as_mut(), self.ep.beliefs[j].as_mut()) {
                 rec.observe(b, prev_cells[j], obs.last_actions[j].discrete as usize);
@@ -473,7 +500,7 @@ impl MaalAgent {
                     return;
                 }
                 for (g, l) in lik.iter_mut().enumerate().take(n_goals) {
-                    *l = self.observer_policy(joint * n_goals + g)[action];
+                    *l = self.observer_prob(joint * n_goals + g, action);
                 }
                 self.ep.estimates[0].update(|g| lik[g]);
             }
@@ -493,28 +520,21 @@ impl MaalAgent {
         }
     }
 
-    /// The leader's softmax policy in tabular state `s` (the observer-model's `pi_hat`).
-    fn observer_policy(&mut self, s: usize) -> &[f64] {
+    /// The leader's softmax policy in tabular state `s` at `action` (the observer-model's
+    /// `pi_hat`).
+    fn observer_prob(&mut self, s: usize, action: usize) -> f64 {
         let a = self.spec.n_actions();
+        let tau = self.config.observer_model_temperature;
         if matches!(self.state.q, QTable::Sparse(_)) {
-            // too many states to cache: compute it (the cache's first row is scratch space)
-            self.policy_cache.resize(a, 0.0);
-            softmax(self.state.q.row(s), self.config.observer_model_temperature, &mut self.policy_cache[..a]);
-            return &self.policy_cache[..a];
+            // too many states to cache: compute it
+            self.scratch.resize(a, 0.0);
+            softmax(self.state.q.row(s), tau, &mut self.scratch);
+            return self.scratch[action];
         }
-        if self.policy_valid.is_empty() {
-            self.policy_valid = vec![false; self.state.q.states()];
-            self.policy_cache = vec![0.0; self.state.q.states() * a];
+        if self.policy.is_empty() {
+            self.policy = PolicyCache::new(self.state.q.states(), a);
         }
-        if !self.policy_valid[s] {
-            softmax(
-                self.state.q.row(s),
-                self.config.observer_model_temperature,
-                &mut self.policy_cache[s * a..(s + 1) * a],
-            );
-            self.policy_valid[s] = true;
-        }
-        &self.policy_cache[s * a..(s + 1) * a]
+        self.policy.prob(&self.state.q, s, action, tau)
     }
 
     /// Centralized `P^i`: the observers' actual beliefs about this agent at the current step,
@@ -567,7 +587,7 @@ impl MaalAgent {
     /// The tabular state of the current observation: the joint positions of all agents, then
     /// the agent's own goal (leader) or its predicted goal (follower; not under `iql`).
     fn encode_state(&self) -> usize {
-        let joint = self.joint_index(&cells_of(&self.ep.obs));
+        let joint = self.joint_index(&self.ep.obs.cells);
         let ng = self.spec.n_goals();
         if let Some(g) = self.ep.goal {
             return joint * ng + g;
@@ -621,10 +641,10 @@ impl MaalAgent {
     }
 
     /// DQN's step: record the transition ending at `t`, then pick the action (unless done).
-    fn dqn_step(&mut self, r_tilde: f64, status: &ObsStatus) -> Result<Option<usize>, AgentError> {
+    fn dqn_step(&mut self, r_tilde: f64, status: &Seen) -> Result<Option<usize>, AgentError> {
         let id = self.state.id;
         let episode = status.header.episode;
-        let cells = cells_of(&self.ep.obs);
+        let cells = self.ep.obs.cells;
         let slot = self.goal_slot();
         self.fill_input(&cells, slot);
         let dqn = self.state.dqn.as_mut().expect("a DQN agent");
@@ -650,13 +670,19 @@ impl MaalAgent {
             return Err(AgentError::NoObservation { agent: id });
         }
         let estimate = self.current_estimate()?;
-        let klg = match (self.ep.goal, &estimate) {
-            (Some(g), Some(b)) => legibility_gain(self.ep.prev_estimate.as_ref(), b, g),
+        // Eq. KLG, with the previous step's term kept (the same numbers as legibility_gain)
+        let kl = match (self.ep.goal, &estimate) {
+            (Some(g), Some(b)) => Some(kl_to_goal(b, g)),
+            _ => None,
+        };
+        let klg = match (self.ep.prev_kl, kl) {
+            (Some(prev), Some(now)) => prev - now,
             _ => 0.0,
         };
-        let (header, reward, flags) = (self.ep.obs.header, self.ep.obs.reward, self.ep.obs.flags);
-        let obs = ObsStatus { header, flags };
-        let r_tilde = if header.step == 0 { 0.0 } else { shaped_reward(reward, self.config.beta, klg) };
+        self.ep.prev_kl = kl;
+        let obs = self.ep.obs;
+        let header = obs.header;
+        let r_tilde = if header.step == 0 { 0.0 } else { shaped_reward(obs.reward, self.config.beta, klg) };
         if matches!(self.learner, Learner::Dqn) {
             if header.step == 0 {
                 self.ep.prev = None;
@@ -666,7 +692,7 @@ impl MaalAgent {
             return Ok(self.finish_act(&obs, r_tilde, klg, estimate, action));
         }
         let s = self.encode_state();
-        let epsilon = if self.frozen() { 0.0 } else { self.config.epsilon(obs.header.episode) };
+        let epsilon = if self.frozen() { 0.0 } else { self.ep.epsilon };
         let done = obs.done();
         let action = if done && !(obs.truncated() && matches!(self.learner, Learner::Sarsa(_))) {
             None
@@ -689,9 +715,7 @@ impl MaalAgent {
 
     /// One tabular update (Q-learning or SARSA) for `t`.
     fn learn(&mut self, t: Transition) {
-        if let Some(v) = self.policy_valid.get_mut(t.s) {
-            *v = false;
-        }
+        self.policy.touch(t.s, t.a);
         let q = &mut self.state.q;
         let alpha = self.ep.alpha;
         match self.learner {
@@ -733,7 +757,7 @@ impl MaalAgent {
     /// The bookkeeping after the action is chosen: the report, and the episode's end.
     fn finish_act(
         &mut self,
-        obs: &ObsStatus,
+        obs: &Seen,
         r_tilde: f64,
         klg: f64,
         estimate: Option<Belief>,
@@ -741,8 +765,6 @@ impl MaalAgent {
     ) -> Option<ActionData> {
         let id = self.state.id;
         let done = obs.done();
-        self.ep.prev_estimate = estimate;
-        self.ep.estimate = estimate;
         self.ep.acted = true;
 
         let r = &mut self.ep.report;
@@ -750,9 +772,9 @@ impl MaalAgent {
         r.shaped_reward = r_tilde;
         r.legibility_gain = klg;
         for j in 0..self.spec.n_agents() {
-            r.beliefs[j] = WireBelief::from(self.ep.beliefs[j].as_ref());
+            r.beliefs[j].set(self.ep.beliefs[j].as_ref());
         }
-        r.estimate = WireBelief::from(estimate.as_ref());
+        r.estimate.set(estimate.as_ref());
         if done {
             if self.ep.eval {
                 // the training generator comes back; the episode does not count

@@ -18,6 +18,7 @@ pub mod lstm_recognizer;
 pub mod marl;
 pub mod navigation;
 pub mod nn;
+pub mod policy_cache;
 pub mod process;
 pub mod q_learning;
 pub mod recognizer;

@@ -1,6 +1,5 @@
 //! The Q-table shared by the tabular learners and epsilon-greedy action selection.
 
-use ndarray::Array2;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
@@ -9,12 +8,51 @@ use maal_shared::seeding::Rng;
 /// Largest state count stored densely; bigger tables (many agents) store only visited states.
 pub const MAX_DENSE_STATES: usize = 1 << 22;
 
-/// `Q(s, a)` for `states x actions`. Dense (an `ndarray` matrix) when it fits, otherwise sparse:
-/// rows exist only for states that were updated, every other state reads `q0`.
+/// `Q(s, a)` for `states x actions`. Dense (row-major) when it fits, otherwise sparse: rows
+/// exist only for states that were updated, every other state reads `q0`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum QTable {
-    Dense(Array2<f64>),
+    Dense(DenseQ),
     Sparse(SparseQ),
+}
+
+/// The dense layout: `values[s * actions + a]`. A checkpoint stores it exactly as an
+/// `ndarray::Array2<f64>` of `states x actions` (its serde form: version 1, the shape, the
+/// values), so checkpoints written before this type existed still load (tested).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "ArrayForm", try_from = "ArrayForm")]
+pub struct DenseQ {
+    actions: usize,
+    values: Vec<f64>,
+}
+
+/// `ndarray`'s serde form of an `Array2`.
+#[derive(Serialize, Deserialize)]
+#[serde(rename = "Array")]
+struct ArrayForm {
+    v: u8,
+    dim: (usize, usize),
+    data: Vec<f64>,
+}
+
+impl From<DenseQ> for ArrayForm {
+    fn from(q: DenseQ) -> Self {
+        let states = q.values.len().checked_div(q.actions).unwrap_or(0);
+        ArrayForm { v: 1, dim: (states, q.actions), data: q.values }
+    }
+}
+
+impl TryFrom<ArrayForm> for DenseQ {
+    type Error = String;
+    fn try_from(a: ArrayForm) -> Result<Self, String> {
+        if a.v != 1 {
+            return Err(format!("Q-table format version {}, expected 1", a.v));
+        }
+        if a.dim.0.checked_mul(a.dim.1) != Some(a.data.len()) {
+            return Err(format!("Q-table of {}x{} with {} values", a.dim.0, a.dim.1, a.data.len()));
+        }
+        Ok(DenseQ { actions: a.dim.1, values: a.data })
+    }
 }
 
 /// The sparse layout: rows in insertion order (so checkpoints are deterministic), with a hash
@@ -46,7 +84,7 @@ impl QTable {
     /// Every entry `q0` (optimistic initialisation when `q0` exceeds the returns to expect).
     pub fn filled(states: usize, actions: usize, q0: f64) -> Self {
         if states <= MAX_DENSE_STATES {
-            QTable::Dense(Array2::from_elem((states, actions), q0))
+            QTable::Dense(DenseQ { actions, values: vec![q0; states * actions] })
         } else {
             QTable::Sparse(SparseQ {
                 states,
@@ -69,14 +107,14 @@ impl QTable {
 
     pub fn states(&self) -> usize {
         match self {
-            QTable::Dense(q) => q.nrows(),
+            QTable::Dense(q) => q.values.len().checked_div(q.actions).unwrap_or(0),
             QTable::Sparse(sq) => sq.states,
         }
     }
 
     pub fn actions(&self) -> usize {
         match self {
-            QTable::Dense(q) => q.ncols(),
+            QTable::Dense(q) => q.actions,
             QTable::Sparse(sq) => sq.actions,
         }
     }
@@ -84,7 +122,7 @@ impl QTable {
     #[inline]
     pub fn row(&self, s: usize) -> &[f64] {
         match self {
-            QTable::Dense(q) => q.row(s).to_slice().expect("rows of a standard-layout array are contiguous"),
+            QTable::Dense(q) => &q.values[s * q.actions..(s + 1) * q.actions],
             QTable::Sparse(sq) => match sq.index.get(&(s as u64)) {
                 Some(&i) => &sq.values[i as usize * sq.actions..(i as usize + 1) * sq.actions],
                 None => &sq.default_row,
@@ -100,7 +138,10 @@ impl QTable {
     #[inline]
     pub fn set(&mut self, s: usize, a: usize, v: f64) {
         match self {
-            QTable::Dense(q) => q[[s, a]] = v,
+            QTable::Dense(q) => {
+                assert!(a < q.actions, "action {a} of {}", q.actions);
+                q.values[s * q.actions + a] = v
+            }
             QTable::Sparse(sq) => {
                 let n = sq.actions;
                 let i = *sq.index.entry(s as u64).or_insert_with(|| {
@@ -121,8 +162,14 @@ impl QTable {
     /// A greedy action, ties broken uniformly at random (no bias toward low action indices).
     pub fn greedy(&self, s: usize, rng: &mut Rng) -> usize {
         let row = self.row(s);
-        let best = self.max(s);
-        let ties = row.iter().filter(|&&v| v == best).count();
+        let (mut best, mut ties) = (f64::NEG_INFINITY, 0);
+        for &v in row {
+            if v > best {
+                (best, ties) = (v, 1);
+            } else if v == best {
+                ties += 1;
+            }
+        }
         let mut pick = if ties > 1 { rng.random_range(0..ties) } else { 0 };
         for (a, &v) in row.iter().enumerate() {
             if v == best {
@@ -199,6 +246,23 @@ mod tests {
         assert_eq!(back, q);
         assert_eq!(back.get(MAX_DENSE_STATES, 2), -1.0);
         assert_eq!(back.get(8, 0), 0.5);
+    }
+
+    #[test]
+    fn a_dense_checkpoint_is_an_ndarray_matrix() {
+        let mut q = QTable::filled(3, 2, 0.25);
+        q.set(2, 1, -1.5);
+        let mut m = ndarray::Array2::from_elem((3, 2), 0.25);
+        m[[2, 1]] = -1.5;
+        let bytes = bincode::serialize(&q).unwrap();
+        // the enum's variant index, then the matrix as ndarray writes it
+        assert_eq!(bytes[4..], bincode::serialize(&m).unwrap()[..]);
+        assert_eq!(bincode::deserialize::<QTable>(&bytes).unwrap(), q);
+        assert_eq!(q.states(), 3);
+        assert_eq!(q.row(2), &[0.25, -1.5]);
+        let mut bad = bytes.clone();
+        bad[4] = 2; // version
+        assert!(bincode::deserialize::<QTable>(&bad).is_err());
     }
 
     #[test]

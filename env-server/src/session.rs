@@ -70,6 +70,14 @@ pub trait AgentLink {
 
     /// The global state at step `t`, just before the exchange of observation `t`.
     fn observe_state(&mut self, _state: &[f32]) {}
+
+    /// Whether the reports' beliefs come from this process's own agents, normalised by
+    /// construction: then the session checks only their headers and shaped rewards. A link
+    /// that receives reports from elsewhere (another process) keeps the default: every belief
+    /// is validated, as untrusted input.
+    fn beliefs_trusted(&self) -> bool {
+        false
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -250,7 +258,13 @@ pub struct SessionOptions {
     pub progress: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
 }
 
-fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> Result<(), SessionError> {
+fn check_report(
+    spec: &EnvSpec,
+    obs: &Observation,
+    i: usize,
+    r: &StepReport,
+    beliefs: bool,
+) -> Result<(), SessionError> {
     let bad = |message: String| SessionError::BadReport { agent: i, name: spec.agents[i].name.clone(), message };
     let h = r.header;
     if h.agent as usize != i || h.episode != obs.header.episode || h.step != obs.header.step {
@@ -259,10 +273,12 @@ fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> 
             h.episode, h.step, h.agent, obs.header.episode, obs.header.step
         )));
     }
-    for (j, b) in r.beliefs.iter().enumerate().take(spec.n_agents()) {
-        b.validate().map_err(|e| bad(format!("belief about agent {j}: {e}")))?;
+    if beliefs {
+        for (j, b) in r.beliefs.iter().enumerate().take(spec.n_agents()) {
+            b.validate().map_err(|e| bad(format!("belief about agent {j}: {e}")))?;
+        }
+        r.estimate.validate().map_err(|e| bad(format!("estimate: {e}")))?;
     }
-    r.estimate.validate().map_err(|e| bad(format!("estimate: {e}")))?;
     if !r.shaped_reward.is_finite() {
         return Err(bad(format!("shaped reward {} is not finite", r.shaped_reward)));
     }
@@ -271,7 +287,8 @@ fn check_report(spec: &EnvSpec, obs: &Observation, i: usize, r: &StepReport) -> 
 
 /// Write observation `t` of every agent as its wire message: the header, the addressee's private
 /// goal, the outcome of the joint action `actions` (rewards, flags; nothing at `t = 0`), and at
-/// the episode's end every agent's true goal, revealed to all.
+/// the episode's end every agent's true goal, revealed to all. The entries of agents `n..` in
+/// `wire` are left alone: they stay as [`Observation::empty`] made them.
 pub fn write_wire_observations(
     env: &dyn Environment,
     episode: u64,
@@ -294,15 +311,16 @@ pub fn write_wire_observations(
         o.n_features = values.len().min(MAX_FEATURES) as u32;
         o.features[..values.len()].copy_from_slice(values);
         o.reward = out.rewards[i];
-        // an agent sees its own last action and those of the agents it observes
-        o.last_actions = [ActionData::NONE; MAX_AGENTS];
+        // an agent sees its own last action and those of the agents it observes (the entries
+        // of agents n.. stay as `Observation::empty` made them)
+        o.last_actions[..n].fill(ActionData::NONE);
         if t > 0 {
             o.last_actions[i] = actions[i];
             for &j in &env.spec().observes[i] {
                 o.last_actions[j] = actions[j];
             }
         }
-        o.revealed_goals = [NO_GOAL; MAX_AGENTS];
+        o.revealed_goals[..n].fill(NO_GOAL);
         if done {
             for (j, r) in o.revealed_goals.iter_mut().enumerate().take(n) {
                 *r = env.true_goal(j).map_or(NO_GOAL, |g| g as u32);
@@ -373,8 +391,9 @@ impl Player {
             if let Some(t) = started {
                 self.latency.add(t.elapsed());
             }
+            let beliefs = !link.beliefs_trusted();
             for i in 0..n {
-                check_report(&self.spec, &self.obs[i], i, &self.reports[i])?;
+                check_report(&self.spec, &self.obs[i], i, &self.reports[i], beliefs)?;
             }
             self.recorder.record_step(t, &self.obs[..n], &self.reports[..n]);
             if self.obs[0].done() {

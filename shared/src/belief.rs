@@ -79,9 +79,15 @@ impl Belief {
     /// Build a belief from probabilities, checking that they form a distribution (within 1e-6).
     pub fn from_probs(probs: &[f64]) -> Result<Self, BeliefError> {
         Self::validate(probs)?;
+        Ok(Self::from_probs_unchecked(probs))
+    }
+
+    /// A belief of `probs` as they are, for probabilities already validated (on receipt).
+    #[inline]
+    pub fn from_probs_unchecked(probs: &[f64]) -> Self {
         let mut p = [0.0; MAX_GOALS];
         p[..probs.len()].copy_from_slice(probs);
-        Ok(Belief { n: probs.len(), p })
+        Belief { n: probs.len(), p }
     }
 
     /// A point mass on `goal` (the one-hot `g^i` of the KL term).
@@ -139,13 +145,15 @@ impl Belief {
 
     /// [`Belief::predict`] on a raw probability slice.
     pub fn predict_slice(p: &[f64], threshold: f64) -> Prediction {
-        let mut g = 0;
+        // the first largest entry, and whether another shares it, in one pass
+        let (mut g, mut tied) = (0, false);
         for k in 1..p.len() {
             if p[k] > p[g] {
-                g = k;
+                (g, tied) = (k, false);
+            } else if p[k] == p[g] {
+                tied = true;
             }
         }
-        let tied = (0..p.len()).any(|k| k != g && p[k] == p[g]);
         if p[g] < threshold || tied {
             Prediction::Undecided
         } else {

@@ -187,12 +187,12 @@ impl EpisodeRecorder {
         }
         let mut actual = [Belief::uniform(1); MAX_AGENTS];
         for (target, observers, weights) in &self.targets {
-            let Ok(Some(estimate)) = reports[*target].estimate.decode() else {
+            let Some(estimate) = reports[*target].estimate.decode_unchecked() else {
                 continue;
             };
             let mut k = 0;
             for &j in observers {
-                if let Ok(Some(b)) = reports[j].beliefs[*target].decode() {
+                if let Some(b) = reports[j].beliefs[*target].decode_unchecked() {
                     actual[k] = b;
                     k += 1;
                 }

@@ -185,37 +185,60 @@ pub fn metrics_header(agents: &[String], layout: &MetricsLayout) -> Vec<String> 
     h
 }
 
-fn metrics_record(m: &EpisodeMetrics) -> Vec<String> {
-    let b = |v: bool| if v { "1" } else { "0" }.to_string();
-    let mut r = vec![
-        m.episode.to_string(),
-        m.goal.clone(),
-        b(m.success),
-        b(m.terminated),
-        b(m.truncated),
-        m.steps.to_string(),
-        m.ptr.to_string(),
-        m.final_prediction_correct.to_string(),
-        m.estimator_error.to_string(),
-        m.oracle_steps.map(|v| v.to_string()).unwrap_or_default(),
-        m.oracle_gap.map(|v| v.to_string()).unwrap_or_default(),
-    ];
-    r.extend(m.returns.iter().map(|v| v.to_string()));
-    r.extend(m.shaped_returns.iter().map(|v| v.to_string()));
+fn metrics_record(m: &EpisodeMetrics, r: &mut Vec<String>) {
+    use std::fmt::Write as _;
+    use Field::*;
+    enum Field<'a> {
+        F(f64),
+        U(u64),
+        S(&'a str),
+    }
+    let mut k = 0;
+    // the fields go into `r`'s strings, reused from row to row
+    let mut put = |r: &mut Vec<String>, v: Field| {
+        if k == r.len() {
+            r.push(String::new());
+        }
+        let out = &mut r[k];
+        out.clear();
+        match v {
+            F(x) => write!(out, "{x}").expect("formatting into a String"),
+            U(x) => write!(out, "{x}").expect("formatting into a String"),
+            S(x) => out.push_str(x),
+        }
+        k += 1;
+    };
+    let b = |v: bool| S(if v { "1" } else { "0" });
+    put(r, U(m.episode));
+    put(r, S(&m.goal));
+    put(r, b(m.success));
+    put(r, b(m.terminated));
+    put(r, b(m.truncated));
+    put(r, U(m.steps as u64));
+    put(r, F(m.ptr));
+    put(r, F(m.final_prediction_correct));
+    put(r, F(m.estimator_error));
+    put(r, m.oracle_steps.map_or(S(""), |v| U(v as u64)));
+    put(r, m.oracle_gap.map_or(S(""), F));
+    for &v in m.returns.iter().chain(&m.shaped_returns) {
+        put(r, F(v));
+    }
     if let Some(s) = m.score {
-        r.push(s.to_string());
+        put(r, F(s));
     }
     for p in &m.pairs {
-        r.push(p.ptr.to_string());
-        r.push(b(p.correct));
+        put(r, F(p.ptr));
+        put(r, b(p.correct));
     }
-    r
+    r.truncate(k);
 }
 
 /// Appends rows to `metrics.csv`.
 pub struct MetricsWriter {
     path: PathBuf,
     out: csv::Writer<BufWriter<File>>,
+    /// The fields of the row being written, reused.
+    fields: Vec<String>,
 }
 
 impl MetricsWriter {
@@ -247,19 +270,22 @@ impl MetricsWriter {
         let csv_err = |e: csv::Error| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() };
         let mut w = csv::Writer::from_writer(Vec::new());
         w.write_record(header).map_err(csv_err)?;
+        let mut fields = Vec::new();
         for m in rows {
-            w.write_record(metrics_record(m)).map_err(csv_err)?;
+            metrics_record(m, &mut fields);
+            w.write_record(&fields).map_err(csv_err)?;
         }
         let bytes =
             w.into_inner().map_err(|e| RunDirError::Csv { path: path.into(), line: 0, message: e.to_string() })?;
         atomic_write(path, &bytes)?;
         let f = std::fs::OpenOptions::new().append(true).open(path).map_err(io_err(path))?;
         let out = csv::WriterBuilder::new().has_headers(false).from_writer(BufWriter::with_capacity(1 << 16, f));
-        Ok(MetricsWriter { path: path.into(), out })
+        Ok(MetricsWriter { path: path.into(), out, fields })
     }
 
     pub fn append(&mut self, m: &EpisodeMetrics) -> Result<(), RunDirError> {
-        self.out.write_record(metrics_record(m)).map_err(|e| RunDirError::Csv {
+        metrics_record(m, &mut self.fields);
+        self.out.write_record(&self.fields).map_err(|e| RunDirError::Csv {
             path: self.path.clone(),
             line: m.episode + 2,
             message: e.to_string(),

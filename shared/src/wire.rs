@@ -193,10 +193,30 @@ impl WireBelief {
         Belief::validate(&self.probs[..self.n_goals as usize])
     }
 
+    /// The belief, without validation (for one already checked with [`Self::validate`]).
+    #[inline]
+    pub fn decode_unchecked(&self) -> Option<Belief> {
+        self.probs_unchecked().map(Belief::from_probs_unchecked)
+    }
+
     /// The probabilities, without validation (for a belief already checked with `decode`).
     #[inline]
     pub fn probs_unchecked(&self) -> Option<&[f64]> {
         (self.valid != 0).then(|| &self.probs[..(self.n_goals as usize).min(MAX_GOALS)])
+    }
+}
+
+impl WireBelief {
+    /// `*self = WireBelief::from(b)`, writing only what changes when `self` last held a belief
+    /// over as many goals (or nothing): the tail past `b.len()` is left as it is (zero).
+    #[inline]
+    pub fn set(&mut self, b: Option<&Belief>) {
+        match b {
+            Some(b) if self.valid != 0 && self.n_goals as usize == b.len() => {
+                self.probs[..b.len()].copy_from_slice(b.probs());
+            }
+            _ => *self = WireBelief::from(b),
+        }
     }
 }
 
@@ -242,6 +262,17 @@ impl StepReport {
             beliefs: [WireBelief::ABSENT; MAX_AGENTS],
             estimate: WireBelief::ABSENT,
         }
+    }
+
+    /// `*self = *src` for a run of `n_agents` agents, without the beliefs about agents
+    /// `n_agents..` (absent in every report of such a run, and never read).
+    #[inline]
+    pub fn copy_from(&mut self, src: &StepReport, n_agents: usize) {
+        self.header = src.header;
+        self.shaped_reward = src.shaped_reward;
+        self.legibility_gain = src.legibility_gain;
+        self.beliefs[..n_agents].copy_from_slice(&src.beliefs[..n_agents]);
+        self.estimate = src.estimate;
     }
 }
 
