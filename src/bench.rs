@@ -127,7 +127,6 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
         "vs in-p"
     ));
     let tmp = tempfile_dir()?;
-    let mut per_250k = Vec::new();
     let mut cases: Vec<(EnvKind, usize, PiMode, WaitStrategy)> = Vec::new();
     for k in [1, 4] {
         for pi in [PiMode::ObserverModel, PiMode::Centralized] {
@@ -205,9 +204,6 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
                     secs,
                     secs / in_secs
                 ));
-                if domain == EnvKind::Maze && k == 1 && wait == WaitStrategy::Yield {
-                    per_250k.push((pi, secs * 250_000.0 / config.episodes as f64));
-                }
             }
             (a, b, c) => {
                 let why = a.err().or(b.err()).or(c.err()).map(|e| format!("{e:#}")).unwrap_or_default();
@@ -216,11 +212,29 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
         }
     }
     out.push_str("raw: a bare iceoryx2 lockstep of the same processes, services, payloads and wait; maal: the env-server's round trip of a real step (observations out, every action and report back); x: maal / raw\n");
-    for (pi, s) in per_250k {
-        out.push_str(&format!(
-            "maze, k 1, yield, {}: {s:.0} s per 250k episodes (extrapolated from this run; target <= 30 s)\n",
-            pi.name()
-        ));
+    // the default launch itself (./launch.sh with no flags), timed end to end
+    let mut config = TrainConfig::default();
+    config.apply_smoke_cap();
+    let plan = LaunchPlan {
+        config: config.clone(),
+        out: tmp.join("mp-default"),
+        resume: false,
+        run_id: fresh_run_id(),
+        wait: WaitStrategy::Yield,
+        quiet: true,
+        bin_dir: sibling_bin_dir()?,
+        measure_exchange: false,
+    };
+    let t0 = Instant::now();
+    match launch(&plan) {
+        Ok(_) => out.push_str(&format!(
+            "default launch ({} episodes, k 1, {}, {}): {:.1} s end to end (issue 11's target for 250k: <= 30 s)\n",
+            config.episodes,
+            WaitStrategy::Yield.name(),
+            config.pi.name(),
+            t0.elapsed().as_secs_f64()
+        )),
+        Err(e) => out.push_str(&format!("default launch failed: {e:#}\n")),
     }
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(out)

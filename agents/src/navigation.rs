@@ -51,7 +51,7 @@ use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
 use maal_shared::wire::{
-    ActionData, MessageHeader, Observation, StepReport, WireBelief, MAX_AGENTS, MAX_GOALS, NO_GOAL,
+    ActionData, MessageHeader, Observation, StepReport, MAX_AGENTS, MAX_GOALS, NO_GOAL,
 };
 
 use crate::actor::Agent;
@@ -78,21 +78,70 @@ fn cos_angle(u: [f64; 2], d: [f64; 2]) -> f64 {
 }
 
 impl BoltzmannRecognizer {
+    /// `exp(kappa * cos(u, d))`; `exp(kappa * 0)` is exactly 1, so the no-op needs no `exp`.
+    fn score(&self, u: [f64; 2], d: [f64; 2]) -> f64 {
+        if u == [0.0, 0.0] && self.kappa.is_finite() {
+            1.0
+        } else {
+            (self.kappa * cos_angle(u, d)).exp()
+        }
+    }
+
     /// `p(u | from, g)` for every goal `g` at `directions[g] = l_g - p` into `out`.
     pub fn likelihoods(&self, u: [f64; 2], directions: &[[f64; 2]], out: &mut [f64]) {
-        for (l, d) in out.iter_mut().zip(directions) {
-            let score = (self.kappa * cos_angle(u, *d)).exp();
-            *l = if self.continuous {
-                if u == [0.0, 0.0] {
-                    1.0
-                } else {
-                    score
+        match (0..mpe::N_DISCRETE).find(|&a| discrete_control(a) == Some(u)) {
+            // a discrete control: its term is one of the table's
+            Some(a) => self.table(directions).likelihoods(a, out),
+            None => {
+                for (l, d) in out.iter_mut().zip(directions) {
+                    *l = if self.continuous {
+                        self.score(u, *d)
+                    } else {
+                        let z: f64 =
+                            (0..mpe::N_DISCRETE).map(|b| self.score(discrete_control(b).expect("0..5"), *d)).sum();
+                        self.score(u, *d) / z
+                    };
                 }
+            }
+        }
+    }
+
+    /// Every discrete control's terms at `directions`, computed once for all of them (a
+    /// legible choice weighs each control against the same directions).
+    pub fn table(&self, directions: &[[f64; 2]]) -> LikelihoodTable {
+        let mut t = LikelihoodTable { continuous: self.continuous, n: directions.len(), ..Default::default() };
+        for (g, d) in directions.iter().enumerate() {
+            let mut z = 0.0;
+            for a in 0..mpe::N_DISCRETE {
+                t.terms[g][a] = self.score(discrete_control(a).expect("0..5"), *d);
+                z += t.terms[g][a];
+            }
+            t.z[g] = z;
+        }
+        t
+    }
+}
+
+/// The Boltzmann terms of every discrete control at one position, per goal.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LikelihoodTable {
+    continuous: bool,
+    n: usize,
+    terms: [[f64; mpe::N_DISCRETE]; MAX_GOALS],
+    z: [f64; MAX_GOALS],
+}
+
+impl LikelihoodTable {
+    /// `p(discrete_control(a) | from, g)` for every goal, as [`BoltzmannRecognizer::likelihoods`]
+    /// computes it (the same numbers).
+    pub fn likelihoods(&self, a: usize, out: &mut [f64]) {
+        for (g, l) in out.iter_mut().enumerate().take(self.n) {
+            *l = if !self.continuous {
+                self.terms[g][a] / self.z[g]
+            } else if a == 0 {
+                1.0
             } else {
-                let z: f64 = (0..mpe::N_DISCRETE)
-                    .map(|a| (self.kappa * cos_angle(discrete_control(a).expect("0..5"), *d)).exp())
-                    .sum();
-                score / z
+                self.terms[g][a]
             };
         }
     }
@@ -461,6 +510,8 @@ impl NavAgent {
         let keep = 1.0 - mpe::DAMPING;
         let mut directions = [[0.0; 2]; MAX_GOALS];
         self.directions_from(o, [0.0, 0.0], &mut directions);
+        let table = self.recognizer.table(&directions[..self.n_landmarks]);
+        let mut lik = [0.0; MAX_GOALS];
         let mut best = (f64::NEG_INFINITY, 0);
         for a in 0..mpe::N_DISCRETE {
             let u = discrete_control(a).expect("0..5");
@@ -469,7 +520,8 @@ impl NavAgent {
             let mut j = -((l[0] - p2[0]).powi(2) + (l[1] - p2[1]).powi(2)).sqrt();
             if let (Some(b), true) = (estimate, self.config.beta > 0.0) {
                 let mut next = *b;
-                self.update(&mut next, u, &directions);
+                table.likelihoods(a, &mut lik[..self.n_landmarks]);
+                next.update(|g| lik[g]);
                 j += self.config.beta * legibility_gain(Some(b), &next, g);
             }
             if j > best.0 {
@@ -626,9 +678,9 @@ impl Agent for NavAgent {
         r.shaped_reward = r_tilde;
         r.legibility_gain = klg;
         for j in 0..self.spec.n_agents() {
-            r.beliefs[j] = WireBelief::from(self.beliefs[j].as_ref());
+            r.beliefs[j].set(self.beliefs[j].as_ref());
         }
-        r.estimate = WireBelief::from(estimate.as_ref());
+        r.estimate.set(estimate.as_ref());
         if done {
             self.state.next_episode = h.episode + 1;
             return Ok(None);

@@ -392,6 +392,11 @@ impl AgentProcess {
                     self.eval = if o.is_eval() { self.eval + 1 } else { 0 };
                 }
                 self.agent.observe(&o).map_err(|x| self.err(x.to_string()))?;
+                // this step's belief is ready: answer the questions already asked before
+                // learning and acting, so the agent that asked need not wait for those
+                if serves {
+                    self.serve_queries()?;
+                }
                 // centralized P^i: the observers' beliefs at this step, the last one included
                 if self.agent.wants_observer_beliefs() && !self.gather_observer_beliefs(&o)? {
                     break;
