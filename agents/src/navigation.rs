@@ -50,9 +50,7 @@ use maal_shared::particle::{self as mpe, continuous_action_of, continuous_contro
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
-use maal_shared::wire::{
-    ActionData, MessageHeader, Observation, StepReport, MAX_AGENTS, MAX_GOALS, NO_GOAL,
-};
+use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport, MAX_AGENTS, MAX_GOALS, NO_GOAL};
 
 use crate::actor::Agent;
 use crate::agent::{AgentError, BuildError};
@@ -243,6 +241,9 @@ pub struct NavAgent {
     beliefs: [Option<Belief>; MAX_AGENTS],
     /// `observer-model`: the agent's own run of its observers' recognizer.
     self_model: Belief,
+    /// The Boltzmann terms at this agent's own position, computed by the legible choice at
+    /// (episode, step): the next observation's self-model update needs the same terms.
+    own_table: Option<((u64, u32), LikelihoodTable)>,
     received: Option<Belief>,
     prev_estimate: Option<Belief>,
     report: StepReport,
@@ -325,6 +326,7 @@ impl NavAgent {
             obs: Observation::empty(id, spec.n_agents()),
             beliefs: [None; MAX_AGENTS],
             self_model: Belief::uniform(n_goals),
+            own_table: None,
             received: None,
             prev_estimate: None,
             report: StepReport::empty(id),
@@ -502,7 +504,7 @@ impl NavAgent {
     }
 
     /// The lookahead policy: the discrete move with the best one-step objective.
-    fn choose(&self, goal: Option<usize>, estimate: Option<&Belief>) -> usize {
+    fn choose(&mut self, goal: Option<usize>, estimate: Option<&Belief>) -> usize {
         let Some(g) = goal else { return 0 };
         let o = &self.obs;
         let v = [Self::value(o, 0), Self::value(o, 1)];
@@ -510,7 +512,11 @@ impl NavAgent {
         let keep = 1.0 - mpe::DAMPING;
         let mut directions = [[0.0; 2]; MAX_GOALS];
         self.directions_from(o, [0.0, 0.0], &mut directions);
-        let table = self.recognizer.table(&directions[..self.n_landmarks]);
+        let legible = estimate.is_some() && self.config.beta > 0.0;
+        let table = legible.then(|| self.recognizer.table(&directions[..self.n_landmarks]));
+        if let Some(t) = table {
+            self.own_table = Some(((o.header.episode, o.header.step), t));
+        }
         let mut lik = [0.0; MAX_GOALS];
         let mut best = (f64::NEG_INFINITY, 0);
         for a in 0..mpe::N_DISCRETE {
@@ -518,7 +524,7 @@ impl NavAgent {
             let v1 = [v[0] * keep + u[0] * mpe::SENSITIVITY * mpe::DT, v[1] * keep + u[1] * mpe::SENSITIVITY * mpe::DT];
             let p2 = [v[0] * mpe::DT + v1[0] * mpe::DT, v[1] * mpe::DT + v1[1] * mpe::DT];
             let mut j = -((l[0] - p2[0]).powi(2) + (l[1] - p2[1]).powi(2)).sqrt();
-            if let (Some(b), true) = (estimate, self.config.beta > 0.0) {
+            if let (Some(b), Some(table)) = (estimate, &table) {
                 let mut next = *b;
                 table.likelihoods(a, &mut lik[..self.n_landmarks]);
                 next.update(|g| lik[g]);
@@ -592,9 +598,21 @@ impl Agent for NavAgent {
                     if let (Some(rec), Some(track)) = (self.state.self_lstm.as_ref(), self.self_track.as_mut()) {
                         self.self_model = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
                     } else {
-                        self.directions_from(&prev, [0.0, 0.0], &mut directions);
                         let mut b = self.self_model;
-                        self.update(&mut b, u, &directions);
+                        let key = (prev.header.episode, prev.header.step);
+                        let taken = (0..mpe::N_DISCRETE).find(|&a| discrete_control(a) == Some(u));
+                        match (self.own_table.filter(|(k, _)| *k == key), taken) {
+                            // the terms the choice at the previous step computed at this position
+                            (Some((_, table)), Some(a)) => {
+                                let mut lik = [0.0; MAX_GOALS];
+                                table.likelihoods(a, &mut lik[..self.n_landmarks]);
+                                b.update(|g| lik[g]);
+                            }
+                            _ => {
+                                self.directions_from(&prev, [0.0, 0.0], &mut directions);
+                                self.update(&mut b, u, &directions);
+                            }
+                        }
                         self.self_model = b;
                     }
                 }
