@@ -11,12 +11,15 @@ use maal_shared::wire::{ActionData, Observation, StepReport};
 
 pub struct JointLink {
     pub trainer: Box<dyn JointTrainer>,
+    /// The frozen copy that plays the current block of greedy evaluation episodes
+    /// (`FLAG_EVAL`), dropped when training resumes.
+    evaluator: Option<Box<dyn JointTrainer>>,
     state: Vec<f32>,
 }
 
 impl JointLink {
     pub fn new(trainer: Box<dyn JointTrainer>) -> Self {
-        JointLink { trainer, state: Vec::new() }
+        JointLink { trainer, evaluator: None, state: Vec::new() }
     }
 }
 
@@ -27,7 +30,14 @@ impl AgentLink for JointLink {
         actions: &mut [ActionData],
         reports: &mut [StepReport],
     ) -> Result<(), LinkError> {
-        self.trainer.step(obs, &self.state, actions).map_err(|e| LinkError { agent: None, message: e.to_string() })?;
+        let trainer = if obs[0].is_eval() {
+            // one copy per block: it starts from the trainer as the block finds it
+            self.evaluator.get_or_insert_with(|| self.trainer.evaluator())
+        } else {
+            self.evaluator = None;
+            &mut self.trainer
+        };
+        trainer.step(obs, &self.state, actions).map_err(|e| LinkError { agent: None, message: e.to_string() })?;
         if obs[0].done() {
             actions.fill(ActionData::NONE);
         }

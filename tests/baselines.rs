@@ -165,6 +165,38 @@ fn simple_spread_takes_only_the_baselines() {
     assert!(common::text(&o).contains("method iql"), "{}", common::text(&o));
 }
 
+/// Greedy evaluation of a baseline plays a frozen copy of the trainer: the training episodes
+/// and the checkpoint are those of the run without it, the blocks take the exits in turn, and
+/// a resumed run writes the same `eval.csv`.
+#[test]
+fn greedy_evaluation_of_every_baseline_changes_no_training_episode_and_resumes_equal() {
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    for method in BASELINES {
+        let off = TrainConfig { checkpoint_every: 60, ..small(method, EnvKind::Maze, 120) };
+        let on = TrainConfig { eval_every: 40, eval_episodes: 4, ..off.clone() };
+        on.validate().unwrap_or_else(|e| panic!("{}: {e}", method.name()));
+        let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        train_in_process(&off, a.path(), &quiet()).unwrap();
+        let s = train_in_process(&on, b.path(), &quiet()).unwrap();
+        let name = method.name();
+        assert_eq!(read(a.path(), "metrics.csv"), read(b.path(), "metrics.csv"), "{name}");
+        let ck = "checkpoints/ep-0000000120/agent-0.bin";
+        assert_eq!(read(a.path(), ck), read(b.path(), ck), "{name}: evaluation changed the trainer");
+        let eval = maal_shared::rundir::read_metrics(&b.path().join("eval.csv")).unwrap();
+        let afters: Vec<u64> = eval.iter().map(|r| r.episode).collect();
+        assert_eq!(afters, [40u64, 80, 120].iter().flat_map(|&x| [x; 4]).collect::<Vec<_>>(), "{name}");
+        let goals: String = eval.iter().map(|r| r.goal.as_str()).collect();
+        assert_eq!(goals, "ABAB".repeat(3), "{name}");
+        assert_eq!(s.eval.as_ref().map(|e| e.after_episodes), Some(120), "{name}");
+        assert!(s.to_text().contains("greedy evaluation after 120 episodes (4 episodes): success"), "{name}");
+        let stop = SessionOptions { stop_after: Some(90), ..quiet() };
+        train_in_process(&on, c.path(), &stop).unwrap();
+        train_in_process(&on, c.path(), &SessionOptions { resume: true, ..quiet() }).unwrap();
+        assert_eq!(read(b.path(), "eval.csv"), read(c.path(), "eval.csv"), "{name}: resumed eval.csv");
+        assert_eq!(read(b.path(), "metrics.csv"), read(c.path(), "metrics.csv"), "{name}");
+    }
+}
+
 /// The tiny maze `#AFLB#` (optimum 2.5 steps on average: the follower waits for the leader's
 /// first move or steps right at once; see tests/train.rs). MADDPG learns it on every seed
 /// tried; MATD3 on seeds 0 and 2 (on seed 1 it settles on moving at once, a coin flip: 0.49

@@ -144,13 +144,15 @@ pub struct EvalSummary {
 }
 
 impl EvalSummary {
-    /// The summary's line, ending in a newline.
-    pub fn to_text(&self) -> String {
+    /// The summary's line, ending in a newline; `recognition` false for a baseline (no PCR,
+    /// no PTR).
+    pub fn to_text(&self, recognition: bool) -> String {
         let w = &self.window;
         let gap = w.oracle_gap.map_or("n/a (no success)".into(), |g| format!("{g:.3}"));
+        let recognised = if recognition { format!("  PCR {:.3}  PTR {:.3}", w.pcr, w.ptr) } else { String::new() };
         format!(
-            "greedy evaluation after {} episodes ({} episodes): success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {gap}  steps {:.2}\n",
-            self.after_episodes, w.episodes, w.success_rate, w.score, w.pcr, w.ptr, w.mean_steps
+            "greedy evaluation after {} episodes ({} episodes): success {:.3}  score {:.4}{recognised}  oracle gap {gap}  steps {:.2}\n",
+            self.after_episodes, w.episodes, w.success_rate, w.score, w.mean_steps
         )
     }
 }
@@ -211,7 +213,7 @@ impl RunSummary {
             // a centralized baseline: no recognition, no shaping
             return format!(
                 "method {}, seed {}, {} episodes\n\
-                 last {} episodes: success {:.3}  score {:.4}  oracle gap {}  steps {:.2}\n\
+                 last {} episodes: success {:.3}  score {:.4}  oracle gap {}  steps {:.2}\n{}\
                  wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s{}",
                 self.method,
                 self.seed,
@@ -221,6 +223,7 @@ impl RunSummary {
                 w.score,
                 gap,
                 w.mean_steps,
+                self.eval.as_ref().map_or(String::new(), |e| e.to_text(false)),
                 self.wall_time_s,
                 self.episodes_this_invocation,
                 self.episodes_per_s,
@@ -234,7 +237,7 @@ impl RunSummary {
              wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s{}",
             self.method, self.beta, self.pi, self.seed, self.episodes,
             w.episodes, w.success_rate, w.score, w.pcr, w.ptr, gap, w.estimator_error, w.mean_steps,
-            self.eval.as_ref().map_or(String::new(), EvalSummary::to_text),
+            self.eval.as_ref().map_or(String::new(), |e| e.to_text(true)),
             self.wall_time_s, self.episodes_this_invocation, self.episodes_per_s, self.env_steps_per_s,
             self.peak_rss_kib.map_or(String::new(), |k| format!("\npeak memory {:.1} MiB", k as f64 / 1024.0))
         )

@@ -671,7 +671,8 @@ pub struct TrainConfig {
     pub summary_window: f64,
     /// Run a block of greedy evaluation episodes (epsilon 0, no learning, no recognizer
     /// update; `eval.csv`) after every this many training episodes and at the end; 0 is off.
-    /// Evaluation draws from its own generators: it changes no training episode.
+    /// Evaluation draws from its own generators (a MARL baseline's is played by a frozen copy
+    /// of its trainer): it changes no training episode. Maze only.
     pub eval_every: u64,
     /// Episodes per evaluation block. The maze cycles through its exits as the goal, so a
     /// multiple of the exit count weighs every goal alike.
@@ -1019,12 +1020,11 @@ impl TrainConfig {
             if self.eval_episodes == 0 {
                 return field("eval_episodes", "an evaluation block needs at least 1 episode".into());
             }
-            if self.env.kind != EnvKind::Maze || self.algorithm.is_joint() {
+            if self.env.kind != EnvKind::Maze {
                 return field(
                     "eval_every",
                     format!(
-                        "greedy evaluation is built for the maze's MAAL agents (tabular and dqn), not yet for {} on the {}; set eval_every = 0",
-                        self.method_name(),
+                        "greedy evaluation is built for the maze (its exits take turns as the goal), not yet for the {}; set eval_every = 0",
                         self.env.kind.name()
                     ),
                 );

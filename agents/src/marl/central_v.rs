@@ -47,6 +47,10 @@ pub struct CentralV {
     rng: Rng,
     pub train_steps: u64,
     pub last_loss: Option<f64>,
+    /// A frozen copy for greedy evaluation ([`JointTrainer::evaluator`]): acts without
+    /// exploration, keeps no episode, learns nothing.
+    #[serde(skip)]
+    pub greedy: bool,
 }
 
 /// Sample from softmax `p`.
@@ -93,6 +97,7 @@ impl CentralV {
             rng,
             train_steps: 0,
             last_loss: None,
+            greedy: false,
         })
     }
 
@@ -215,6 +220,9 @@ impl CentralV {
 impl JointTrainer for CentralV {
     fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError> {
         if let Some(episode) = self.collector.observe(obs, state) {
+            if self.greedy {
+                return Ok(());
+            }
             self.batch.push(episode);
             if self.batch.len() == self.cfg.batch_episodes {
                 let loss = self.train();
@@ -227,10 +235,17 @@ impl JointTrainer for CentralV {
         let x = current_inputs(&self.featurizer, &self.collector);
         let p = self.policy(&x);
         for (i, a) in actions.iter_mut().enumerate().take(self.featurizer.n_agents) {
-            *a = ActionData::discrete(sample(p.row(i).as_slice().expect("standard layout"), &mut self.rng));
+            let p = p.row(i);
+            let p = p.as_slice().expect("standard layout");
+            // greedy: the policy's most likely action
+            *a = ActionData::discrete(if self.greedy { super::argmax(p) } else { sample(p, &mut self.rng) });
         }
         self.collector.record(actions);
         Ok(())
+    }
+
+    fn evaluator(&mut self) -> Box<dyn JointTrainer> {
+        Box::new(super::evaluation_copy(self, |t| &mut t.batch, |t| t.greedy = true))
     }
 
     fn progress(&self) -> (u64, Option<f64>) {

@@ -74,6 +74,10 @@ pub struct Maddpg {
     /// Critic updates per agent so far.
     pub train_steps: u64,
     pub last_loss: Option<f64>,
+    /// A frozen copy for greedy evaluation ([`JointTrainer::evaluator`]): acts without
+    /// exploration, keeps no episode, learns nothing.
+    #[serde(skip)]
+    pub greedy: bool,
 }
 
 /// The soft Gumbel-softmax sample `softmax((logits + g) / temperature)`, row by row, with
@@ -141,6 +145,7 @@ impl Maddpg {
             rng,
             train_steps: 0,
             last_loss: None,
+            greedy: false,
         })
     }
 
@@ -285,6 +290,27 @@ impl Maddpg {
         out
     }
 
+    /// Evaluation's actions: each actor's most likely action, or for continuous actions its
+    /// softmax without the Gumbel noise.
+    fn act_greedy(&mut self, actions: &mut [ActionData]) {
+        let x = super::current_inputs(&self.featurizer, &self.collector);
+        for (i, a) in actions.iter_mut().enumerate().take(self.featurizer.n_agents) {
+            let l = self.actors[i].forward(&x.slice(s![i..i + 1, ..]).to_owned());
+            let row = l.row(0);
+            let row = row.as_slice().expect("row");
+            *a = if self.collector.actions.continuous {
+                let temp = self.cfg.gumbel_temperature as F;
+                let m = row.iter().copied().fold(F::NEG_INFINITY, F::max);
+                let e: Vec<F> = row.iter().map(|&v| ((v - m) / temp).exp()).collect();
+                let z: F = e.iter().sum();
+                ActionData::continuous(&e.iter().map(|v| v / z).collect::<Vec<F>>())
+            } else {
+                ActionData::discrete(argmax(row))
+            };
+        }
+        self.collector.record(actions);
+    }
+
     /// The actors' most likely actions (no noise).
     pub fn greedy(&self, inputs: &Array2<F>) -> Vec<usize> {
         (0..self.featurizer.n_agents)
@@ -300,6 +326,12 @@ impl JointTrainer for Maddpg {
     fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError> {
         let finished = self.collector.observe(obs, state);
         let stepped = obs[0].header.step > 0;
+        if self.greedy {
+            if !obs[0].done() {
+                self.act_greedy(actions);
+            }
+            return Ok(());
+        }
         if let Some(episode) = finished {
             self.buffer.push(episode);
         }
@@ -333,6 +365,10 @@ impl JointTrainer for Maddpg {
         }
         self.collector.record(actions);
         Ok(())
+    }
+
+    fn evaluator(&mut self) -> Box<dyn JointTrainer> {
+        Box::new(super::evaluation_copy(self, |t| &mut t.buffer, |t| t.greedy = true))
     }
 
     fn progress(&self) -> (u64, Option<f64>) {

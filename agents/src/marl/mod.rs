@@ -58,6 +58,26 @@ pub trait JointTrainer: Send {
     /// Write the whole trainer (networks, optimisers, buffer, generator): a resume continues
     /// to the same episodes.
     fn save(&self, path: &Path) -> Result<(), RunDirError>;
+    /// A frozen copy for a block of greedy evaluation episodes: it acts without exploration
+    /// (epsilon 0, the policy's or actor's argmax), keeps no episode and learns nothing. The
+    /// trainer itself is not touched, so its training runs the same with evaluation on or off;
+    /// the copy starts from the trainer's state, generator included, so a block is a function
+    /// of the training before it.
+    fn evaluator(&mut self) -> Box<dyn JointTrainer>;
+}
+
+/// `t` without its replay buffer (taken out with `buffer` while cloning, then put back), made
+/// greedy by `greedy`: the copy [`JointTrainer::evaluator`] hands out.
+fn evaluation_copy<T: Clone>(
+    t: &mut T,
+    buffer: impl Fn(&mut T) -> &mut episodes::EpisodeBuffer,
+    greedy: impl Fn(&mut T),
+) -> T {
+    let kept = std::mem::replace(buffer(t), episodes::EpisodeBuffer::new(0));
+    let mut copy = t.clone();
+    *buffer(t) = kept;
+    greedy(&mut copy);
+    copy
 }
 
 /// The trainer for `config.algorithm` (a joint one), fresh or from the checkpoint `from`.

@@ -72,6 +72,10 @@ pub struct QLearner {
     rng: Rng,
     pub train_steps: u64,
     pub last_loss: Option<f64>,
+    /// A frozen copy for greedy evaluation ([`JointTrainer::evaluator`]): acts without
+    /// exploration, keeps no episode, learns nothing.
+    #[serde(skip)]
+    pub greedy: bool,
 }
 
 impl QLearner {
@@ -114,6 +118,7 @@ impl QLearner {
             rng,
             train_steps: 0,
             last_loss: None,
+            greedy: false,
         })
     }
 
@@ -215,6 +220,9 @@ impl QLearner {
 impl JointTrainer for QLearner {
     fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError> {
         if let Some(episode) = self.collector.observe(obs, state) {
+            if self.greedy {
+                return Ok(());
+            }
             self.buffer.push(episode);
             if self.buffer.len() >= self.cfg.batch_episodes {
                 let loss = self.train();
@@ -225,9 +233,13 @@ impl JointTrainer for QLearner {
         }
         let x = current_inputs(&self.featurizer, &self.collector);
         let q = self.agent.q(&x);
-        let eps = self.cfg.epsilon(self.collector.env_steps);
+        let eps = if self.greedy { 0.0 } else { self.cfg.epsilon(self.collector.env_steps) };
         act_epsilon_greedy(&q, eps, &mut self.rng, &mut self.collector, &mut actions[..self.featurizer.n_agents]);
         Ok(())
+    }
+
+    fn evaluator(&mut self) -> Box<dyn JointTrainer> {
+        Box::new(super::evaluation_copy(self, |t| &mut t.buffer, |t| t.greedy = true))
     }
 
     fn progress(&self) -> (u64, Option<f64>) {
