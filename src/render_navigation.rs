@@ -50,13 +50,6 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
     if config.env.kind != EnvKind::SimpleNavigation {
         bail!("{}: --episode draws a Simple Navigation run; for a maze run use --goal", dir.display());
     }
-    if config.algorithm.is_joint() {
-        bail!(
-            "{}: {} is a centralized baseline; --episode redraws the MAAL agents only",
-            dir.display(),
-            config.method_name()
-        );
-    }
     let rows = read_metrics_prefix(&dir.join("metrics.csv"), n as usize + 1)?;
     let Some(row) = rows.get(n as usize) else {
         bail!("--episode {n}: {} has {} episodes", dir.join("metrics.csv").display(), rows.len());
@@ -64,8 +57,16 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
     let mut env = SimpleNavigation::new(&config.env);
     let spec = env.spec().clone();
     let k = spec.n_agents();
-    let agents = (0..k).map(|i| maal_agents::actor::build(i, &spec, &config, None)).collect::<Result<Vec<_>, _>>()?;
-    let mut link = InProcessLink { agents };
+    let mut state = Vec::new();
+    env.state(&mut state);
+    // a MARL baseline's trainer acts for the whole team, fed the state at every step
+    let mut link: Box<dyn AgentLink> = if config.algorithm.is_joint() {
+        Box::new(crate::joint::JointLink::new(maal_agents::marl::build(&spec, &config, state.len(), None)?))
+    } else {
+        let agents =
+            (0..k).map(|i| maal_agents::actor::build(i, &spec, &config, None)).collect::<Result<Vec<_>, _>>()?;
+        Box::new(InProcessLink { agents })
+    };
     let mut rng = env_rng(config.seed);
     let mut env_obs = Observations::for_spec(&spec);
     let mut obs = [Observation::empty(0, k); MAX_AGENTS];
@@ -92,6 +93,10 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
         let mut t = 0u32;
         write_wire_observations(&env, e, 0, &env_obs, &out, &actions, &mut obs[..k]);
         loop {
+            if link.wants_state() {
+                env.state(&mut state);
+                link.observe_state(&state);
+            }
             link.exchange(&obs[..k], &mut actions[..k], &mut reports[..k])?;
             if record {
                 ep.positions.push(env.world.agents().iter().map(|b| b.pos).collect());

@@ -23,7 +23,8 @@ pub struct Trajectory {
     pub goal: usize,
     /// Cells of every agent at t = 0..=T.
     pub cells: Vec<Vec<u32>>,
-    /// The (first) follower's prediction of the leader's goal at t = 0..=T.
+    /// The (first) follower's prediction of the leader's goal at t = 0..=T (empty for a MARL
+    /// baseline, which recognises nothing).
     pub predictions: Vec<Prediction>,
     pub success: bool,
 }
@@ -31,39 +32,47 @@ pub struct Trajectory {
 /// Roll out the greedy policy of the run in `dir` for every goal.
 pub fn greedy_trajectories(dir: &Path) -> Result<(Maze, Vec<Trajectory>)> {
     let config = crate::cli::config_of_run(dir)?;
-    if config.algorithm.is_joint() {
-        anyhow::bail!(
-            "{}: {} is a centralized baseline; `maal show --run` replays the MAAL agents only",
-            dir.display(),
-            config.method_name()
-        );
-    }
     let rd = RunDir { root: dir.to_path_buf() };
     let done = rd.latest_checkpoint()?.with_context(|| format!("{}: no complete checkpoint to show", dir.display()))?;
     let maze = load_maze(&config)?;
     let spec = maze_spec(&maze, &config.rules);
     let mut out = Vec::new();
     for goal in 0..maze.n_exits() {
-        let mut agents = (0..spec.n_agents())
+        if config.algorithm.is_joint() {
+            // a MARL baseline: its trainer's greedy copy acts for the whole team
+            let env = LeadFollowMaze::new(maze.clone(), config.rules);
+            let mut state = Vec::new();
+            env.state(&mut state);
+            let mut trainer =
+                maal_agents::marl::build(&spec, &config, state.len(), Some(&rd.agent_checkpoint(done, 0)))?;
+            let mut link = crate::joint::JointLink::new(trainer.evaluator());
+            out.push(rollout(&config, &maze, &mut link, done, goal, false)?);
+            continue;
+        }
+        let agents = (0..spec.n_agents())
             .map(|i| build_agent(i, &spec, Box::new(maze.clone()), &config, Some((&rd, done))))
             .collect::<Result<Vec<_>, _>>()?;
-        agents.iter_mut().for_each(|a| a.set_evaluation(true));
-        out.push(rollout(&config, &maze, &mut agents, goal)?);
+        let mut link = InProcessLink { agents };
+        link.agents.iter_mut().for_each(|a| a.set_evaluation(true));
+        let episode = link.agents[0].state().next_episode;
+        out.push(rollout(&config, &maze, &mut link, episode, goal, true)?);
     }
     Ok((maze, out))
 }
 
+/// One greedy episode with `goal` through `link`, the same lockstep exchange as training;
+/// `recognition` reads the follower's predictions from its reports.
 fn rollout(
     config: &TrainConfig,
     maze: &Maze,
-    agents: &mut Vec<maal_agents::agent::MaalAgent>,
+    link: &mut dyn AgentLink,
+    episode: u64,
     goal: usize,
+    recognition: bool,
 ) -> Result<Trajectory> {
-    // the same lockstep exchange as training, through the in-process link
-    let mut link = InProcessLink { agents: std::mem::take(agents) };
-    let n = link.agents.len();
     let mut env = LeadFollowMaze::new(maze.clone(), config.rules);
-    let episode = link.agents[0].state().next_episode;
+    let n = env.spec().n_agents();
+    let mut state = Vec::new();
     let mut env_obs = Observations::for_spec(env.spec());
     let mut outcome = Outcome::default();
     let mut obs = [Observation::empty(0, n); MAX_AGENTS];
@@ -75,10 +84,16 @@ fn rollout(
     write_wire_observations(&env, episode, step, &env_obs, &outcome, &actions, &mut obs[..n]);
     loop {
         t.cells.push(env.cells().to_vec());
+        if link.wants_state() {
+            env.state(&mut state);
+            link.observe_state(&state);
+        }
         link.exchange(&obs[..n], &mut actions[..n], &mut reports[..n])?;
-        // the (first) follower's belief about the leader at this step
-        let belief = if n > 1 { reports[1].beliefs[0].decode()? } else { None };
-        t.predictions.push(belief.map_or(Prediction::Undecided, |b| b.predict(config.undecided_threshold)));
+        if recognition {
+            // the (first) follower's belief about the leader at this step
+            let belief = if n > 1 { reports[1].beliefs[0].decode()? } else { None };
+            t.predictions.push(belief.map_or(Prediction::Undecided, |b| b.predict(config.undecided_threshold)));
+        }
         if obs[0].done() {
             t.success = obs[0].success();
             break;
@@ -87,7 +102,6 @@ fn rollout(
         step += 1;
         write_wire_observations(&env, episode, step, &env_obs, &outcome, &actions, &mut obs[..n]);
     }
-    *agents = link.agents;
     Ok(t)
 }
 
@@ -221,7 +235,9 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
                     "goal {letter}: {} in {steps} steps (oracle {}); follower {}",
                     if t.success { "success" } else { "no success" },
                     maze.oracle_steps(t.goal),
-                    if first_correct > steps {
+                    if t.predictions.is_empty() {
+                        "recognises nothing (a MARL baseline)".to_string()
+                    } else if first_correct > steps {
                         format!("never settles on {letter}")
                     } else {
                         format!("predicts {letter} from step {first_correct}")

@@ -264,3 +264,36 @@ fn qtran_and_maven_beat_random_on_simple_spread() {
 fn actor_critics_beat_random_on_simple_spread() {
     beats_random_on_simple_spread(&[Method::CentralV, Method::Maddpg, Method::Matd3]);
 }
+
+/// `maal show --run` and `maal render` replay a baseline's trained trainer, greedy (its frozen
+/// copy, loaded from the last checkpoint): Central-V's team solves both goals of the tiny maze;
+/// and a Simple Navigation episode of a baseline run is reproduced to the returns of its row.
+#[test]
+fn show_and_render_replay_a_baseline_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let c = TrainConfig {
+        maze: Some(tiny_maze()),
+        episodes: 3000,
+        checkpoint_every: 3000,
+        seed: 0,
+        ..TrainConfig::for_method(Method::CentralV)
+    };
+    let dir = tmp.path().join("cv");
+    train_in_process(&c, &dir, &quiet()).unwrap();
+    let text = maal::show::show_text(None, Some(&dir)).unwrap();
+    for goal in ["A", "B"] {
+        assert!(text.contains(&format!("goal {goal}: success in")), "{text}");
+    }
+    assert_eq!(text.matches("recognises nothing (a MARL baseline)").count(), 2, "{text}");
+    assert!(text.contains("leader route: L(1,3)") && text.contains("follower route: F(1,2)"), "{text}");
+    let (svg, png) = maal::render::render(std::slice::from_ref(&dir), "B", &tmp.path().join("pic")).unwrap();
+    assert!(svg.exists() && png.exists());
+
+    let mut nav = small(Method::Vdn, EnvKind::SimpleNavigation, 12);
+    nav.checkpoint_every = 12;
+    let dir = tmp.path().join("nav");
+    train_in_process(&nav, &dir, &quiet()).unwrap();
+    let ep = maal::render_navigation::reproduce(&dir, 7).unwrap();
+    assert_eq!(ep.episode, 7);
+    assert!(ep.positions.len() > 1 && ep.recognised_from.iter().all(|(_, _, f)| f.is_none()));
+}
