@@ -66,7 +66,34 @@ pub struct SparseQ {
     values: Vec<f64>,
     default_row: Vec<f64>,
     #[serde(skip)]
-    index: std::collections::HashMap<u64, u32>,
+    index: std::collections::HashMap<u64, u32, StateHash>,
+}
+
+/// The sparse index's hasher: a state index is not adversarial input, so a multiply-xorshift
+/// mix (MurmurHash3's finaliser) replaces SipHash, which was most of a sparse lookup. Iteration
+/// order is never used (rows keep insertion order), so no result depends on it.
+type StateHash = std::hash::BuildHasherDefault<StateHasher>;
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StateHasher(u64);
+
+impl std::hash::Hasher for StateHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(self.0 ^ b as u64);
+        }
+    }
+
+    fn write_u64(&mut self, x: u64) {
+        let mut h = (self.0 ^ x).wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        self.0 = h ^ (h >> 33);
+    }
 }
 
 impl PartialEq for SparseQ {

@@ -437,13 +437,15 @@ fn index_or_nan(i: Option<usize>) -> f32 {
     i.map_or(f32::NAN, |i| i as f32)
 }
 
-fn nan_or_index(x: f32, what: &str) -> Result<u32, WireError> {
+/// `x` as an index (`NO_GOAL` for NaN); `what` of agent `j` names it in the error (built only
+/// then: this runs for every slot of every observation).
+fn nan_or_index(x: f32, what: &str, j: usize) -> Result<u32, WireError> {
     if x.is_nan() {
         Ok(NO_GOAL)
     } else if x >= 0.0 && x < u32::MAX as f32 && x.fract() == 0.0 {
         Ok(x as u32)
     } else {
-        Err(WireError::Field(format!("{what} {x} is not an index")))
+        Err(WireError::Field(format!("{what} of agent {j} {x} is not an index")))
     }
 }
 
@@ -513,13 +515,13 @@ impl Observation {
             self.last_actions[j] = if h.continuous_mask & (1 << j) != 0 {
                 ActionData::continuous(slot)
             } else {
-                let i = nan_or_index(slot[0], &format!("last action of agent {j}"))?;
+                let i = nan_or_index(slot[0], "last action", j)?;
                 ActionData::discrete(i as usize)
             };
         }
         self.revealed_goals = [NO_GOAL; MAX_AGENTS];
         for (j, &g) in goals.iter().enumerate() {
-            self.revealed_goals[j] = nan_or_index(g, &format!("revealed goal of agent {j}"))?;
+            self.revealed_goals[j] = nan_or_index(g, "revealed goal", j)?;
         }
         Ok(())
     }
