@@ -200,8 +200,9 @@ fn greedy_evaluation_of_every_baseline_changes_no_training_episode_and_resumes_e
 /// The tiny maze `#AFLB#` (optimum 2.5 steps on average: the follower waits for the leader's
 /// first move or steps right at once; see tests/train.rs). MADDPG learns it on every seed
 /// tried; MATD3 on seeds 0 and 2 (on seed 1 it settles on moving at once, a coin flip: 0.49
-/// success). The value-decomposition methods and Central-V do not learn it reliably with their
-/// references' exploration (docs/baselines.md has the measurements), so they are not asserted.
+/// success). The value-decomposition methods do not learn it reliably with their references'
+/// exploration (docs/baselines.md has the measurements), so they are not asserted; Central-V
+/// is, on greedy evaluation, below.
 #[test]
 fn maddpg_and_matd3_learn_the_tiny_maze() {
     for (method, seed) in
@@ -263,6 +264,29 @@ fn qtran_and_maven_beat_random_on_simple_spread() {
 #[test]
 fn actor_critics_beat_random_on_simple_spread() {
     beats_random_on_simple_spread(&[Method::CentralV, Method::Maddpg, Method::Matd3]);
+}
+
+/// Central-V, under its reference settings, learns the tiny maze on every seed tried, measured
+/// on greedy evaluation (the policy's most likely action, played by a frozen copy): every
+/// greedy episode succeeds, in the optimum's 2.5 steps on average (experiments/RESULTS.md has
+/// the other baselines on the same measure).
+#[test]
+fn central_v_learns_the_tiny_maze_on_greedy_evaluation() {
+    for seed in 0..3 {
+        let c = TrainConfig {
+            maze: Some(tiny_maze()),
+            episodes: 3000,
+            checkpoint_every: 3000,
+            eval_every: 3000,
+            eval_episodes: 20,
+            seed,
+            ..TrainConfig::for_method(Method::CentralV)
+        };
+        let tmp = tempfile::tempdir().unwrap();
+        let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
+        let w = &s.eval.as_ref().expect("an evaluation block").window;
+        assert!(w.success_rate == 1.0 && w.mean_steps <= 2.6, "seed {seed}: {w:?}");
+    }
 }
 
 /// `maal show --run` and `maal render` replay a baseline's trained trainer, greedy (its frozen
