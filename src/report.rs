@@ -310,8 +310,13 @@ fn eval_curve(rs: &[&RunData], pick: usize) -> Vec<(f64, f64, f64)> {
     let n = blocks.iter().map(Vec::len).min().unwrap_or(0);
     (0..n)
         .map(|k| {
-            let v: Vec<f64> =
-                blocks.iter().map(|b| if pick == 0 { b[k].1.success_rate } else { b[k].1.score }).collect();
+            let v: Vec<f64> = blocks
+                .iter()
+                .map(|b| {
+                    let w = &b[k].1;
+                    [w.success_rate, w.score, w.pcr, w.ptr][pick]
+                })
+                .collect();
             let (m, s) = mean_std(&v);
             (blocks[0][k].0 as f64, m, s)
         })
@@ -417,15 +422,20 @@ pub fn report(dir: &Path) -> Result<PathBuf> {
         let series: Series = g.iter().map(|(label, rs)| (label.clone(), curve(rs, m.value))).collect();
         picture(&out, m.file, m.title, "episode", m.y_label, &series)?;
     }
-    // greedy evaluation: success and score of each block against the training episodes done
+    // greedy evaluation: success and score of each block against the training episodes done,
+    // and how well the follower recognises the leader's greedy policy of the moment (PCR, PTR
+    // of the greedy episodes; the MARL baselines recognise nothing and are left out of those)
     if g.values().flatten().any(|r| !r.eval.is_empty()) {
         for (file, title, y, pick) in [
             ("curve_greedy_success", "Greedy evaluation: success rate", "fraction of episodes", 0usize),
             ("curve_greedy_score", "Greedy evaluation: score", "score", 1),
+            ("curve_greedy_pcr", "Greedy evaluation: recognition of the greedy leader (PCR)", "PCR", 2),
+            ("curve_greedy_ptr", "Greedy evaluation: recognition of the greedy leader (PTR)", "PTR", 3),
         ] {
             let series: Series = g
                 .iter()
                 .filter(|(_, rs)| rs.iter().all(|r| !r.eval.is_empty()))
+                .filter(|(_, rs)| pick < 2 || !rs[0].config.algorithm.is_joint())
                 .map(|(label, rs)| (label.clone(), eval_curve(rs, pick)))
                 .collect();
             picture(&out, file, title, "training episodes", y, &series)?;

@@ -119,7 +119,7 @@ fn report_uses_the_last_greedy_evaluation_block() {
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert!(csv.lines().next().unwrap().ends_with(",greedy_oracle_gap_std"), "{csv}");
     assert!(csv.lines().all(|l| l.matches(',').count() == 21), "{csv}");
-    for name in ["curve_greedy_success", "curve_greedy_score"] {
+    for name in ["curve_greedy_success", "curve_greedy_score", "curve_greedy_pcr", "curve_greedy_ptr"] {
         let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
         assert!(svg.contains("ql-maal"), "{name}.svg");
     }
