@@ -301,10 +301,11 @@ pub fn write_wire_observations(
     actions: &[ActionData],
     wire: &mut [Observation],
 ) {
-    let n = env.spec().n_agents();
+    let spec = env.spec();
+    let n = spec.n_agents();
     let done = out.done(n);
     for (i, o) in wire.iter_mut().enumerate().take(n) {
-        let values = &obs.agent(i)[..env.spec().agents[i].observation.dim()];
+        let values = &obs.agent(i)[..spec.agents[i].observation.dim()];
         o.header = MessageHeader { episode, step: t, agent: i as u32 };
         o.n_agents = n as u32;
         o.goal = env.private_goal(i).map_or(NO_GOAL, |g| g as u32);
@@ -319,7 +320,7 @@ pub fn write_wire_observations(
         o.last_actions[..n].fill(ActionData::NONE);
         if t > 0 {
             o.last_actions[i] = actions[i];
-            for &j in &env.spec().observes[i] {
+            for &j in &spec.observes[i] {
                 o.last_actions[j] = actions[j];
             }
         }
