@@ -18,3 +18,4 @@ pub mod report;
 pub mod runner;
 pub mod show;
 pub mod sweep;
+pub mod visits;

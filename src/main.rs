@@ -44,6 +44,10 @@ enum Command {
         args: TrainArgs,
         #[command(flatten)]
         run: RunArgs,
+        /// Also count how often each visited tabular state repeats (state_visits.json; a fresh
+        /// run of a tabular method)
+        #[arg(long)]
+        count_states: bool,
     },
     /// Run env-server plus one process per agent over iceoryx2 (what ./launch.sh does)
     Launch {
@@ -201,11 +205,18 @@ fn run() -> Result<()> {
             println!("{}", summary.to_text());
             println!("run {} in {} processes; run directory: {}", plan.run_id, summary.agents.len() + 1, out.display());
         }
-        Command::Train { args, run: RunArgs { out, resume, force, quiet } } => {
+        Command::Train { args, run: RunArgs { out, resume, force, quiet }, count_states } => {
             let (config, out, resume) = resolve_run(&args, out, resume, force)?;
-            let summary =
-                maal::runner::train_in_process(&config, &out, &SessionOptions { quiet, resume, ..Default::default() })?;
-            println!("{}", summary.to_text());
+            let opts = SessionOptions { quiet, resume, ..Default::default() };
+            if count_states {
+                let (summary, visits) = maal::visits::train_counting_states(&config, &out, &opts)?;
+                println!("{}", summary.to_text());
+                print!("{}", visits.to_text());
+                println!("state visits: {}", out.join("state_visits.json").display());
+            } else {
+                let summary = maal::runner::train_in_process(&config, &out, &opts)?;
+                println!("{}", summary.to_text());
+            }
             println!("run directory: {}", out.display());
         }
         Command::Sweep { file, out, jobs, processes, quiet } => {

@@ -333,3 +333,43 @@ fn a_shorthand_and_its_three_choices_are_the_same_run() {
     let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(config.contains("recognizer = \"boltzmann\""), "{config}");
 }
+
+/// `--count-states` counts every training step's tabular state of every agent, exactly once,
+/// and changes no episode: the counts add up to the steps of `metrics.csv`.
+#[test]
+fn counting_states_sees_every_step_and_changes_no_episode() {
+    let c =
+        TrainConfig { eval_every: 500, eval_episodes: 4, ..tiny(Method::QlMaal, 0.01, PiMode::ObserverModel, 2000) };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    train_in_process(&c, a.path(), &quiet()).unwrap();
+    let (_, v) = maal::visits::train_counting_states(&c, b.path(), &quiet()).unwrap();
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(read(a.path(), "metrics.csv"), read(b.path(), "metrics.csv"));
+    let steps: u64 =
+        maal_shared::rundir::read_metrics(&b.path().join("metrics.csv")).unwrap().iter().map(|r| r.steps as u64).sum();
+    assert_eq!(v.agents.len(), 2);
+    for a in &v.agents {
+        // evaluation episodes are not counted: only training steps
+        assert_eq!(a.visits, steps, "{}", a.agent);
+        assert_eq!(a.states_by_visits.iter().sum::<usize>(), a.distinct_states, "{}", a.agent);
+        assert!(a.distinct_states > 1 && a.first_visit_share_by_tenth.len() == 10, "{a:?}");
+        // a new state is most likely early
+        assert!(a.first_visit_share_by_tenth[0] >= a.first_visit_share_by_tenth[9], "{a:?}");
+    }
+    let back: maal::visits::StateVisits =
+        serde_json::from_slice(&read(b.path(), "state_visits.json")).expect("state_visits.json");
+    assert_eq!(back, v);
+    let (ok, msg) = maal(&[
+        "train",
+        "--count-states",
+        "--method",
+        "dqn-maal",
+        "--episodes",
+        "5",
+        "--out",
+        a.path().join("d").to_str().unwrap(),
+    ]);
+    assert!(!ok && msg.contains("--count-states counts tabular states"), "{msg}");
+    let (ok, msg) = maal(&["train", "--count-states", "--resume", a.path().to_str().unwrap()]);
+    assert!(!ok && msg.contains("does not combine with --resume"), "{msg}");
+}

@@ -42,6 +42,11 @@ pub trait Agent: Send {
     fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
         None
     }
+    /// The tabular state the agent's policy reads at its last observation (`None` for a
+    /// network), for `maal train --count-states`.
+    fn tabular_state(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// Where an agent stands in the lockstep: the last observation it took, and whether it acted.
@@ -126,6 +131,9 @@ impl<T: Agent + ?Sized> Agent for Box<T> {
     }
     fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
         (**self).learner_progress()
+    }
+    fn tabular_state(&self) -> Option<usize> {
+        (**self).tabular_state()
     }
 }
 

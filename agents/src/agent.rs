@@ -832,6 +832,10 @@ impl crate::actor::Agent for MaalAgent {
     fn save_checkpoint(&self, path: &std::path::Path) -> Result<(), maal_shared::rundir::RunDirError> {
         maal_shared::rundir::save_checkpoint(path, self.state())
     }
+    fn tabular_state(&self) -> Option<usize> {
+        (!matches!(self.learner, Learner::Dqn) && self.ep.observed).then(|| self.encode_state())
+    }
+
     fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
         self.state.dqn.as_ref().map(|d| (d.updates, d.last_loss))
     }
