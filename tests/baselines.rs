@@ -289,6 +289,75 @@ fn central_v_learns_the_tiny_maze_on_greedy_evaluation() {
     }
 }
 
+/// VDN, QMIX, QTRAN-base and QTRAN-alt learn the tiny maze when the discount leaves a margin
+/// their networks resolve. With the references' gamma 0.99 a team that waits one step loses 1%
+/// of its value, and their greedy teams stand still until the step limit; at gamma 0.9 (and
+/// epsilon over 5k env steps, not the references' 50k, longer than this whole run) every
+/// seed's greedy team solves both goals in the optimum's 2.5 steps or near it
+/// (`experiments/baselines-tiny-gamma.toml`, in `experiments/RESULTS.md`: seeds 3-5, and gamma
+/// 0.99 failing on the same seeds). A mixer or a target that is wrong for sequential
+/// transitions fails this (the matrix game has one step). QMIX is held to less: on seed 0 its
+/// follower, beside the leader standing on A, stands still from 1k to 6k episodes (at gamma 0.8
+/// and at lr 1e-4 too), so it must solve both goals on two seeds of three and one goal on the
+/// third.
+#[test]
+fn value_decomposition_learns_the_tiny_maze_at_gamma_0_9() {
+    let mut qmix_solved = 0;
+    for method in [Method::Vdn, Method::Qmix, Method::QtranBase, Method::QtranAlt] {
+        for seed in 0..3 {
+            let mut c = TrainConfig {
+                maze: Some(tiny_maze()),
+                episodes: 6000,
+                checkpoint_every: 6000,
+                eval_every: 6000,
+                eval_episodes: 20,
+                seed,
+                ..TrainConfig::for_method(method)
+            };
+            c.marl.gamma = 0.9;
+            c.marl.epsilon_anneal_steps = 5000;
+            let tmp = tempfile::tempdir().unwrap();
+            let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
+            let w = &s.eval.as_ref().expect("an evaluation block").window;
+            if method == Method::Qmix {
+                assert!(w.success_rate >= 0.5, "qmix seed {seed}: {w:?}");
+                qmix_solved += (w.success_rate == 1.0 && w.mean_steps <= 3.0) as u32;
+                continue;
+            }
+            assert!(w.success_rate == 1.0 && w.mean_steps <= 3.0, "{} seed {seed}: {w:?}", method.name());
+        }
+    }
+    assert!(qmix_solved >= 2, "qmix solved both goals on {qmix_solved} seeds of 3");
+}
+
+/// MAVEN's machinery besides its discriminator (the latent per episode, the latent-conditioned
+/// agents, the mixer over `[s, z]`) learns the tiny maze under the same settings when
+/// `mi_loss` is 0. With the reference's `mi_loss` 1 the discriminator asks the two latents for
+/// distinguishable behaviour where one behaviour is best, and it learns slowly: greedy success
+/// 0.60-0.85 after 12k episodes on seeds 3-5, against 1.0 from 1500 episodes on without it
+/// (`experiments/baselines-tiny-maven.toml`).
+#[test]
+fn maven_without_its_mutual_information_term_learns_the_tiny_maze() {
+    for seed in 0..3 {
+        let mut c = TrainConfig {
+            maze: Some(tiny_maze()),
+            episodes: 3000,
+            checkpoint_every: 3000,
+            eval_every: 3000,
+            eval_episodes: 20,
+            seed,
+            ..TrainConfig::for_method(Method::Maven)
+        };
+        c.marl.gamma = 0.9;
+        c.marl.epsilon_anneal_steps = 5000;
+        c.marl.mi_loss = 0.0;
+        let tmp = tempfile::tempdir().unwrap();
+        let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
+        let w = &s.eval.as_ref().expect("an evaluation block").window;
+        assert!(w.success_rate == 1.0 && w.mean_steps <= 3.0, "maven seed {seed}: {w:?}");
+    }
+}
+
 /// `maal show --run` and `maal render` replay a baseline's trained trainer, greedy (its frozen
 /// copy, loaded from the last checkpoint): Central-V's team solves both goals of the tiny maze;
 /// and a Simple Navigation episode of a baseline run is reproduced to the returns of its row.
