@@ -107,6 +107,10 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
     use maal_shared::transport::WaitStrategy;
     use maal_shared::wire::WireLayout;
 
+    // the README check's smoke form: every row capped, so the whole table takes seconds
+    let smoke = maal_shared::config::smoke_cap();
+    let episodes = smoke.map_or(episodes, |k| episodes.min(k));
+    let raw_steps = if smoke.is_some() { 2_000 } else { 20_000 };
     let mut out = format!(
         "maal bench ipc --episodes {episodes}   (ql-maal beta 0.01 on the default maze, scripted on Simple Navigation; env-server + one process per agent on this machine)\n"
     );
@@ -156,7 +160,7 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
         let spec = maal_env_server::domains::build(&config)?.spec().clone();
         let layout = WireLayout::of(&spec);
         let n = spec.n_agents();
-        let raw = RawCase { layout, wait, query: pi == PiMode::Centralized, steps: 20_000 };
+        let raw = RawCase { layout, wait, query: pi == PiMode::Centralized, steps: raw_steps };
         let raw = run_env(&raw, &fresh_run_id(), &std::env::current_exe()?);
         let t0 = Instant::now();
         let name = format!("{}-{k}-{}-{}", domain.name(), pi.name(), wait.name());

@@ -200,9 +200,8 @@ fn greedy_evaluation_of_every_baseline_changes_no_training_episode_and_resumes_e
 /// The tiny maze `#AFLB#` (optimum 2.5 steps on average: the follower waits for the leader's
 /// first move or steps right at once; see tests/train.rs). MADDPG learns it on every seed
 /// tried; MATD3 on seeds 0 and 2 (on seed 1 it settles on moving at once, a coin flip: 0.49
-/// success). The value-decomposition methods do not learn it reliably with their references'
-/// exploration (docs/baselines.md has the measurements), so they are not asserted; Central-V
-/// is, on greedy evaluation, below.
+/// success). The value-based methods are asserted on greedy evaluation below: Central-V under
+/// its reference settings, the others at gamma 0.9 (docs/baselines.md has the measurements).
 #[test]
 fn maddpg_and_matd3_learn_the_tiny_maze() {
     for (method, seed) in
