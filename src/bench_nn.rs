@@ -187,6 +187,41 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// A maze baseline's first layer: a batch of 32 episodes x 2 agents x about 50 steps of
+/// one-hot inputs (2 cells of 100, a goal of 4, an agent id of 2), forward and the weight
+/// gradient. Returns seconds per pass of our layer (its sparse product) and of the dense
+/// products (`ndarray`'s matrix multiply) on the same data.
+fn one_hot_layer(n: u32) -> (f64, f64) {
+    const ROWS: usize = 3200;
+    const CELLS: usize = 100;
+    let inputs = 2 * CELLS + 4 + 2;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+    let mut layer = Linear::new(inputs, HIDDEN, &mut rng);
+    let mut x = Array2::<F>::zeros((ROWS, inputs));
+    for (r, mut row) in x.rows_mut().into_iter().enumerate() {
+        row[rng.random_range(0..CELLS)] = 1.0;
+        row[CELLS + rng.random_range(0..CELLS)] = 1.0;
+        row[2 * CELLS + rng.random_range(0..4)] = 1.0;
+        row[2 * CELLS + 4 + r % 2] = 1.0;
+    }
+    let gy = random(&mut rng, ROWS, HIDDEN);
+    let t0 = Instant::now();
+    for _ in 0..n {
+        std::hint::black_box(layer.forward(&x));
+        layer.backward_params(&x, &gy);
+    }
+    let sparse = t0.elapsed().as_secs_f64() / n as f64;
+    let mut gw = Array2::<F>::zeros(layer.w.raw_dim());
+    let t0 = Instant::now();
+    for _ in 0..n {
+        let mut y = x.dot(&layer.w.t());
+        y += &layer.b;
+        std::hint::black_box(y);
+        ndarray::linalg::general_mat_mul(1.0, &gy.t(), &x, 1.0, &mut gw);
+    }
+    (sparse, t0.elapsed().as_secs_f64() / n as f64)
+}
+
 /// Rounds of each side, interleaved (the machine's speed drifts between runs).
 const ROUNDS: usize = 5;
 
@@ -227,6 +262,23 @@ pub fn bench(updates: u32) -> Result<String> {
     if let Err(e) = &theirs {
         writeln!(out, "PyTorch skipped: {e}")?;
     }
+    let n_layer = (updates / 10).max(10);
+    let (mut sparse, mut dense) = (vec![], vec![]);
+    for _ in 0..ROUNDS {
+        let (s, d) = one_hot_layer(n_layer);
+        sparse.push(s);
+        dense.push(d);
+    }
+    let (sparse, dense) = (median(sparse), median(dense));
+    writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "ours", "dense GEMM", "speed-up")?;
+    writeln!(
+        out,
+        "{:<58} {:>12} {:>12} {:>12}",
+        "maze first layer: 3200 one-hot rows (206 -> 64), fwd + dW",
+        format!("{:.1} us", sparse * 1e6),
+        format!("{:.1} us", dense * 1e6),
+        format!("{:.1}x", dense / sparse)
+    )?;
     writeln!(out, "targets: DQN update >= 7x PyTorch, LSTM step >= 1x")?;
     writeln!(out, "reproduce: maal bench nn --updates {updates}   (MAAL_PYTHON=path/to/python with torch)")
         .context("format")?;

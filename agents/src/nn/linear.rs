@@ -18,6 +18,29 @@ pub struct Linear {
     pub gb: Array1<F>,
 }
 
+/// At most one entry in 16 is nonzero: the one-hot inputs of the maze (its cells, goal and
+/// agent id) through the first layer, where a dense product spent most of a baseline's time
+/// multiplying zeros.
+fn is_sparse(x: &Array2<F>) -> bool {
+    // the first rows decide (either path gives the same numbers; this only picks the faster)
+    let head = x.slice(ndarray::s![..x.nrows().min(8), ..]);
+    x.ncols() >= 64 && head.iter().filter(|&&v| v != 0.0).count() * 16 <= head.len()
+}
+
+/// `f(k, x[k])` for every nonzero entry of `x`, in order: a bit mask of the nonzero lanes of
+/// each block of 16 (a comparison that vectorises), then its set bits.
+#[inline]
+fn for_nonzero(x: &[F], mut f: impl FnMut(usize, F)) {
+    for (c, block) in x.chunks(16).enumerate() {
+        let mut mask = block.iter().enumerate().fold(0u32, |m, (j, &v)| m | (((v != 0.0) as u32) << j));
+        while mask != 0 {
+            let j = mask.trailing_zeros() as usize;
+            f(c * 16 + j, block[j]);
+            mask &= mask - 1;
+        }
+    }
+}
+
 /// `U(-bound, bound)` entries from `rng`.
 pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R, shape: (usize, usize), bound: F) -> Array2<F> {
     Array2::from_shape_simple_fn(shape, || rng.random_range(-bound..=bound))
@@ -47,15 +70,56 @@ impl Linear {
     }
 
     pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
-        let mut y = x.dot(&self.w.t());
+        let mut y = if is_sparse(x) {
+            // one-hot inputs (the maze's cells): only the columns of W the row switches on,
+            // read as rows of W^T
+            let o = self.outputs();
+            let wt = self.w.t().as_standard_layout().into_owned();
+            let wt = wt.as_slice().expect("standard layout");
+            let x = x.as_standard_layout();
+            let mut y = Array2::zeros((x.nrows(), o));
+            let ys = y.as_slice_mut().expect("standard layout");
+            for (xr, yr) in x.as_slice().expect("standard layout").chunks_exact(x.ncols()).zip(ys.chunks_exact_mut(o)) {
+                for_nonzero(xr, |k, v| {
+                    for (a, &w) in yr.iter_mut().zip(&wt[k * o..(k + 1) * o]) {
+                        *a += v * w;
+                    }
+                });
+            }
+            y
+        } else {
+            x.dot(&self.w.t())
+        };
         y += &self.b;
         y
+    }
+
+    /// `gW += gy^T x`, skipping the zeros of a sparse `x`.
+    fn add_weight_grad(&mut self, x: &Array2<F>, gy: &Array2<F>) {
+        if is_sparse(x) {
+            // accumulate into rows of gW^T (contiguous), then add it to gW once
+            let o = self.outputs();
+            let mut gwt = Array2::<F>::zeros((self.inputs(), o));
+            let g = gwt.as_slice_mut().expect("standard layout");
+            let (x, gy) = (x.as_standard_layout(), gy.as_standard_layout());
+            let rows = x.as_slice().expect("standard layout").chunks_exact(x.ncols());
+            for (xr, gr) in rows.zip(gy.as_slice().expect("standard layout").chunks_exact(o)) {
+                for_nonzero(xr, |k, v| {
+                    for (a, &d) in g[k * o..(k + 1) * o].iter_mut().zip(gr) {
+                        *a += v * d;
+                    }
+                });
+            }
+            self.gw += &gwt.t();
+        } else {
+            ndarray::linalg::general_mat_mul(1.0, &gy.t(), x, 1.0, &mut self.gw);
+        }
     }
 
     /// Add `dL/dW`, `dL/db` for input `x` and output gradient `gy`; return `dL/dx`.
     pub fn backward(&mut self, x: &Array2<F>, gy: &Array2<F>) -> Array2<F> {
         self.ensure_grads();
-        ndarray::linalg::general_mat_mul(1.0, &gy.t(), x, 1.0, &mut self.gw);
+        self.add_weight_grad(x, gy);
         for row in gy.axis_iter(Axis(0)) {
             self.gb += &row;
         }
@@ -66,7 +130,7 @@ impl Linear {
     /// is data): the same parameter gradients, one matrix product fewer.
     pub fn backward_params(&mut self, x: &Array2<F>, gy: &Array2<F>) {
         self.ensure_grads();
-        ndarray::linalg::general_mat_mul(1.0, &gy.t(), x, 1.0, &mut self.gw);
+        self.add_weight_grad(x, gy);
         for row in gy.axis_iter(Axis(0)) {
             self.gb += &row;
         }
@@ -110,6 +174,34 @@ mod tests {
         assert!(spread > 0.2, "uses the whole range: {spread}");
         let again = Linear::new(16, 8, &mut rand_pcg::Pcg64::seed_from_u64(1));
         assert_eq!(l, again);
+    }
+
+    /// The sparse product of one-hot inputs gives the dense product's numbers (a skipped
+    /// column or a row paired with the wrong gradient moves them), and dense inputs keep the
+    /// dense product.
+    #[test]
+    fn one_hot_inputs_take_the_sparse_product_with_the_same_numbers() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let l = Linear::new(100, 7, &mut rng);
+        let mut x = Array2::zeros((40, 100));
+        for r in 0..40 {
+            x[[r, (r * 13) % 100]] = 1.0;
+            x[[r, (r * 7 + 3) % 100]] = 0.5;
+        }
+        assert!(is_sparse(&x) && !is_sparse(&matrix(40, 100, 1)));
+        let dense = x.dot(&l.w.t()) + &l.b;
+        assert_close(l.forward(&x).as_slice().unwrap(), dense.as_slice().unwrap(), 1e-6, "y");
+        let gy = matrix(40, 7, 5);
+        let mut a = l.clone();
+        let gx = a.backward(&x, &gy);
+        let mut b = l.clone();
+        b.backward_params(&x, &gy);
+        let gw = gy.t().dot(&x);
+        assert_close(a.gw.as_slice().unwrap(), gw.as_slice().unwrap(), 1e-5, "dW");
+        assert_eq!(a.gw, b.gw);
+        assert_close(gx.as_slice().unwrap(), gy.dot(&l.w).as_slice().unwrap(), 1e-6, "dx");
+        let gb = gy.sum_axis(Axis(0));
+        assert_close(a.gb.as_slice().unwrap(), gb.as_slice().unwrap(), 1e-5, "db");
     }
 
     #[test]
