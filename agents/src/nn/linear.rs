@@ -24,7 +24,8 @@ pub struct Linear {
 fn is_sparse(x: &Array2<F>) -> bool {
     // the first rows decide (either path gives the same numbers; this only picks the faster)
     let head = x.slice(ndarray::s![..x.nrows().min(8), ..]);
-    x.ncols() >= 64 && head.iter().filter(|&&v| v != 0.0).count() * 16 <= head.len()
+    // and enough rows to pay for the transposed copy of W the sparse product reads
+    x.nrows() >= 32 && x.ncols() >= 64 && head.iter().filter(|&&v| v != 0.0).count() * 16 <= head.len()
 }
 
 /// `f(k, x[k])` for every nonzero entry of `x`, in order: a bit mask of the nonzero lanes of
