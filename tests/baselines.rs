@@ -265,6 +265,35 @@ fn actor_critics_beat_random_on_simple_spread() {
     beats_random_on_simple_spread(&[Method::CentralV, Method::Maddpg, Method::Matd3]);
 }
 
+/// `method` trained `episodes` on the tiny maze with `seed` (its other settings changed by
+/// `tweak`), then one greedy evaluation block of 20 episodes: that block's window.
+fn tiny_greedy(
+    method: Method,
+    episodes: u64,
+    seed: u64,
+    tweak: impl Fn(&mut TrainConfig),
+) -> maal_shared::metrics::WindowSummary {
+    let mut c = TrainConfig {
+        maze: Some(tiny_maze()),
+        episodes,
+        checkpoint_every: episodes,
+        eval_every: episodes,
+        eval_episodes: 20,
+        seed,
+        ..TrainConfig::for_method(method)
+    };
+    tweak(&mut c);
+    let tmp = tempfile::tempdir().unwrap();
+    let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
+    s.eval.expect("an evaluation block").window
+}
+
+/// The tiny maze's settings for the value-based baselines: gamma 0.9, epsilon over 5k steps.
+fn gamma_0_9(c: &mut TrainConfig) {
+    c.marl.gamma = 0.9;
+    c.marl.epsilon_anneal_steps = 5000;
+}
+
 /// Central-V, under its reference settings, learns the tiny maze on every seed tried, measured
 /// on greedy evaluation (the policy's most likely action, played by a frozen copy): every
 /// greedy episode succeeds, in the optimum's 2.5 steps on average (experiments/RESULTS.md has
@@ -272,18 +301,7 @@ fn actor_critics_beat_random_on_simple_spread() {
 #[test]
 fn central_v_learns_the_tiny_maze_on_greedy_evaluation() {
     for seed in 0..3 {
-        let c = TrainConfig {
-            maze: Some(tiny_maze()),
-            episodes: 3000,
-            checkpoint_every: 3000,
-            eval_every: 3000,
-            eval_episodes: 20,
-            seed,
-            ..TrainConfig::for_method(Method::CentralV)
-        };
-        let tmp = tempfile::tempdir().unwrap();
-        let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
-        let w = &s.eval.as_ref().expect("an evaluation block").window;
+        let w = tiny_greedy(Method::CentralV, 3000, seed, |_| {});
         assert!(w.success_rate == 1.0 && w.mean_steps <= 2.6, "seed {seed}: {w:?}");
     }
 }
@@ -304,20 +322,7 @@ fn value_decomposition_learns_the_tiny_maze_at_gamma_0_9() {
     let mut qmix_solved = 0;
     for method in [Method::Vdn, Method::Qmix, Method::QtranBase, Method::QtranAlt] {
         for seed in 0..3 {
-            let mut c = TrainConfig {
-                maze: Some(tiny_maze()),
-                episodes: 6000,
-                checkpoint_every: 6000,
-                eval_every: 6000,
-                eval_episodes: 20,
-                seed,
-                ..TrainConfig::for_method(method)
-            };
-            c.marl.gamma = 0.9;
-            c.marl.epsilon_anneal_steps = 5000;
-            let tmp = tempfile::tempdir().unwrap();
-            let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
-            let w = &s.eval.as_ref().expect("an evaluation block").window;
+            let w = tiny_greedy(method, 6000, seed, gamma_0_9);
             if method == Method::Qmix {
                 assert!(w.success_rate >= 0.5, "qmix seed {seed}: {w:?}");
                 qmix_solved += (w.success_rate == 1.0 && w.mean_steps <= 3.0) as u32;
@@ -338,21 +343,10 @@ fn value_decomposition_learns_the_tiny_maze_at_gamma_0_9() {
 #[test]
 fn maven_without_its_mutual_information_term_learns_the_tiny_maze() {
     for seed in 0..3 {
-        let mut c = TrainConfig {
-            maze: Some(tiny_maze()),
-            episodes: 3000,
-            checkpoint_every: 3000,
-            eval_every: 3000,
-            eval_episodes: 20,
-            seed,
-            ..TrainConfig::for_method(Method::Maven)
-        };
-        c.marl.gamma = 0.9;
-        c.marl.epsilon_anneal_steps = 5000;
-        c.marl.mi_loss = 0.0;
-        let tmp = tempfile::tempdir().unwrap();
-        let s = train_in_process(&c, tmp.path(), &quiet()).unwrap();
-        let w = &s.eval.as_ref().expect("an evaluation block").window;
+        let w = tiny_greedy(Method::Maven, 3000, seed, |c| {
+            gamma_0_9(c);
+            c.marl.mi_loss = 0.0;
+        });
         assert!(w.success_rate == 1.0 && w.mean_steps <= 3.0, "maven seed {seed}: {w:?}");
     }
 }
