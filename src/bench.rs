@@ -100,7 +100,7 @@ fn tempfile_dir() -> Result<std::path::PathBuf> {
 /// runtime on the same training, then the in-process run. The figure that counts is the ratio
 /// of the runtime's median step to the raw one's, measured back to back in the same command
 /// (absolute times on these machines move by 2x from run to run).
-pub fn run_ipc(episodes: u64) -> Result<String> {
+pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize) -> Result<String> {
     use crate::bench_raw::{run_env, RawCase};
     use crate::launch::{fresh_run_id, launch, sibling_bin_dir, LaunchPlan};
     use maal_shared::config::EnvKind;
@@ -110,7 +110,13 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
     // the README check's smoke form: every row capped, so the whole table takes seconds
     let smoke = maal_shared::config::smoke_cap();
     let episodes = smoke.map_or(episodes, |k| episodes.min(k));
-    let raw_steps = if smoke.is_some() { 2_000 } else { 20_000 };
+    // yield rows: about as many steps as the maal run of 3000 episodes (a short raw run can sit
+    // in one scheduling pattern of its six processes); event rows take 50-100x longer a step
+    let raw_steps = |wait: WaitStrategy| match (smoke, wait) {
+        (Some(_), _) => 2_000,
+        (None, WaitStrategy::Yield) => 80_000,
+        (None, _) => 20_000,
+    };
     let mut out = format!(
         "maal bench ipc --episodes {episodes}   (ql-maal beta 0.01 on the default maze, scripted on Simple Navigation; env-server + one process per agent on this machine)\n"
     );
@@ -142,6 +148,18 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
     for w in [WaitStrategy::Yield, WaitStrategy::Event] {
         cases.push((EnvKind::SimpleNavigation, 2, PiMode::ObserverModel, w));
     }
+    let row_name = |(domain, k, pi, wait): &(EnvKind, usize, PiMode, WaitStrategy)| {
+        let d = if *domain == EnvKind::Maze { "maze" } else { "nav" };
+        format!("{d} {k} {} {}", pi.name(), wait.name())
+    };
+    if let Some(pattern) = rows {
+        let all: Vec<String> = cases.iter().map(row_name).collect();
+        cases.retain(|c| row_name(c).contains(pattern));
+        if cases.is_empty() {
+            anyhow::bail!("--rows {pattern:?} matches no row; the rows are: {}", all.join(", "));
+        }
+    }
+    let repeat = repeat.max(1);
     for (domain, k, pi, wait) in cases {
         let config = match domain {
             EnvKind::Maze => {
@@ -160,27 +178,14 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
         let spec = maal_env_server::domains::build(&config)?.spec().clone();
         let layout = WireLayout::of(&spec);
         let n = spec.n_agents();
-        let raw = RawCase { layout, wait, query: pi == PiMode::Centralized, steps: raw_steps };
-        let raw = run_env(&raw, &fresh_run_id(), &std::env::current_exe()?);
-        let t0 = Instant::now();
         let name = format!("{}-{k}-{}-{}", domain.name(), pi.name(), wait.name());
+        let t0 = Instant::now();
         let inproc = train_in_process(
             &config,
             &tmp.join(format!("ip-{name}")),
             &SessionOptions { quiet: true, ..Default::default() },
         );
         let in_secs = t0.elapsed().as_secs_f64();
-        let plan = LaunchPlan {
-            config: config.clone(),
-            out: tmp.join(format!("mp-{name}")),
-            resume: false,
-            run_id: fresh_run_id(),
-            wait,
-            quiet: true,
-            bin_dir: sibling_bin_dir()?,
-            measure_exchange: true,
-        };
-        let t0 = Instant::now();
         let label = format!(
             "{:<6} {:<3} {:<15} {:<6}",
             if domain == EnvKind::Maze { "maze" } else { "nav" },
@@ -188,35 +193,75 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
             pi.name(),
             wait.name()
         );
-        match (raw, inproc, launch(&plan)) {
-            (Ok(r), Ok(_), Ok(s)) => {
-                let secs = t0.elapsed().as_secs_f64();
-                let l = s.exchange_us.unwrap_or(maal_env_server::session::LatencySummary {
-                    median: 0.0,
-                    p99: 0.0,
-                    samples: 0,
-                });
-                out.push_str(&format!(
-                    "{label} {:>10.1} {:>9.1} {:>10.1} {:>9.1} {:>6.2}x {:>6.2}x {:>12.0} {:>9.2} {:>7.1}x\n",
-                    r.median,
-                    r.p99,
-                    l.median,
-                    l.p99,
-                    l.median / r.median.max(1e-9),
-                    l.p99 / r.p99.max(1e-9),
-                    s.env_steps_per_s,
-                    secs,
-                    secs / in_secs
-                ));
+        if let Err(e) = inproc {
+            out.push_str(&format!("{label} failed: {e:#}\n"));
+            continue;
+        }
+        // raw then maal, back to back, `repeat` times: the ratios of each pair, then their median
+        let (mut med_x, mut p99_x) = (Vec::new(), Vec::new());
+        for rep in 0..repeat {
+            let raw =
+                RawCase { layout: layout.clone(), wait, query: pi == PiMode::Centralized, steps: raw_steps(wait) };
+            let raw = run_env(&raw, &fresh_run_id(), &std::env::current_exe()?);
+            let plan = LaunchPlan {
+                config: config.clone(),
+                out: tmp.join(format!("mp-{name}-{rep}")),
+                resume: false,
+                run_id: fresh_run_id(),
+                wait,
+                quiet: true,
+                bin_dir: sibling_bin_dir()?,
+                measure_exchange: true,
+            };
+            let t0 = Instant::now();
+            match (raw, launch(&plan)) {
+                (Ok(r), Ok(s)) => {
+                    let secs = t0.elapsed().as_secs_f64();
+                    let l = s.exchange_us.unwrap_or(maal_env_server::session::LatencySummary {
+                        median: 0.0,
+                        p99: 0.0,
+                        samples: 0,
+                    });
+                    let (mx, px) = (l.median / r.median.max(1e-9), l.p99 / r.p99.max(1e-9));
+                    med_x.push(mx);
+                    p99_x.push(px);
+                    out.push_str(&format!(
+                        "{label} {:>10.1} {:>9.1} {:>10.1} {:>9.1} {:>6.2}x {:>6.2}x {:>12.0} {:>9.2} {:>7.1}x\n",
+                        r.median,
+                        r.p99,
+                        l.median,
+                        l.p99,
+                        mx,
+                        px,
+                        s.env_steps_per_s,
+                        secs,
+                        secs / in_secs
+                    ));
+                }
+                (a, b) => {
+                    let why = a.err().or(b.err()).map(|e| format!("{e:#}")).unwrap_or_default();
+                    out.push_str(&format!("{label} failed: {why}\n"));
+                }
             }
-            (a, b, c) => {
-                let why = a.err().or(b.err()).or(c.err()).map(|e| format!("{e:#}")).unwrap_or_default();
-                out.push_str(&format!("{label} failed: {why}\n"));
-            }
+        }
+        if repeat > 1 && !med_x.is_empty() {
+            out.push_str(&format!(
+                "{label} median of {} pairs: med x {:.2}x (range {:.2}-{:.2}), p99 x {:.2}x\n",
+                med_x.len(),
+                median(&med_x),
+                med_x.iter().copied().fold(f64::INFINITY, f64::min),
+                med_x.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                median(&p99_x)
+            ));
         }
     }
     out.push_str("raw: a bare iceoryx2 lockstep of the same processes, services, payloads and wait; maal: the env-server's round trip of a real step (observations out, every action and report back); x: maal / raw\n");
-    // the default launch itself (./launch.sh with no flags), timed end to end
+    // the default launch itself (./launch.sh with no flags), timed end to end, unless only
+    // some rows were asked for
+    if rows.is_some() {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Ok(out);
+    }
     let mut config = TrainConfig::default();
     config.apply_smoke_cap();
     let plan = LaunchPlan {
@@ -242,4 +287,16 @@ pub fn run_ipc(episodes: u64) -> Result<String> {
     }
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(out)
+}
+
+/// The median of `xs` (the mean of the middle two for an even count); `xs` is not empty.
+fn median(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        (v[m - 1] + v[m]) / 2.0
+    }
 }

@@ -126,6 +126,15 @@ enum Command {
         /// DQN updates to time (`bench nn`; default 2000, LSTM steps a twentieth of it)
         #[arg(long)]
         updates: Option<u32>,
+        /// `bench ipc`: only the rows whose name contains this, e.g. "maze 4 observer-model
+        /// yield" (a row's name is domain, k, P^i and wait, one space apart); the default
+        /// launch's timing is then left out
+        #[arg(long)]
+        rows: Option<String>,
+        /// `bench ipc`: time each row's raw and maal runs this many times, back to back, and
+        /// print the median of the ratios (default 1)
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+        repeat: u32,
     },
     /// One agent process of `maal bench ipc`'s raw iceoryx2 lockstep (started by the bench)
     #[command(hide = true)]
@@ -257,13 +266,16 @@ fn run() -> Result<()> {
             maal::bench_raw::run_agent(&run_id, id, agents, wait, step_len, query)?
         }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
-        Command::Bench { target, episodes, updates } => {
+        Command::Bench { target, episodes, updates, rows, repeat } => {
+            if target != "ipc" && (rows.is_some() || repeat != 1) {
+                anyhow::bail!("--rows and --repeat are options of `maal bench ipc` only");
+            }
             // the README check's smoke form caps the defaults (MAAL_SMOKE_EPISODES)
             let cap =
                 |default: u64| episodes.unwrap_or(maal_shared::config::smoke_cap().map_or(default, |k| k.min(default)));
             match target.as_str() {
                 "nn" => print!("{}", maal::bench_nn::bench(updates.unwrap_or(cap(2000) as u32))?),
-                "ipc" => print!("{}", maal::bench::run_ipc(cap(3000))?),
+                "ipc" => print!("{}", maal::bench::run_ipc(cap(3000), rows.as_deref(), repeat as usize)?),
                 "particle" => print!("{}", maal::particle::bench(cap(20_000))?),
                 _ => print!("{}", maal::bench::run(cap(250_000))?),
             }

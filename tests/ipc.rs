@@ -103,6 +103,33 @@ fn the_raw_lockstep_baseline_runs_every_step_and_cleans_up() {
     }
 }
 
+/// `maal bench ipc --rows R --repeat N`: only the rows named, each raw and maal pair N times
+/// and the median of the ratios; a pattern that names no row is refused with the row names.
+#[test]
+fn the_ipc_bench_runs_the_rows_asked_for_as_often_as_asked() {
+    let _serial = serial();
+    let o = std::process::Command::new(bin("maal"))
+        .args(["bench", "ipc", "--rows", "maze 1 observer-model yield", "--repeat", "2"])
+        .env("MAAL_SMOKE_EPISODES", "20")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("maze")).collect();
+    assert_eq!(rows.len(), 3, "two pairs and their median:\n{text}");
+    assert!(rows[..2].iter().all(|l| l.contains("observer-model  yield") && l.ends_with('x')), "{text}");
+    assert!(rows[2].contains("median of 2 pairs: med x"), "{text}");
+    assert!(!text.contains("centralized") && !text.contains("default launch"), "{text}");
+    let o = std::process::Command::new(bin("maal")).args(["bench", "ipc", "--rows", "maze 9"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("matches no row") && err.contains("nav 2 observer-model event"),
+        "{err}"
+    );
+    let o = std::process::Command::new(bin("maal")).args(["bench", "--repeat", "2"]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("bench ipc"));
+}
+
 /// Without `--quiet`, the launch prints the run's summary once (the launcher's, not the
 /// env-server's too).
 #[test]
