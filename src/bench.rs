@@ -100,7 +100,7 @@ fn tempfile_dir() -> Result<std::path::PathBuf> {
 /// runtime on the same training, then the in-process run. The figure that counts is the ratio
 /// of the runtime's median step to the raw one's, measured back to back in the same command
 /// (absolute times on these machines move by 2x from run to run).
-pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize) -> Result<String> {
+pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize, raw_work_ns: u64) -> Result<String> {
     use crate::bench_raw::{run_env, RawCase};
     use crate::launch::{fresh_run_id, launch, sibling_bin_dir, LaunchPlan};
     use maal_shared::config::EnvKind;
@@ -200,8 +200,13 @@ pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize) -> Result<Strin
         // raw then maal, back to back, `repeat` times: the ratios of each pair, then their median
         let (mut med_x, mut p99_x) = (Vec::new(), Vec::new());
         for rep in 0..repeat {
-            let raw =
-                RawCase { layout: layout.clone(), wait, query: pi == PiMode::Centralized, steps: raw_steps(wait) };
+            let raw = RawCase {
+                layout: layout.clone(),
+                wait,
+                query: pi == PiMode::Centralized,
+                steps: raw_steps(wait),
+                work_ns: raw_work_ns,
+            };
             let raw = run_env(&raw, &fresh_run_id(), &std::env::current_exe()?);
             let plan = LaunchPlan {
                 config: config.clone(),
@@ -256,6 +261,11 @@ pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize) -> Result<Strin
         }
     }
     out.push_str("raw: a bare iceoryx2 lockstep of the same processes, services, payloads and wait; maal: the env-server's round trip of a real step (observations out, every action and report back); x: maal / raw\n");
+    if raw_work_ns > 0 {
+        out.push_str(&format!(
+            "raw agents spun {raw_work_ns} ns on every observation before answering (--raw-work-ns)\n"
+        ));
+    }
     // the default launch itself (./launch.sh with no flags), timed end to end, unless only
     // some rows were asked for
     if rows.is_some() {

@@ -28,6 +28,8 @@ pub struct RawCase {
     pub wait: WaitStrategy,
     pub query: bool,
     pub steps: u64,
+    /// Nanoseconds each agent spins on every observation before it answers (0: answer at once).
+    pub work_ns: u64,
 }
 
 fn ipc<E: std::fmt::Debug>(what: &'static str) -> impl Fn(E) -> anyhow::Error {
@@ -56,6 +58,7 @@ pub fn run_env(case: &RawCase, run_id: &str, exe: &std::path::Path) -> Result<La
                 .args(["bench-raw-agent", "--run-id", run_id, "--id", &k.to_string(), "--agents", &n.to_string()])
                 .args(["--wait", case.wait.name(), "--step-len", &case.layout.step_len[k].to_string()])
                 .args(if case.query { &["--query"][..] } else { &[][..] })
+                .args(["--work-ns", &case.work_ns.to_string()])
                 .stdin(Stdio::null())
                 .spawn()
                 .context("spawning a raw lockstep agent")?;
@@ -126,7 +129,15 @@ pub fn run_env(case: &RawCase, run_id: &str, exe: &std::path::Path) -> Result<La
 /// One agent of the raw lockstep (`maal bench-raw-agent`): answer every observation at once
 /// with a step message of `step_len` values; with `query`, agent 0 first asks every other
 /// agent one question, and the others answer questions while they wait.
-pub fn run_agent(run_id: &str, id: usize, n: usize, wait: WaitStrategy, step_len: usize, query: bool) -> Result<()> {
+pub fn run_agent(
+    run_id: &str,
+    id: usize,
+    n: usize,
+    wait: WaitStrategy,
+    step_len: usize,
+    query: bool,
+    work_ns: u64,
+) -> Result<()> {
     let transport = RunTransport::new(run_id, n, &agent_node(id))?;
     let obs_svc = transport.observations(id)?;
     let obs = obs_svc.subscriber_builder().create().map_err(ipc("obs subscriber"))?;
@@ -174,6 +185,13 @@ pub fn run_agent(run_id: &str, id: usize, n: usize, wait: WaitStrategy, step_len
             return Ok(());
         }
         let header = MessageHeader { agent: id as u32, ..h.header };
+        if work_ns > 0 {
+            // stand-in work (`maal bench ipc --raw-work-ns`): spin, holding the core
+            let t1 = Instant::now();
+            while (t1.elapsed().as_nanos() as u64) < work_ns {
+                std::hint::spin_loop();
+            }
+        }
         let mut pending = Vec::with_capacity(clients.len());
         for (k, c) in clients.iter().enumerate() {
             let q = BeliefQuery { header, about: 0, eval: 0 };

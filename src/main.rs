@@ -135,6 +135,10 @@ enum Command {
         /// print the median of the ratios (default 1)
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
         repeat: u32,
+        /// `bench ipc`: let each raw agent spin this many nanoseconds before it answers (a
+        /// stand-in for an agent's own work; default 0, the bare lockstep)
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+        raw_work_ns: u64,
     },
     /// One agent process of `maal bench ipc`'s raw iceoryx2 lockstep (started by the bench)
     #[command(hide = true)]
@@ -151,6 +155,8 @@ enum Command {
         step_len: usize,
         #[arg(long)]
         query: bool,
+        #[arg(long, default_value_t = 0)]
+        work_ns: u64,
     },
 }
 
@@ -262,20 +268,20 @@ fn run() -> Result<()> {
         Command::Particle { command: ParticleCommand::Replay { traces } } => {
             print!("{}", maal::particle::replay_traces(&traces)?)
         }
-        Command::BenchRawAgent { run_id, id, agents, wait, step_len, query } => {
-            maal::bench_raw::run_agent(&run_id, id, agents, wait, step_len, query)?
+        Command::BenchRawAgent { run_id, id, agents, wait, step_len, query, work_ns } => {
+            maal::bench_raw::run_agent(&run_id, id, agents, wait, step_len, query, work_ns)?
         }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
-        Command::Bench { target, episodes, updates, rows, repeat } => {
-            if target != "ipc" && (rows.is_some() || repeat != 1) {
-                anyhow::bail!("--rows and --repeat are options of `maal bench ipc` only");
+        Command::Bench { target, episodes, updates, rows, repeat, raw_work_ns } => {
+            if target != "ipc" && (rows.is_some() || repeat != 1 || raw_work_ns != 0) {
+                anyhow::bail!("--rows, --repeat and --raw-work-ns are options of `maal bench ipc` only");
             }
             // the README check's smoke form caps the defaults (MAAL_SMOKE_EPISODES)
             let cap =
                 |default: u64| episodes.unwrap_or(maal_shared::config::smoke_cap().map_or(default, |k| k.min(default)));
             match target.as_str() {
                 "nn" => print!("{}", maal::bench_nn::bench(updates.unwrap_or(cap(2000) as u32))?),
-                "ipc" => print!("{}", maal::bench::run_ipc(cap(3000), rows.as_deref(), repeat as usize)?),
+                "ipc" => print!("{}", maal::bench::run_ipc(cap(3000), rows.as_deref(), repeat as usize, raw_work_ns)?),
                 "particle" => print!("{}", maal::particle::bench(cap(20_000))?),
                 _ => print!("{}", maal::bench::run(cap(250_000))?),
             }

@@ -94,13 +94,19 @@ fn the_raw_lockstep_baseline_runs_every_step_and_cleans_up() {
     let layout = maal_shared::wire::WireLayout::of(&spec);
     for (wait, query) in [(WaitStrategy::Yield, false), (WaitStrategy::Yield, true), (WaitStrategy::Event, true)] {
         let id = run_id(&format!("raw-{}-{query}", wait.name()));
-        let case = RawCase { layout: layout.clone(), wait, query, steps: 500 };
+        let case = RawCase { layout: layout.clone(), wait, query, steps: 500, work_ns: 0 };
         let l = run_env(&case, &id, &bin("maal")).unwrap();
         assert_eq!(l.samples, 500, "{wait:?} {query}");
         assert!(l.median > 0.0 && l.p99 >= l.median, "{l:?}");
         assert!(run_files(&id).is_empty(), "iceoryx2 files of {id} left: {:?}", run_files(&id));
         assert_eq!(processes_of(&id), 0, "raw agents of {id} still running");
     }
+    // --raw-work-ns: every agent spins that long before it answers, so no step is shorter
+    let id = run_id("raw-work");
+    let case = RawCase { layout, wait: WaitStrategy::Yield, query: false, steps: 200, work_ns: 50_000 };
+    let l = run_env(&case, &id, &bin("maal")).unwrap();
+    assert!(l.median >= 50.0, "{l:?}");
+    assert!(run_files(&id).is_empty() && processes_of(&id) == 0);
 }
 
 /// `maal bench ipc --rows R --repeat N`: only the rows named, each raw and maal pair N times

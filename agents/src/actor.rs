@@ -29,6 +29,9 @@ pub trait Agent: Send {
     /// Learn from the transition ending at observation `t` and choose the action for `t`
     /// (`None` when the episode is over).
     fn act(&mut self) -> Result<Option<ActionData>, AgentError>;
+    /// Finish what `act` left for after the step message is sent (a tabular agent's Q
+    /// update). Optional: `observe` and `act` settle first, so skipping it changes nothing.
+    fn settle(&mut self) {}
     /// What the agent believed and estimated at the step it last acted on.
     fn report(&self) -> &StepReport;
     /// The (episode, step) of the last observation taken, if any.
@@ -113,6 +116,9 @@ impl<T: Agent + ?Sized> Agent for Box<T> {
     }
     fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
         (**self).act()
+    }
+    fn settle(&mut self) {
+        (**self).settle()
     }
     fn report(&self) -> &StepReport {
         (**self).report()

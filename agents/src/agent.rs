@@ -112,6 +112,9 @@ struct Episode {
     eval: bool,
     /// The episode's tabular transitions, for `backward_replay` and `hindsight`.
     trace: Vec<Transition>,
+    /// The tabular update `act` chose at a step that does not end the episode, applied by
+    /// [`MaalAgent::settle`] once the step message is out (before anything reads Q again).
+    pending: Option<Transition>,
     /// The step size and exploration rate of this episode (`TrainConfig::alpha`, `epsilon`).
     alpha: f64,
     epsilon: f64,
@@ -311,6 +314,7 @@ impl MaalAgent {
                 prev: None,
                 eval: false,
                 trace: Vec::new(),
+                pending: None,
                 alpha: config.alpha(0),
                 epsilon: config.epsilon(0),
                 prev_input: Vec::new(),
@@ -395,6 +399,7 @@ impl MaalAgent {
 
     /// Take observation `t`.
     pub fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
+        self.settle();
         let id = self.state.id;
         let h = obs.header;
         let last = crate::actor::Progress {
@@ -665,6 +670,7 @@ impl MaalAgent {
     /// Learn from the transition ending at observation `t` and choose the action for `t`
     /// (`None` when the episode is over).
     pub fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
+        self.settle();
         let id = self.state.id;
         if !self.ep.observed || self.ep.acted {
             return Err(AgentError::NoObservation { agent: id });
@@ -701,16 +707,33 @@ impl MaalAgent {
         };
         if let (Some((s0, a0)), false) = (self.ep.prev, self.frozen()) {
             let step = Transition { s: s0, a: a0, r: r_tilde, next: (!obs.terminated()).then_some((s, action)) };
-            self.learn(step);
-            if self.replays {
-                self.ep.trace.push(step);
-                if done {
+            if done {
+                // at the episode's end at once: the checkpoint that may follow holds it
+                self.learn(step);
+                if self.replays {
+                    self.ep.trace.push(step);
                     self.replay_episode();
                 }
+            } else {
+                // Q(s, .) was read above, before this update of Q(s0, a0), as always: so the
+                // update can wait until the step message is sent (`settle`)
+                self.ep.pending = Some(step);
             }
         }
         self.ep.prev = action.map(|a| (s, a));
         Ok(self.finish_act(&obs, r_tilde, klg, estimate, action))
+    }
+
+    /// Apply the update `act` left pending (a no-op when there is none). `observe` and `act`
+    /// call it first, so the order of updates and reads is the same whether or not the caller
+    /// settles after sending; the process does, to keep the update off the step's round trip.
+    pub fn settle(&mut self) {
+        if let Some(step) = self.ep.pending.take() {
+            self.learn(step);
+            if self.replays {
+                self.ep.trace.push(step);
+            }
+        }
     }
 
     /// One tabular update (Q-learning or SARSA) for `t`.
@@ -830,7 +853,13 @@ impl crate::actor::Agent for MaalAgent {
         MaalAgent::has_private_goal(self)
     }
     fn save_checkpoint(&self, path: &std::path::Path) -> Result<(), maal_shared::rundir::RunDirError> {
+        // checkpoints are taken where episodes end, and an episode's last update is never
+        // left pending
+        assert!(self.ep.pending.is_none(), "agent {}: a checkpoint with a Q update pending", self.state.id);
         maal_shared::rundir::save_checkpoint(path, self.state())
+    }
+    fn settle(&mut self) {
+        MaalAgent::settle(self)
     }
     fn tabular_state(&self) -> Option<usize> {
         (!matches!(self.learner, Learner::Dqn) && self.ep.observed).then(|| self.encode_state())

@@ -262,6 +262,8 @@ impl AgentProcess {
         *sample.user_header_mut() = encode_step(header, &action, report, self.n_goals, sample.payload_mut());
         sample.send().map_err(|x| self.err(format!("sending the step message: {x:?}")))?;
         self.env_waker.wake();
+        // the Q update, now that the env-server has this agent's answer
+        self.agent.settle();
         Ok(())
     }
 
