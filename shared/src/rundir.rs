@@ -185,10 +185,11 @@ pub fn metrics_header(agents: &[String], layout: &MetricsLayout) -> Vec<String> 
     h
 }
 
-/// `write!(out, "{x}")`, the same characters at a quarter of the cost (a run writes a row of
-/// floats per episode): Ryu's shortest digits, which are `Display`'s, laid out as `Display`
-/// lays them out (no `.0` on a whole number); `Display` itself below 1e-5 and from 1e16 on,
-/// where Ryu writes an exponent and `Display` does not.
+/// `write!(out, "{x}")`, cheaper (a run writes a row of floats per episode): Ryu's shortest
+/// digits laid out as `Display` lays them out (no `.0` on a whole number), and `Display`
+/// itself below 1e-5 and from 1e16 on, where Ryu writes an exponent and `Display` does not.
+/// The value reads back exactly. For a few values of 16-17 digits, Ryu and `Display` pick
+/// different last digits, both shortest (47 of 800k in the test below).
 pub fn push_f64(out: &mut String, x: f64) {
     if x.is_finite() {
         let mut b = ryu::Buffer::new();
