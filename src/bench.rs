@@ -300,7 +300,7 @@ pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize, raw_work_ns: u6
 }
 
 /// The median of `xs` (the mean of the middle two for an even count); `xs` is not empty.
-fn median(xs: &[f64]) -> f64 {
+pub(crate) fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
     let m = v.len() / 2;

@@ -7,6 +7,7 @@
 //! - an LSTM(64) step of the recognizer: 25 steps, batch 32, a linear head with softmax
 //!   cross-entropy at every step, BPTT, Adam.
 
+use crate::bench::median;
 use std::fmt::Write as _;
 use std::time::Instant;
 
@@ -182,11 +183,6 @@ impl Drop for Torch {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// A maze baseline's first layer: a batch of 32 episodes x 2 agents x about 50 steps of
 /// one-hot inputs (2 cells of 100, a goal of 4, an agent id of 2), forward and the weight
 /// gradient. Returns seconds per pass of our layer (its sparse product) and of the dense
@@ -247,8 +243,8 @@ pub fn bench(updates: u32) -> Result<String> {
             }
         }
     }
-    let ours = (median(ours_dqn), median(ours_lstm));
-    let theirs = torch.map(|_| (median(their_dqn), median(their_lstm)));
+    let ours = (median(&ours_dqn), median(&ours_lstm));
+    let theirs = torch.map(|_| (median(&their_dqn), median(&their_lstm)));
     writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "ours", "PyTorch", "speed-up")?;
     let line = |name: &str, us: f64, them: Option<f64>| {
         let (t, r) = match them {
@@ -269,7 +265,7 @@ pub fn bench(updates: u32) -> Result<String> {
         sparse.push(s);
         dense.push(d);
     }
-    let (sparse, dense) = (median(sparse), median(dense));
+    let (sparse, dense) = (median(&sparse), median(&dense));
     writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "ours", "dense GEMM", "speed-up")?;
     writeln!(
         out,
