@@ -95,6 +95,21 @@ fn tempfile_dir() -> Result<std::path::PathBuf> {
     Ok(d)
 }
 
+/// The floor under the default launch's wall time on this machine: its env steps, each at the
+/// bare lockstep's median step of the same shape (the `maze 1 observer-model yield` rows' raw
+/// medians, measured in the same command), and the launch's wall time over it.
+fn launch_floor_line(steps: f64, secs: f64, raw_us: &[f64]) -> String {
+    if raw_us.is_empty() || steps <= 0.0 {
+        return format!("default launch: {steps:.0} env steps; no raw median of its shape to compare with\n");
+    }
+    let floor = steps * median(raw_us) * 1e-6;
+    format!(
+        "default launch: {steps:.0} env steps; at the raw lockstep's median step of its shape ({:.1} us, maze 1 observer-model yield above) they take {floor:.1} s: the launch is {:.2}x that floor\n",
+        median(raw_us),
+        secs / floor
+    )
+}
+
 /// `maal bench ipc`: per row, a raw iceoryx2 lockstep of the same shape (processes, services,
 /// payload lengths, wait strategy; no MAAL work; [`crate::bench_raw`]), then the multi-process
 /// runtime on the same training, then the in-process run. The figure that counts is the ratio
@@ -160,6 +175,9 @@ pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize, raw_work_ns: u6
         }
     }
     let repeat = repeat.max(1);
+    // the raw medians of the default launch's shape (maze, k 1, observer-model, yield): the
+    // floor that the launch's step count puts under its wall time on this machine
+    let mut launch_shape_raw_us = Vec::new();
     for (domain, k, pi, wait) in cases {
         let config = match domain {
             EnvKind::Maze => {
@@ -230,6 +248,9 @@ pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize, raw_work_ns: u6
                     let (mx, px) = (l.median / r.median.max(1e-9), l.p99 / r.p99.max(1e-9));
                     med_x.push(mx);
                     p99_x.push(px);
+                    if (domain, k, pi, wait) == (EnvKind::Maze, 1, PiMode::ObserverModel, WaitStrategy::Yield) {
+                        launch_shape_raw_us.push(r.median);
+                    }
                     out.push_str(&format!(
                         "{label} {:>10.1} {:>9.1} {:>10.1} {:>9.1} {:>6.2}x {:>6.2}x {:>12.0} {:>9.2} {:>7.1}x\n",
                         r.median,
@@ -286,13 +307,18 @@ pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize, raw_work_ns: u6
     };
     let t0 = Instant::now();
     match launch(&plan) {
-        Ok(_) => out.push_str(&format!(
-            "default launch ({} episodes, k 1, {}, {}): {:.1} s end to end (issue 11's target for 250k: <= 30 s)\n",
-            config.episodes,
-            WaitStrategy::Yield.name(),
-            config.pi.name(),
-            t0.elapsed().as_secs_f64()
-        )),
+        Ok(summary) => {
+            let secs = t0.elapsed().as_secs_f64();
+            out.push_str(&format!(
+                "default launch ({} episodes, k 1, {}, {}): {:.1} s end to end (issue 11's target for 250k: <= 30 s)\n",
+                config.episodes,
+                WaitStrategy::Yield.name(),
+                config.pi.name(),
+                secs
+            ));
+            let steps = (summary.env_steps_per_s * summary.wall_time_s).round();
+            out.push_str(&launch_floor_line(steps, secs, &launch_shape_raw_us));
+        }
         Err(e) => out.push_str(&format!("default launch failed: {e:#}\n")),
     }
     let _ = std::fs::remove_dir_all(&tmp);
@@ -308,5 +334,22 @@ pub(crate) fn median(xs: &[f64]) -> f64 {
         v[m]
     } else {
         (v[m - 1] + v[m]) / 2.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 5.5M steps at a 10 us median are 55 s; a 71.5 s launch is 1.30x that (the median of
+    /// the rows, not their mean, and no line without a raw row).
+    #[test]
+    fn the_launch_floor_is_its_steps_at_the_raw_median() {
+        let line = launch_floor_line(5_500_000.0, 71.5, &[9.0, 10.0, 30.0]);
+        assert!(line.contains("5500000 env steps"), "{line}");
+        assert!(line.contains("(10.0 us"), "{line}");
+        assert!(line.contains("take 55.0 s"), "{line}");
+        assert!(line.contains("1.30x that floor"), "{line}");
+        assert!(launch_floor_line(5_500_000.0, 71.5, &[]).contains("no raw median"));
     }
 }
