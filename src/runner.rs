@@ -111,3 +111,70 @@ pub fn train_in_process(config: &TrainConfig, out: &Path, opts: &SessionOptions)
     let mut link = InProcessLink { agents };
     Ok(run_session(config, env.as_mut(), &mut link, &dir, opts)?)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maal_agents::navigation::NavAgent;
+    use maal_shared::config::EnvKind;
+
+    /// The link of the agent processes' order: every agent settles once its step is out.
+    struct Settling(InProcessLink<NavAgent>);
+
+    impl AgentLink for Settling {
+        fn exchange(
+            &mut self,
+            obs: &[Observation],
+            actions: &mut [ActionData],
+            reports: &mut [StepReport],
+        ) -> Result<(), LinkError> {
+            self.0.exchange(obs, actions, reports)?;
+            self.0.agents.iter_mut().for_each(Agent::settle);
+            Ok(())
+        }
+        fn checkpoint(&mut self, dir: &RunDir, episodes: u64) -> Result<(), LinkError> {
+            self.0.checkpoint(dir, episodes)
+        }
+    }
+
+    /// Simple Navigation's scripted agents compute their targets' Boltzmann terms in `settle`,
+    /// off the step's round trip: the run is the same with and without it, and with it the
+    /// next observation's recognition uses them.
+    #[test]
+    fn navigation_recognition_terms_computed_after_the_send_change_nothing() {
+        let tmp = tempfile::tempdir().unwrap();
+        for pi in [maal_shared::config::PiMode::ObserverModel, maal_shared::config::PiMode::Centralized] {
+            let mut config = TrainConfig { episodes: 40, beta: 0.1, pi, ..Default::default() };
+            config.env.kind = EnvKind::SimpleNavigation;
+            config.apply_method(maal_shared::config::Method::Scripted);
+            config.beta = 0.1;
+            config.fit_action_space();
+            let mut metrics = Vec::new();
+            let mut hits = Vec::new();
+            for settle in [false, true] {
+                let mut env = maal_env_server::domains::build(&config).unwrap();
+                let spec = env.spec().clone();
+                let agents: Vec<NavAgent> =
+                    (0..spec.n_agents()).map(|i| NavAgent::new(i, &spec, &config).unwrap()).collect();
+                let out = tmp.path().join(format!("{}-{settle}", pi.name()));
+                let dir = RunDir::create(&out).unwrap();
+                let opts = SessionOptions { quiet: true, ..Default::default() };
+                let agents = if settle {
+                    let mut link = Settling(InProcessLink { agents });
+                    run_session(&config, env.as_mut(), &mut link, &dir, &opts).unwrap();
+                    link.0.agents
+                } else {
+                    let mut link = InProcessLink { agents };
+                    run_session(&config, env.as_mut(), &mut link, &dir, &opts).unwrap();
+                    link.agents
+                };
+                hits.push(agents.iter().map(NavAgent::prefetch_hits).sum::<u64>());
+                metrics.push(std::fs::read_to_string(dir.metrics()).unwrap());
+            }
+            assert!(metrics[0] == metrics[1], "{}: settling changed the run", pi.name());
+            assert_eq!(hits[0], 0, "nothing is computed ahead without settle");
+            // every agent but the last recognises another at every step after the first
+            assert!(hits[1] > 40 * 10, "{}: {} updates used the terms computed ahead", pi.name(), hits[1]);
+        }
+    }
+}

@@ -244,6 +244,12 @@ pub struct NavAgent {
     /// The Boltzmann terms at this agent's own position, computed by the legible choice at
     /// (episode, step): the next observation's self-model update needs the same terms.
     own_table: Option<((u64, u32), LikelihoodTable)>,
+    /// The Boltzmann terms at each Boltzmann target's position in the observation of
+    /// (episode, step), computed by `settle` after the step message is out: the next
+    /// observation's update of the belief about that target needs only its control's column.
+    target_tables: [Option<((u64, u32), LikelihoodTable)>; MAX_AGENTS],
+    /// How many recognition updates used a table of `target_tables`.
+    prefetch_hits: u64,
     received: Option<Belief>,
     prev_estimate: Option<Belief>,
     report: StepReport,
@@ -327,6 +333,8 @@ impl NavAgent {
             beliefs: [None; MAX_AGENTS],
             self_model: Belief::uniform(n_goals),
             own_table: None,
+            target_tables: [None; MAX_AGENTS],
+            prefetch_hits: 0,
             received: None,
             prev_estimate: None,
             report: StepReport::empty(id),
@@ -373,6 +381,11 @@ impl NavAgent {
     }
 
     /// The observed agent in slot `slot` of this agent's observation: relative position.
+    /// How many recognition updates used the terms [`Agent::settle`] computed ahead.
+    pub fn prefetch_hits(&self) -> u64 {
+        self.prefetch_hits
+    }
+
     fn observed_pos(&self, o: &Observation, slot: usize) -> [f64; 2] {
         let base = 4 + 2 * (self.n_landmarks + self.n_obstacles) + 6 * slot;
         [Self::value(o, base), Self::value(o, base + 1)]
@@ -586,9 +599,23 @@ impl Agent for NavAgent {
                     self.beliefs[t] = Some(b);
                     continue;
                 }
-                self.directions_from(&prev, from, &mut directions);
                 let mut b = self.beliefs[t].expect("set at step 0");
-                self.update(&mut b, u, &directions);
+                let key = (prev.header.episode, prev.header.step);
+                let taken = (0..mpe::N_DISCRETE).find(|&a| discrete_control(a) == Some(u));
+                match (self.target_tables[t].filter(|(k, _)| *k == key), taken) {
+                    // the terms `settle` computed at this position while the step was out: the
+                    // same numbers as `update`, which makes the same table for a discrete control
+                    (Some((_, table)), Some(a)) => {
+                        let mut lik = [0.0; MAX_GOALS];
+                        table.likelihoods(a, &mut lik[..self.n_landmarks]);
+                        b.update(|g| lik[g]);
+                        self.prefetch_hits += 1;
+                    }
+                    _ => {
+                        self.directions_from(&prev, from, &mut directions);
+                        self.update(&mut b, u, &directions);
+                    }
+                }
                 self.beliefs[t] = Some(b);
             }
             if !self.observers.is_empty() && self.config.pi == PiMode::ObserverModel {
@@ -724,6 +751,27 @@ impl Agent for NavAgent {
 
     fn config(&self) -> &TrainConfig {
         &self.config
+    }
+
+    /// Once the step message is out: the Boltzmann terms at each target's position in this
+    /// observation, which the next one's recognition needs (a discrete-action target's control
+    /// then picks a column). Skipping it changes nothing: `observe` computes what is missing.
+    fn settle(&mut self) {
+        if !self.observed || !self.acted || self.obs.done() {
+            return;
+        }
+        let key = (self.obs.header.episode, self.obs.header.step);
+        let mut directions = [[0.0; 2]; MAX_GOALS];
+        for i in 0..self.targets.len() {
+            let (t, slot) = self.targets[i];
+            let discrete = matches!(self.spec.agents[t].action, Space::Discrete { .. });
+            if !discrete || self.tracks[t].is_some() || self.target_tables[t].is_some_and(|(k, _)| k == key) {
+                continue;
+            }
+            let from = self.observed_pos(&self.obs, slot);
+            self.directions_from(&self.obs, from, &mut directions);
+            self.target_tables[t] = Some((key, self.recognizer.table(&directions[..self.n_landmarks])));
+        }
     }
 
     fn has_private_goal(&self) -> bool {
