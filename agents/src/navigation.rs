@@ -44,7 +44,7 @@ use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::{Belief, Prediction};
 use maal_shared::config::{Algorithm, PiMode, PolicyInput, RecognizerKind, TrainConfig};
-use maal_shared::legibility::{legibility_gain, shaped_reward};
+use maal_shared::legibility::{kl_to_goal, legibility_gain, shaped_reward};
 use maal_shared::observers::ObserverWeights;
 use maal_shared::particle::{self as mpe, continuous_action_of, continuous_control, discrete_control};
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
@@ -532,16 +532,18 @@ impl NavAgent {
         }
         let mut lik = [0.0; MAX_GOALS];
         let mut best = (f64::NEG_INFINITY, 0);
+        // KLG's first term, D(b) (legibility_gain's), is the same for every candidate
+        let d_now = estimate.map(|b| kl_to_goal(b, g));
         for a in 0..mpe::N_DISCRETE {
             let u = discrete_control(a).expect("0..5");
             let v1 = [v[0] * keep + u[0] * mpe::SENSITIVITY * mpe::DT, v[1] * keep + u[1] * mpe::SENSITIVITY * mpe::DT];
             let p2 = [v[0] * mpe::DT + v1[0] * mpe::DT, v[1] * mpe::DT + v1[1] * mpe::DT];
             let mut j = -((l[0] - p2[0]).powi(2) + (l[1] - p2[1]).powi(2)).sqrt();
-            if let (Some(b), Some(table)) = (estimate, &table) {
+            if let (Some(b), Some(d_now), Some(table)) = (estimate, d_now, &table) {
                 let mut next = *b;
                 table.likelihoods(a, &mut lik[..self.n_landmarks]);
                 next.update(|g| lik[g]);
-                j += self.config.beta * legibility_gain(Some(b), &next, g);
+                j += self.config.beta * (d_now - kl_to_goal(&next, g));
             }
             if j > best.0 {
                 best = (j, a);
