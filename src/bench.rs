@@ -102,10 +102,10 @@ fn launch_floor_line(steps: f64, secs: f64, raw_us: &[f64]) -> String {
     if raw_us.is_empty() || steps <= 0.0 {
         return format!("default launch: {steps:.0} env steps; no raw median of its shape to compare with\n");
     }
-    let floor = steps * median(raw_us) * 1e-6;
+    let step_us = median(raw_us);
+    let floor = steps * step_us * 1e-6;
     format!(
-        "default launch: {steps:.0} env steps; at the raw lockstep's median step of its shape ({:.1} us, maze 1 observer-model yield above) they take {floor:.1} s: the launch is {:.2}x that floor\n",
-        median(raw_us),
+        "default launch: {steps:.0} env steps; at the raw lockstep's median step of its shape ({step_us:.1} us, maze 1 observer-model yield above) they take {floor:.1} s: the launch is {:.2}x that floor\n",
         secs / floor
     )
 }

@@ -118,8 +118,12 @@ mod tests {
     use maal_agents::navigation::NavAgent;
     use maal_shared::config::EnvKind;
 
-    /// The link of the agent processes' order: every agent settles once its step is out.
-    struct Settling(InProcessLink<NavAgent>);
+    /// The in-process link, and with `settle` the agent processes' order: every agent settles
+    /// once its step is out.
+    struct Settling {
+        inner: InProcessLink<NavAgent>,
+        settle: bool,
+    }
 
     impl AgentLink for Settling {
         fn exchange(
@@ -128,12 +132,14 @@ mod tests {
             actions: &mut [ActionData],
             reports: &mut [StepReport],
         ) -> Result<(), LinkError> {
-            self.0.exchange(obs, actions, reports)?;
-            self.0.agents.iter_mut().for_each(Agent::settle);
+            self.inner.exchange(obs, actions, reports)?;
+            if self.settle {
+                self.inner.agents.iter_mut().for_each(Agent::settle);
+            }
             Ok(())
         }
         fn checkpoint(&mut self, dir: &RunDir, episodes: u64) -> Result<(), LinkError> {
-            self.0.checkpoint(dir, episodes)
+            self.inner.checkpoint(dir, episodes)
         }
     }
 
@@ -159,16 +165,9 @@ mod tests {
                 let out = tmp.path().join(format!("{}-{settle}", pi.name()));
                 let dir = RunDir::create(&out).unwrap();
                 let opts = SessionOptions { quiet: true, ..Default::default() };
-                let agents = if settle {
-                    let mut link = Settling(InProcessLink { agents });
-                    run_session(&config, env.as_mut(), &mut link, &dir, &opts).unwrap();
-                    link.0.agents
-                } else {
-                    let mut link = InProcessLink { agents };
-                    run_session(&config, env.as_mut(), &mut link, &dir, &opts).unwrap();
-                    link.agents
-                };
-                hits.push(agents.iter().map(NavAgent::prefetch_hits).sum::<u64>());
+                let mut link = Settling { inner: InProcessLink { agents }, settle };
+                run_session(&config, env.as_mut(), &mut link, &dir, &opts).unwrap();
+                hits.push(link.inner.agents.iter().map(NavAgent::prefetch_hits).sum::<u64>());
                 metrics.push(std::fs::read_to_string(dir.metrics()).unwrap());
             }
             assert!(metrics[0] == metrics[1], "{}: settling changed the run", pi.name());

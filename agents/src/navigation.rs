@@ -44,7 +44,7 @@ use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::{Belief, Prediction};
 use maal_shared::config::{Algorithm, PiMode, PolicyInput, RecognizerKind, TrainConfig};
-use maal_shared::legibility::{kl_to_goal, legibility_gain, shaped_reward};
+use maal_shared::legibility::{legibility_gain, shaped_reward};
 use maal_shared::observers::ObserverWeights;
 use maal_shared::particle::{self as mpe, continuous_action_of, continuous_control, discrete_control};
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
@@ -380,12 +380,12 @@ impl NavAgent {
         [Self::value(o, 4 + 2 * g), Self::value(o, 5 + 2 * g)]
     }
 
-    /// The observed agent in slot `slot` of this agent's observation: relative position.
     /// How many recognition updates used the terms [`Agent::settle`] computed ahead.
     pub fn prefetch_hits(&self) -> u64 {
         self.prefetch_hits
     }
 
+    /// The observed agent in slot `slot` of this agent's observation: relative position.
     fn observed_pos(&self, o: &Observation, slot: usize) -> [f64; 2] {
         let base = 4 + 2 * (self.n_landmarks + self.n_obstacles) + 6 * slot;
         [Self::value(o, base), Self::value(o, base + 1)]
@@ -420,6 +420,31 @@ impl NavAgent {
         let mut lik = [0.0; MAX_GOALS];
         self.recognizer.likelihoods(u, &directions[..self.n_landmarks], &mut lik[..self.n_landmarks]);
         belief.update(|g| lik[g]);
+    }
+
+    /// [`Self::update`] for control `u` of an agent at `from` in observation `o`, reading the
+    /// column of `cached` when it holds the terms at `o`'s (episode, step) and `u` is a discrete
+    /// control (the same numbers: `update` makes the same table then); true when it did.
+    fn update_at(
+        &self,
+        belief: &mut Belief,
+        u: [f64; 2],
+        o: &Observation,
+        from: [f64; 2],
+        cached: Option<((u64, u32), LikelihoodTable)>,
+    ) -> bool {
+        let key = (o.header.episode, o.header.step);
+        let taken = (0..mpe::N_DISCRETE).find(|&a| discrete_control(a) == Some(u));
+        if let (Some((_, table)), Some(a)) = (cached.filter(|(k, _)| *k == key), taken) {
+            let mut lik = [0.0; MAX_GOALS];
+            table.likelihoods(a, &mut lik[..self.n_landmarks]);
+            belief.update(|g| lik[g]);
+            return true;
+        }
+        let mut directions = [[0.0; 2]; MAX_GOALS];
+        self.directions_from(o, from, &mut directions);
+        self.update(belief, u, &directions);
+        false
     }
 
     /// The goal this agent pursues and is legible about: the leader's target, a follower's
@@ -532,18 +557,16 @@ impl NavAgent {
         }
         let mut lik = [0.0; MAX_GOALS];
         let mut best = (f64::NEG_INFINITY, 0);
-        // KLG's first term, D(b) (legibility_gain's), is the same for every candidate
-        let d_now = estimate.map(|b| kl_to_goal(b, g));
         for a in 0..mpe::N_DISCRETE {
             let u = discrete_control(a).expect("0..5");
             let v1 = [v[0] * keep + u[0] * mpe::SENSITIVITY * mpe::DT, v[1] * keep + u[1] * mpe::SENSITIVITY * mpe::DT];
             let p2 = [v[0] * mpe::DT + v1[0] * mpe::DT, v[1] * mpe::DT + v1[1] * mpe::DT];
             let mut j = -((l[0] - p2[0]).powi(2) + (l[1] - p2[1]).powi(2)).sqrt();
-            if let (Some(b), Some(d_now), Some(table)) = (estimate, d_now, &table) {
+            if let (Some(b), Some(table)) = (estimate, &table) {
                 let mut next = *b;
                 table.likelihoods(a, &mut lik[..self.n_landmarks]);
                 next.update(|g| lik[g]);
-                j += self.config.beta * (d_now - kl_to_goal(&next, g));
+                j += self.config.beta * legibility_gain(Some(b), &next, g);
             }
             if j > best.0 {
                 best = (j, a);
@@ -582,7 +605,6 @@ impl Agent for NavAgent {
             self.prev_estimate = None;
         } else {
             let prev = self.obs;
-            let mut directions = [[0.0; 2]; MAX_GOALS];
             for &(t, slot) in &self.targets {
                 let Some(u) = control_of(&obs.last_actions[t]) else {
                     return Err(AgentError::Unsupported {
@@ -602,21 +624,9 @@ impl Agent for NavAgent {
                     continue;
                 }
                 let mut b = self.beliefs[t].expect("set at step 0");
-                let key = (prev.header.episode, prev.header.step);
-                let taken = (0..mpe::N_DISCRETE).find(|&a| discrete_control(a) == Some(u));
-                match (self.target_tables[t].filter(|(k, _)| *k == key), taken) {
-                    // the terms `settle` computed at this position while the step was out: the
-                    // same numbers as `update`, which makes the same table for a discrete control
-                    (Some((_, table)), Some(a)) => {
-                        let mut lik = [0.0; MAX_GOALS];
-                        table.likelihoods(a, &mut lik[..self.n_landmarks]);
-                        b.update(|g| lik[g]);
-                        self.prefetch_hits += 1;
-                    }
-                    _ => {
-                        self.directions_from(&prev, from, &mut directions);
-                        self.update(&mut b, u, &directions);
-                    }
+                // the terms `settle` computed at this position while the step was out
+                if self.update_at(&mut b, u, &prev, from, self.target_tables[t]) {
+                    self.prefetch_hits += 1;
                 }
                 self.beliefs[t] = Some(b);
             }
@@ -628,20 +638,8 @@ impl Agent for NavAgent {
                         self.self_model = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
                     } else {
                         let mut b = self.self_model;
-                        let key = (prev.header.episode, prev.header.step);
-                        let taken = (0..mpe::N_DISCRETE).find(|&a| discrete_control(a) == Some(u));
-                        match (self.own_table.filter(|(k, _)| *k == key), taken) {
-                            // the terms the choice at the previous step computed at this position
-                            (Some((_, table)), Some(a)) => {
-                                let mut lik = [0.0; MAX_GOALS];
-                                table.likelihoods(a, &mut lik[..self.n_landmarks]);
-                                b.update(|g| lik[g]);
-                            }
-                            _ => {
-                                self.directions_from(&prev, [0.0, 0.0], &mut directions);
-                                self.update(&mut b, u, &directions);
-                            }
-                        }
+                        // the terms the choice at the previous step computed at this position
+                        self.update_at(&mut b, u, &prev, [0.0, 0.0], self.own_table);
                         self.self_model = b;
                     }
                 }
