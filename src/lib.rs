@@ -6,6 +6,7 @@
 //! wires them together and parses arguments.
 
 pub mod bench;
+pub mod bench_heap;
 pub mod bench_nn;
 pub mod bench_raw;
 pub mod cli;

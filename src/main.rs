@@ -116,11 +116,13 @@ enum Command {
     /// Throughput against baselines run in the same command: `bench` (in-process), `bench ipc`,
     /// `bench particle` or `bench nn`
     Bench {
-        /// inprocess, ipc (the multi-process runtime), particle (the particle world) or nn (the
-        /// network module against PyTorch)
-        #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc", "particle", "nn"])]
+        /// inprocess, ipc (the multi-process runtime), particle (the particle world), nn (the
+        /// network module against PyTorch) or heap (maal's allocator setting against glibc's
+        /// defaults, on a QMIX run)
+        #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc", "particle", "nn", "heap"])]
         target: String,
-        /// Episodes per configuration (default 250000 in-process, 3000 ipc, 20000 particle)
+        /// Episodes per configuration (default 250000 in-process, 3000 ipc, 20000 particle, 1000
+        /// heap)
         #[arg(long)]
         episodes: Option<u64>,
         /// DQN updates to time (`bench nn`; default 2000, LSTM steps a twentieth of it)
@@ -283,6 +285,7 @@ fn run() -> Result<()> {
                 "nn" => print!("{}", maal::bench_nn::bench(updates.unwrap_or(cap(2000) as u32))?),
                 "ipc" => print!("{}", maal::bench::run_ipc(cap(3000), rows.as_deref(), repeat as usize, raw_work_ns)?),
                 "particle" => print!("{}", maal::particle::bench(cap(20_000))?),
+                "heap" => print!("{}", maal::bench_heap::bench(cap(1000), 3)?),
                 _ => print!("{}", maal::bench::run(cap(250_000))?),
             }
         }
@@ -290,20 +293,12 @@ fn run() -> Result<()> {
     Ok(())
 }
 
-/// Keep freed blocks in the heap: the baselines' trainers allocate batch matrices of a few
-/// hundred kilobytes every train step, which glibc would otherwise map and unmap each time
-/// (a third of a QMIX run went to page faults in the kernel). Changes no result.
-fn keep_large_allocations_in_the_heap() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only sets allocator tunables; called before any thread starts.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 16 << 20);
-    }
-}
-
 fn main() -> ExitCode {
-    keep_large_allocations_in_the_heap();
+    // freed batch matrices stay in the heap (shared/src/heap.rs); changes no result.
+    // `maal bench heap` starts its baseline child with glibc's defaults.
+    if std::env::var_os(maal::bench_heap::DEFAULTS_ENV).is_none() {
+        maal_shared::heap::keep_freed_memory();
+    }
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

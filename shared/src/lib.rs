@@ -16,6 +16,7 @@
 
 pub mod belief;
 pub mod config;
+pub mod heap;
 pub mod legibility;
 pub mod marl;
 pub mod metrics;
