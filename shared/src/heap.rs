@@ -8,8 +8,8 @@
 //! number, only where the memory comes from; the price is that a process keeps its peak heap
 //! until it exits.
 
-/// Blocks up to this size come from the heap rather than from their own `mmap`: glibc's
-/// largest accepted value on 64-bit targets (`HEAP_MAX_SIZE / 2`); a larger one is refused.
+/// Blocks up to this size come from the heap rather than from their own `mmap`: the ceiling
+/// glibc puts on its own dynamic threshold on 64-bit targets (`DEFAULT_MMAP_THRESHOLD_MAX`).
 pub const MMAP_THRESHOLD: usize = 32 << 20;
 /// Free memory at the top of the heap up to this size is kept rather than returned.
 pub const TRIM_THRESHOLD: usize = 1 << 30;
@@ -50,8 +50,7 @@ mod tests {
     /// A train step's pattern: a hundred 400 kB matrices (40 MB, above the old 16 MB trim
     /// threshold and far above glibc's default), written, then all freed. Once the first
     /// round has grown the heap, later rounds must reuse its pages rather than fault them in
-    /// again; with glibc's defaults, or the 64 MB mmap threshold glibc refused, every round
-    /// faults about 10,000 pages.
+    /// again; with glibc's defaults every round faults about 10,000 pages.
     #[test]
     fn freed_train_step_memory_is_reused_without_page_faults() {
         assert!(keep_freed_memory(), "glibc refused a tunable");
