@@ -185,7 +185,7 @@ impl CentralV {
         self.critic_opt.step(&mut self.critic);
         // actor
         self.actor.zero_grad();
-        let ac = self.actor.forward_cached(&b.x);
+        let ac = self.actor.forward_cached_shared(b.x.clone());
         let p = loss::softmax(&ac.out);
         let a = p.ncols();
         let mut gl = Array2::zeros(ac.out.raw_dim());

@@ -7,6 +7,8 @@
 //! their one-hot codes), so a buffer of 5000 episodes and its checkpoint stay small; a batch
 //! is featurized when it is drawn.
 
+use std::sync::Arc;
+
 use ndarray::Array2;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -337,8 +339,8 @@ pub struct Steps {
     pub n: usize,
     /// Step rows in all.
     pub m: usize,
-    /// `(m * n, agent_dim)`.
-    pub x: Array2<F>,
+    /// `(m * n, agent_dim)`, shared with the agent network's cache rather than copied into it.
+    pub x: Arc<Array2<F>>,
     /// `(m, state_dim)`.
     pub s: Array2<F>,
     /// Per transition: its step row (the next step is the row after).
@@ -391,7 +393,7 @@ impl Steps {
             }
             at += e.len + 1;
         }
-        Steps { n, m, x, s, row, u, r, terminal, z }
+        Steps { n, m, x: Arc::new(x), s, row, u, r, terminal, z }
     }
 
     /// Transitions.

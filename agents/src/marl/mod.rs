@@ -24,6 +24,7 @@ pub mod qmix;
 pub mod qtran;
 
 use std::path::Path;
+use std::sync::Arc;
 
 use ndarray::Array2;
 use rand::Rng as _;
@@ -149,7 +150,12 @@ impl AgentNet {
     }
 
     pub fn forward_cached(&self, x: &Array2<F>) -> AgentCache {
-        let body = self.body.forward_cached(x);
+        self.forward_cached_shared(Arc::new(x.clone()))
+    }
+
+    /// [`AgentNet::forward_cached`] on an input the cache shares rather than copies.
+    pub fn forward_cached_shared(&self, x: Arc<Array2<F>>) -> AgentCache {
+        let body = self.body.forward_cached_shared(x);
         let q = self.head.forward(&body.out);
         AgentCache { body, q }
     }

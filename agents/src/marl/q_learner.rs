@@ -132,7 +132,7 @@ impl QLearner {
         let which = self.buffer.sample(self.cfg.batch_episodes, &mut self.rng);
         let b = Steps::gather(&self.featurizer, &self.buffer, &which);
         let (n, k) = (b.n, b.k());
-        let cache = self.agent.forward_cached(&b.x);
+        let cache = self.agent.forward_cached_shared(b.x.clone());
         let qt = self.target_agent.q(&b.x);
         let mut chosen = Array2::zeros((k, n));
         let mut next = Array2::zeros((k, n));

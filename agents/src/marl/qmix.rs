@@ -9,6 +9,8 @@
 //! The absolute value on the weights makes `Q_tot` monotone in every `Q_i`
 //! (`dQ_tot/dQ_i >= 0`), which the tests check.
 
+use std::sync::Arc;
+
 use ndarray::{Array2, Axis};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -25,14 +27,14 @@ pub struct QmixMixer {
     pub hyper_v: Mlp,
 }
 
-/// What [`QmixMixer::backward`] needs.
+/// What [`QmixMixer::backward`] needs (the state once, shared by the hypernetworks' caches).
 pub struct MixerCache {
-    s: Array2<F>,
+    s: Arc<Array2<F>>,
     q: Array2<F>,
     w1: MlpCache,
     w2: MlpCache,
     v: MlpCache,
-    pre: Array2<F>,
+    /// `ELU(q W1 + b1)`; ELU's derivative is written from it.
     hidden: Array2<F>,
     /// `Q_tot`, `(batch, 1)`.
     pub out: Array2<F>,
@@ -73,21 +75,37 @@ impl QmixMixer {
         QmixMixer { n_agents, embed, hyper_w1, hyper_b1, hyper_w2, hyper_v }
     }
 
-    /// `Q_tot` for agent values `q` `(batch, N)` in states `s` `(batch, S)`.
+    /// `Q_tot` for agent values `q` `(batch, N)` in states `s` `(batch, S)` (inference: the
+    /// same numbers as [`QmixMixer::forward_cached`], nothing kept).
     pub fn forward(&self, q: &Array2<F>, s: &Array2<F>) -> Array2<F> {
-        self.forward_cached(q, s).out
+        let (w1, w2, v) = (self.hyper_w1.forward(s), self.hyper_w2.forward(s), self.hyper_v.forward(s));
+        self.mix(q, &w1, self.hyper_b1.forward(s), &w2, &v).1
     }
 
     pub fn forward_cached(&self, q: &Array2<F>, s: &Array2<F>) -> MixerCache {
+        let s = Arc::new(s.clone());
+        let w1 = self.hyper_w1.forward_cached_shared(s.clone());
+        let b1 = self.hyper_b1.forward(&s);
+        let w2 = self.hyper_w2.forward_cached_shared(s.clone());
+        let v = self.hyper_v.forward_cached_shared(s.clone());
+        let (hidden, out) = self.mix(q, &w1.out, b1, &w2.out, &v.out);
+        MixerCache { s, q: q.clone(), w1, w2, v, hidden, out }
+    }
+
+    /// `(ELU(q |W1| + b1), Q_tot)` from the hypernetworks' outputs.
+    fn mix(
+        &self,
+        q: &Array2<F>,
+        w1: &Array2<F>,
+        b1: Array2<F>,
+        w2: &Array2<F>,
+        v: &Array2<F>,
+    ) -> (Array2<F>, Array2<F>) {
         let (b, n, e) = (q.nrows(), self.n_agents, self.embed);
-        let w1 = self.hyper_w1.forward_cached(s);
-        let b1 = self.hyper_b1.forward(s);
-        let w2 = self.hyper_w2.forward_cached(s);
-        let v = self.hyper_v.forward_cached(s);
-        let mut pre = b1;
+        let mut hidden = b1;
         for r in 0..b {
-            let w1r = w1.out.row(r);
-            let mut pr = pre.row_mut(r);
+            let w1r = w1.row(r);
+            let mut pr = hidden.row_mut(r);
             for i in 0..n {
                 let qi = q[[r, i]];
                 for k in 0..e {
@@ -95,17 +113,16 @@ impl QmixMixer {
                 }
             }
         }
-        let mut hidden = pre.clone();
         Activation::Elu.apply(&mut hidden);
         let mut out = Array2::zeros((b, 1));
         for r in 0..b {
-            let mut acc = v.out[[r, 0]];
+            let mut acc = v[[r, 0]];
             for k in 0..e {
-                acc += hidden[[r, k]] * w2.out[[r, k]].abs();
+                acc += hidden[[r, k]] * w2[[r, k]].abs();
             }
             out[[r, 0]] = acc;
         }
-        MixerCache { s: s.clone(), q: q.clone(), w1, w2, v, pre, hidden, out }
+        (hidden, out)
     }
 
     /// Add the parameter gradients for `gy = dL/dQ_tot` `(batch, 1)`; return `dL/dq` `(batch, N)`.
@@ -119,8 +136,8 @@ impl QmixMixer {
                 let raw = c.w2.out[[r, k]];
                 g_w2[[r, k]] = g * c.hidden[[r, k]] * sign(raw);
                 let gh = g * raw.abs();
-                // ELU: 1 above 0, else exp(z) = hidden + 1
-                g_pre[[r, k]] = if c.pre[[r, k]] > 0.0 { gh } else { gh * (c.hidden[[r, k]] + 1.0) };
+                // ELU: 1 above 0 (where hidden is), else exp(z) = hidden + 1
+                g_pre[[r, k]] = if c.hidden[[r, k]] > 0.0 { gh } else { gh * (c.hidden[[r, k]] + 1.0) };
             }
         }
         let mut g_w1 = Array2::zeros((b, n * e));
@@ -203,6 +220,8 @@ mod tests {
                 q2.column_mut(1).mapv_inplace(|x| x + 0.7);
                 let (a, b) = (m.forward(&q, &s), m.forward(&q2, &s));
                 assert!(a.iter().zip(&b).all(|(a, b)| b >= a));
+                // inference keeps nothing but gives the cached pass's numbers, bit for bit
+                assert_eq!(a, m.forward_cached(&q, &s).out);
             }
         }
     }

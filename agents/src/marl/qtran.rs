@@ -226,7 +226,7 @@ impl Qtran {
         let (w_opt, w_nopt) = (self.cfg.opt_loss as F, self.cfg.nopt_min_loss as F);
         let JointNets::Base(nets) = &mut self.nets else { unreachable!("base nets") };
         let JointNets::Base(tnets) = &self.target_nets else { unreachable!("base nets") };
-        let cache = self.agent.forward_cached(&b.x);
+        let cache = self.agent.forward_cached_shared(b.x.clone());
         let t_body = self.target_agent.body.forward(&b.x);
         let sd = b.s.ncols();
         let s_all = b.s.as_slice().expect("standard layout");
@@ -341,7 +341,7 @@ impl Qtran {
     fn alt_losses(&mut self, b: &Steps) -> Losses {
         let (n, k, a) = (b.n, b.k(), self.n_actions);
         let (w_opt, w_nopt) = (self.cfg.opt_loss as F, self.cfg.alt_nopt_min_loss as F);
-        let cache = self.agent.forward_cached(&b.x);
+        let cache = self.agent.forward_cached_shared(b.x.clone());
         let tq = self.target_agent.q(&b.x);
         let sd = b.s.ncols();
         let s_all = b.s.as_slice().expect("standard layout");

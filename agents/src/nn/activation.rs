@@ -25,18 +25,15 @@ impl Activation {
         }
     }
 
-    /// Turn `g` (the gradient of the output `y = act(z)`) into the gradient of `z`.
-    pub fn backward(self, z: &Array2<F>, y: &Array2<F>, g: &mut Array2<F>) {
-        if self == Activation::Identity {
-            return;
-        }
-        // contiguous slices when the three share one contiguous layout (the loops vectorise),
-        // else ndarray's strided walk; the same formula either way
-        let f = |g: &mut F, z: F, y: F| {
+    /// Turn `g` (the gradient of the output `y = act(z)`) into the gradient of `z`, from `y`
+    /// alone: ReLU's and ELU's `z > 0` is `y > 0` (ELU's `y` is at most 0 where `z` is), and
+    /// ELU's `exp(z)` below 0 is `y + 1`. So a cache needs no pre-activations.
+    pub fn backward(self, y: &Array2<F>, g: &mut Array2<F>) {
+        let f = |g: &mut F, y: F| {
             *g = match self {
                 Activation::Identity => *g,
                 Activation::Relu => {
-                    if z > 0.0 {
+                    if y > 0.0 {
                         *g
                     } else {
                         0.0
@@ -44,7 +41,7 @@ impl Activation {
                 }
                 Activation::Tanh => *g * (1.0 - y * y),
                 Activation::Elu => {
-                    if z > 0.0 {
+                    if y > 0.0 {
                         *g
                     } else {
                         *g * (y + 1.0)
@@ -52,17 +49,17 @@ impl Activation {
                 }
             }
         };
-        let same = z.strides() == g.strides() && y.strides() == g.strides() && z.dim() == g.dim() && y.dim() == g.dim();
-        match (z.as_slice_memory_order(), y.as_slice_memory_order()) {
-            (Some(zs), Some(ys)) if same && g.as_slice_memory_order().is_some() => {
+        if self == Activation::Identity {
+            return;
+        }
+        // contiguous slices when both share one contiguous layout (the loop vectorises), else
+        // ndarray's strided walk; the same formula either way
+        match y.as_slice_memory_order() {
+            Some(ys) if y.strides() == g.strides() && y.dim() == g.dim() && g.as_slice_memory_order().is_some() => {
                 let gs = g.as_slice_memory_order_mut().expect("contiguous");
-                match self {
-                    Activation::Relu => gs.iter_mut().zip(zs).for_each(|(g, &z)| f(g, z, 0.0)),
-                    Activation::Tanh => gs.iter_mut().zip(ys).for_each(|(g, &y)| f(g, 0.0, y)),
-                    _ => gs.iter_mut().zip(zs).zip(ys).for_each(|((g, &z), &y)| f(g, z, y)),
-                }
+                gs.iter_mut().zip(ys).for_each(|(g, &y)| f(g, y));
             }
-            _ => Zip::from(g).and(z).and(y).for_each(|g, &z, &y| f(g, z, y)),
+            _ => Zip::from(g).and(y).for_each(|g, &y| f(g, y)),
         }
     }
 }

@@ -1,6 +1,8 @@
 //! A multilayer perceptron: `Linear` layers with one hidden activation between them and an
 //! output activation after the last (identity for Q-values, tanh for a DDPG actor).
 
+use std::sync::Arc;
+
 use ndarray::Array2;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -14,13 +16,33 @@ pub struct Mlp {
     pub output: Activation,
 }
 
-/// What the backward pass needs: each layer's input, pre-activation and output.
+/// What the backward pass needs: the network's input (shared, so that several networks fed the
+/// same batch, such as QMIX's hypernetworks over the state, hold one copy), each hidden layer's
+/// output, and the network's output. No pre-activation is kept: every [`Activation`]'s
+/// derivative is written from its output.
 #[derive(Debug, Clone, Default)]
 pub struct MlpCache {
-    inputs: Vec<Array2<F>>,
-    pre: Vec<Array2<F>>,
+    input: Arc<Array2<F>>,
+    /// The output of layer `k` for `k` below the last.
+    hidden: Vec<Array2<F>>,
     /// The network's output.
     pub out: Array2<F>,
+}
+
+impl MlpCache {
+    /// The input of layer `k`.
+    fn input_of(&self, k: usize) -> &Array2<F> {
+        if k == 0 {
+            &self.input
+        } else {
+            &self.hidden[k - 1]
+        }
+    }
+
+    /// The output of layer `k`.
+    fn output_of(&self, k: usize) -> &Array2<F> {
+        self.hidden.get(k).unwrap_or(&self.out)
+    }
 }
 
 impl Mlp {
@@ -58,29 +80,30 @@ impl Mlp {
         h
     }
 
-    /// The forward pass, keeping what [`Mlp::backward`] needs.
+    /// The forward pass, keeping what [`Mlp::backward`] needs (a copy of `x`).
     pub fn forward_cached(&self, x: &Array2<F>) -> MlpCache {
-        let mut cache = MlpCache::default();
-        let mut h = x.clone();
-        for (k, l) in self.layers.iter().enumerate() {
-            let z = l.forward(&h);
-            cache.inputs.push(h);
-            let mut y = z.clone();
+        self.forward_cached_shared(Arc::new(x.clone()))
+    }
+
+    /// [`Mlp::forward_cached`] on an input the cache shares rather than copies.
+    pub fn forward_cached_shared(&self, x: Arc<Array2<F>>) -> MlpCache {
+        let mut hidden = Vec::with_capacity(self.layers.len() - 1);
+        let mut h = self.layers[0].forward(&x);
+        self.activation(0).apply(&mut h);
+        for (k, l) in self.layers.iter().enumerate().skip(1) {
+            let mut y = l.forward(&h);
             self.activation(k).apply(&mut y);
-            cache.pre.push(z);
-            h = y;
+            hidden.push(std::mem::replace(&mut h, y));
         }
-        cache.out = h;
-        cache
+        MlpCache { input: x, hidden, out: h }
     }
 
     /// Add the parameter gradients for output gradient `gy`; return the input's gradient.
     pub fn backward(&mut self, cache: &MlpCache, gy: &Array2<F>) -> Array2<F> {
         let mut g = gy.clone();
         for k in (0..self.layers.len()).rev() {
-            let y = if k + 1 == self.layers.len() { &cache.out } else { &cache.inputs[k + 1] };
-            self.activation(k).backward(&cache.pre[k], y, &mut g);
-            g = self.layers[k].backward(&cache.inputs[k], &g);
+            self.activation(k).backward(cache.output_of(k), &mut g);
+            g = self.layers[k].backward(cache.input_of(k), &g);
         }
         g
     }
@@ -90,12 +113,11 @@ impl Mlp {
     pub fn backward_params(&mut self, cache: &MlpCache, gy: &Array2<F>) {
         let mut g = gy.clone();
         for k in (0..self.layers.len()).rev() {
-            let y = if k + 1 == self.layers.len() { &cache.out } else { &cache.inputs[k + 1] };
-            self.activation(k).backward(&cache.pre[k], y, &mut g);
+            self.activation(k).backward(cache.output_of(k), &mut g);
             if k == 0 {
-                self.layers[0].backward_params(&cache.inputs[0], &g);
+                self.layers[0].backward_params(cache.input_of(0), &g);
             } else {
-                g = self.layers[k].backward(&cache.inputs[k], &g);
+                g = self.layers[k].backward(cache.input_of(k), &g);
             }
         }
     }
@@ -106,8 +128,7 @@ impl Mlp {
     pub fn backward_input(&self, cache: &MlpCache, gy: &Array2<F>) -> Array2<F> {
         let mut g = gy.clone();
         for k in (0..self.layers.len()).rev() {
-            let y = if k + 1 == self.layers.len() { &cache.out } else { &cache.inputs[k + 1] };
-            self.activation(k).backward(&cache.pre[k], y, &mut g);
+            self.activation(k).backward(cache.output_of(k), &mut g);
             g = g.dot(&self.layers[k].w);
         }
         g
