@@ -118,10 +118,10 @@ enum Command {
     Bench {
         /// inprocess, ipc (the multi-process runtime), particle (the particle world), nn (the
         /// network module against PyTorch) or heap (maal's allocator setting against glibc's
-        /// defaults, on a QMIX run)
+        /// defaults, on QMIX and QTRAN-base runs)
         #[arg(default_value = "inprocess", value_parser = ["inprocess", "ipc", "particle", "nn", "heap"])]
         target: String,
-        /// Episodes per configuration (default 250000 in-process, 3000 ipc, 20000 particle, 1000
+        /// Episodes per configuration (default 250000 in-process, 3000 ipc, 20000 particle, 500
         /// heap)
         #[arg(long)]
         episodes: Option<u64>,
@@ -285,7 +285,7 @@ fn run() -> Result<()> {
                 "nn" => print!("{}", maal::bench_nn::bench(updates.unwrap_or(cap(2000) as u32))?),
                 "ipc" => print!("{}", maal::bench::run_ipc(cap(3000), rows.as_deref(), repeat as usize, raw_work_ns)?),
                 "particle" => print!("{}", maal::particle::bench(cap(20_000))?),
-                "heap" => print!("{}", maal::bench_heap::bench(cap(1000), 3)?),
+                "heap" => print!("{}", maal::bench_heap::bench(cap(500), 3)?),
                 _ => print!("{}", maal::bench::run(cap(250_000))?),
             }
         }

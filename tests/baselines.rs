@@ -384,14 +384,17 @@ fn show_and_render_replay_a_baseline_run() {
     assert!(ep.positions.len() > 1 && ep.recognised_from.iter().all(|(_, _, f)| f.is_none()));
 }
 
-/// `maal bench heap` runs QMIX under both allocator settings, finds the same metrics.csv, and
-/// prints a line per setting and their ratio.
+/// `maal bench heap` runs QMIX and QTRAN-base under both allocator settings, finds the same
+/// metrics.csv, and prints a line per setting and their ratio for each.
 #[test]
 fn the_heap_bench_runs_both_settings_to_the_same_metrics() {
     let o = common::maal(&["bench", "heap", "--episodes", "40"]);
     let out = common::text(&o);
     assert!(o.status.success(), "{out}");
-    for line in ["glibc's default heap", "freed memory kept (maal)", "kept over defaults", "the same byte for byte"] {
-        assert!(out.contains(line), "missing {line:?}:\n{out}");
+    for method in maal::bench_heap::METHODS {
+        for line in ["glibc's default heap", "freed memory kept (maal)", "CPU time, kept over defaults: "] {
+            let want = format!("{method:<11} {line}");
+            assert_eq!(out.matches(&want).count(), 1, "missing {want:?}:\n{out}");
+        }
     }
 }
