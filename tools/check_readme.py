@@ -46,7 +46,7 @@ SKIP = [
     ("maal bench ipc [--episodes N]", "a synopsis; `cargo run --release -- bench ipc` runs below"),
     ("maal bench particle [--episodes N]", "a synopsis"),
     ("maal bench nn [--updates N]", "a synopsis"),
-    ("maal bench heap [--episodes N]", "a synopsis; `cargo run --release -- bench heap` runs below"),
+    ("maal bench heap [--episodes N]", "a synopsis; `cargo run --release -- bench heap` runs above"),
     ("MAAL_PYTHON=/path/to/python-with-torch", "needs a Python with PyTorch; `bench nn` prints `skipped` without one"),
 ]
 
