@@ -89,7 +89,7 @@ pub fn run(episodes: u64) -> Result<String> {
     Ok(out)
 }
 
-fn tempfile_dir() -> Result<std::path::PathBuf> {
+pub(crate) fn tempfile_dir() -> Result<std::path::PathBuf> {
     let d = std::env::temp_dir().join(format!("maal-bench-{}", std::process::id()));
     std::fs::create_dir_all(&d)?;
     Ok(d)

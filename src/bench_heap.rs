@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
-use crate::bench::median;
+use crate::bench::{median, tempfile_dir};
 
 /// Set in a child's environment, `maal` leaves glibc's heap settings alone (the bench's
 /// baseline; nothing else reads it).
@@ -57,7 +57,7 @@ pub const METHODS: [&str; 2] = ["qmix", "qtran-base"];
 
 pub fn bench(episodes: u64, rounds: usize) -> Result<String> {
     let exe = std::env::current_exe().context("locating the maal binary")?;
-    let tmp = std::env::temp_dir().join(format!("maal-bench-heap-{}", std::process::id()));
+    let tmp = tempfile_dir()?;
     let mut s = format!("maal train --episodes {episodes} on the default maze, {rounds} rounds in turn, medians\n");
     for method in METHODS {
         let result = one_method(&exe, method, &tmp, episodes, rounds);
