@@ -357,11 +357,18 @@ pub struct Steps {
 
 impl Steps {
     pub fn gather(f: &Featurizer, buffer: &EpisodeBuffer, which: &[usize]) -> Steps {
+        Self::gather_with_latent(f, buffer, which, 0)
+    }
+
+    /// [`Steps::gather`] with `latent` more columns in `x`, the episode's latent one-hot
+    /// (`x[row, agent_dim + z] = 1`): MAVEN's agent input `[x_i, onehot z]`, built in place
+    /// rather than concatenated after.
+    pub fn gather_with_latent(f: &Featurizer, buffer: &EpisodeBuffer, which: &[usize], latent: usize) -> Steps {
         let n = f.n_agents;
         let (ad, sd) = (f.agent_dim(), f.state_dim());
         let m: usize = which.iter().map(|&k| buffer.get(k).len + 1).sum();
         let k_total: usize = which.iter().map(|&k| buffer.get(k).len).sum();
-        let mut x = Array2::zeros((m * n, ad));
+        let mut x = Array2::zeros((m * n, ad + latent));
         let mut s = Array2::zeros((m, sd));
         let (mut row, mut u, mut r, mut terminal, mut z) = (
             Vec::with_capacity(k_total),
@@ -377,7 +384,11 @@ impl Steps {
                 for i in 0..n {
                     let raw = &e.obs[(t * n + i) * f.raw_obs..(t * n + i + 1) * f.raw_obs];
                     let mut out = x.row_mut((at + t) * n + i);
-                    f.agent_input(raw, e.goals[i], i, out.as_slice_mut().expect("standard layout"));
+                    let out = out.as_slice_mut().expect("standard layout");
+                    f.agent_input(raw, e.goals[i], i, &mut out[..ad]);
+                    if latent > 0 {
+                        out[ad + e.z] = 1.0;
+                    }
                 }
                 if sd > 0 {
                     let raw = &e.state[t * f.raw_state..(t + 1) * f.raw_state];

@@ -27,6 +27,7 @@
 //! `entropy_scaling` only matters with `noise_bandit`, which is off.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use ndarray::Array2;
 use rand::Rng as _;
@@ -62,9 +63,17 @@ pub struct NoiseAgent {
 
 pub struct NoiseCache {
     net: super::AgentCache,
-    zid: Array2<F>,
+    /// `[onehot(z), onehot(i)]`, the hypernetwork head's input (`None` with the input head).
+    zid: Option<Array2<F>>,
     w: Option<Array2<F>>,
-    pub q: Array2<F>,
+    /// `(rows, A)`: the head's Q-values (with the input head, the network's own).
+    q: Option<Array2<F>>,
+}
+
+impl NoiseCache {
+    pub fn q(&self) -> &Array2<F> {
+        self.q.as_ref().unwrap_or(&self.net.q)
+    }
 }
 
 impl NoiseAgent {
@@ -83,18 +92,35 @@ impl NoiseAgent {
         NoiseAgent { net, hyper, noise_dim, hidden, actions }
     }
 
+    /// The agent network's input for rows `x` and their `zid`: `[x, onehot z]` with the input
+    /// head, `x` itself with the hypernetwork head. Built once per batch and shared by the
+    /// online and the target network (they have the same head).
+    pub fn input(&self, x: &Arc<Array2<F>>, zid: &Array2<F>) -> Arc<Array2<F>> {
+        if self.hyper.is_some() {
+            return x.clone();
+        }
+        Arc::new(hcat(x, &zid.slice(ndarray::s![.., ..self.noise_dim]).to_owned()))
+    }
+
     /// `zid`: `[onehot(z), onehot(i)]` per row.
     pub fn forward_cached(&self, x: &Array2<F>, zid: &Array2<F>) -> NoiseCache {
+        self.forward_cached_on(self.input(&Arc::new(x.clone()), zid), zid)
+    }
+
+    /// [`NoiseAgent::forward_cached`] on [`NoiseAgent::input`]'s result.
+    pub fn forward_cached_on(&self, input: Arc<Array2<F>>, zid: &Array2<F>) -> NoiseCache {
+        let net = self.net.forward_cached_shared(input);
         let Some(hyper) = &self.hyper else {
-            let z = zid.slice(ndarray::s![.., ..self.noise_dim]).to_owned();
-            let net = self.net.forward_cached(&hcat(x, &z));
-            let q = net.q.clone();
-            return NoiseCache { net, zid: zid.clone(), w: None, q };
+            return NoiseCache { net, zid: None, w: None, q: None };
         };
-        let net = self.net.forward_cached(x);
         let w = hyper.forward(zid);
-        let (rows, h, a) = (x.nrows(), self.hidden, self.actions);
-        let hidden = net.hidden();
+        let q = self.hyper_q(net.hidden(), &w);
+        NoiseCache { net, zid: Some(zid.clone()), w: Some(w), q: Some(q) }
+    }
+
+    /// `Q_i = h_i W` of the hypernetwork head, row by row.
+    fn hyper_q(&self, hidden: &Array2<F>, w: &Array2<F>) -> Array2<F> {
+        let (rows, h, a) = (hidden.nrows(), self.hidden, self.actions);
         let mut q = Array2::zeros((rows, a));
         for r in 0..rows {
             for k in 0..h {
@@ -107,15 +133,24 @@ impl NoiseAgent {
                 }
             }
         }
-        NoiseCache { net, zid: zid.clone(), w: Some(w), q }
+        q
     }
 
     pub fn q(&self, x: &Array2<F>, zid: &Array2<F>) -> Array2<F> {
-        self.forward_cached(x, zid).q
+        self.q_on(&self.input(&Arc::new(x.clone()), zid), zid)
+    }
+
+    /// The Q-values on [`NoiseAgent::input`]'s result, without a cache (the target network's,
+    /// the same numbers as [`NoiseAgent::forward_cached_on`]'s).
+    pub fn q_on(&self, input: &Array2<F>, zid: &Array2<F>) -> Array2<F> {
+        let Some(hyper) = &self.hyper else {
+            return self.net.q(input);
+        };
+        self.hyper_q(&self.net.body.forward(input), &hyper.forward(zid))
     }
 
     pub fn backward(&mut self, c: &NoiseCache, gq: &Array2<F>) {
-        let (Some(hyper), Some(w)) = (self.hyper.as_mut(), c.w.as_ref()) else {
+        let (Some(hyper), Some(w), Some(zid)) = (self.hyper.as_mut(), c.w.as_ref(), c.zid.as_ref()) else {
             self.net.backward(&c.net, gq, None);
             return;
         };
@@ -135,7 +170,7 @@ impl NoiseAgent {
                 gh[[r, k]] = acc;
             }
         }
-        hyper.backward_params(&c.zid, &gw);
+        hyper.backward_params(zid, &gw);
         // the body only: the reference's head replaces the shared linear one
         self.net.body.backward_params(&c.net.body, &gh);
     }
@@ -239,23 +274,27 @@ impl Maven {
 
     pub fn train(&mut self) -> f64 {
         let which = self.buffer.sample(self.cfg.batch_episodes, &mut self.rng);
-        let b = Steps::gather(&self.featurizer, &self.buffer, &which);
+        // with the input head, x already holds [x_i, onehot z] (NoiseAgent::input)
+        let latent = if self.agent.hyper.is_some() { 0 } else { self.cfg.noise_dim };
+        let b = Steps::gather_with_latent(&self.featurizer, &self.buffer, &which, latent);
         let (n, k, zd) = (b.n, b.k(), self.cfg.noise_dim);
         let a = self.collector.actions.n;
         let zid = self.zid(&b.z);
         self.agent.zero_grad();
         self.mixer.zero_grad();
         self.discriminator.zero_grad();
-        let cache = self.agent.forward_cached(&b.x, &zid);
-        let qt = self.target_agent.q(&b.x, &zid);
+        let input = b.x.clone();
+        let qt = self.target_agent.q_on(&input, &zid);
+        let cache = self.agent.forward_cached_on(input, &zid);
+        let q = cache.q();
         let mut chosen = Array2::zeros((k, n));
         let mut next = Array2::zeros((k, n));
         for j in 0..k {
             let s = b.row[j];
             for i in 0..n {
-                chosen[[j, i]] = cache.q[[s * n + i, b.u[j * n + i]]];
+                chosen[[j, i]] = q[[s * n + i, b.u[j * n + i]]];
                 let r1 = (s + 1) * n + i;
-                let pick = if self.cfg.double_q { cache.q.row(r1) } else { qt.row(r1) };
+                let pick = if self.cfg.double_q { q.row(r1) } else { qt.row(r1) };
                 next[[j, i]] = qt[[r1, argmax(pick.as_slice().expect("standard layout"))]];
             }
         }
@@ -280,7 +319,7 @@ impl Maven {
             gy[[j, 0]] = 2.0 * d / k as F;
         }
         let g_chosen = self.mixer.backward(&mc, &gy);
-        let mut gq = Array2::zeros(cache.q.raw_dim());
+        let mut gq = Array2::zeros(q.raw_dim());
         for j in 0..k {
             for i in 0..n {
                 gq[[b.row[j] * n + i, b.u[j * n + i]]] += g_chosen[[j, i]];
@@ -290,7 +329,7 @@ impl Maven {
         let mut soft = Array2::zeros((k, n * a));
         for j in 0..k {
             for i in 0..n {
-                let row = cache.q.row(b.row[j] * n + i);
+                let row = q.row(b.row[j] * n + i);
                 let m = row.fold(F::NEG_INFINITY, |m, &x| m.max(x));
                 let z: F = row.iter().map(|&x| (x - m).exp()).sum();
                 for act in 0..a {
@@ -298,8 +337,13 @@ impl Maven {
                 }
             }
         }
-        let s0 = gather_rows(b.s.as_slice().expect("standard layout"), sd, &b.row);
-        let dc = self.discriminator.forward_cached(&hcat(&soft, &s0));
+        // its input [soft, s_t], written in place
+        let mut dx = Array2::zeros((k, n * a + sd));
+        for j in 0..k {
+            dx.slice_mut(ndarray::s![j, ..n * a]).assign(&soft.row(j));
+            dx.slice_mut(ndarray::s![j, n * a..]).assign(&b.s.row(b.row[j]));
+        }
+        let dc = self.discriminator.forward_cached_shared(Arc::new(dx));
         let targets: Vec<Option<usize>> = b.row.iter().map(|&r| Some(b.z[r])).collect();
         let (ce, g_logits) = loss::cross_entropy(&dc.out, &targets);
         let w = self.cfg.mi_loss as F;
@@ -431,6 +475,49 @@ mod tests {
             numeric.push(((bump(1e-3) - bump(-1e-3)) / 2e-3) as F);
         }
         assert_close(&analytic, &numeric, 2e-2, "NoiseAgent");
+    }
+
+    /// The target network's uncached pass, on the input built once for both networks, gives
+    /// the cached pass's numbers bit for bit, with either head.
+    #[test]
+    fn the_uncached_pass_on_the_shared_input_equals_the_cached_one() {
+        for hyper_head in [true, false] {
+            let mut rng = trainer_rng(9);
+            let a = NoiseAgent::new(80, 8, 3, 2, 2, hyper_head, &mut rng);
+            let mut x = Array2::zeros((64, 80));
+            let mut zid = Array2::zeros((64, 4));
+            for r in 0..64 {
+                x[[r, (r * 7) % 80]] = 1.0;
+                x[[r, (r * 3 + 1) % 80]] = 0.5;
+                zid[[r, (r / 2) % 2]] = 1.0;
+                zid[[r, 2 + r % 2]] = 1.0;
+            }
+            let input = a.input(&Arc::new(x.clone()), &zid);
+            assert_eq!(input.ncols(), if hyper_head { 80 } else { 82 });
+            let uncached = a.q_on(&input, &zid);
+            assert_eq!(&uncached, a.forward_cached_on(input, &zid).q());
+            assert_eq!(uncached, a.forward_cached(&x, &zid).q().clone());
+        }
+    }
+
+    /// The batch's agent input, built in place with the latent's columns, is the
+    /// concatenation [`NoiseAgent::input`] makes, with either head.
+    #[test]
+    fn the_batch_input_with_the_latent_is_the_concatenated_one() {
+        for hyper_head in [false, true] {
+            let mut c = matrix_config(Algorithm::Maven, 2);
+            c.marl.maven_hyper_head = hyper_head;
+            let mut m = Maven::new(&matrix_spec(), &c, 1).unwrap();
+            play(&mut m, 60);
+            let which: Vec<usize> = (0..m.buffer.len()).collect();
+            let plain = Steps::gather(&m.featurizer, &m.buffer, &which);
+            assert!(plain.z.contains(&0) && plain.z.contains(&1));
+            let latent = if hyper_head { 0 } else { m.cfg.noise_dim };
+            let with = Steps::gather_with_latent(&m.featurizer, &m.buffer, &which, latent);
+            let zid = m.zid(&plain.z);
+            assert_eq!(*with.x, *m.agent.input(&plain.x, &zid), "hyper head {hyper_head}");
+            assert_eq!((with.s, with.row, with.u, with.z), (plain.s, plain.row, plain.u, plain.z));
+        }
     }
 
     #[test]
