@@ -13,7 +13,11 @@ use maal_shared::config::TrainConfig;
 use maal_shared::transport::WaitStrategy;
 
 #[derive(Parser)]
-#[command(name = "maal", version, about = "Multiagent Active Legibility on the Lead-Follow Maze")]
+#[command(
+    name = "maal",
+    version,
+    about = "Multiagent Active Legibility: the Lead-Follow Maze and Simple Navigation, with the paper's MARL baselines"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -78,6 +82,10 @@ enum Command {
         /// No progress bar
         #[arg(long)]
         quiet: bool,
+        /// Run nothing: print each run's progress (finished, partial with its checkpoint and
+        /// rate, not started) and the sweep's totals; safe while the sweep runs
+        #[arg(long, conflicts_with_all = ["jobs", "processes", "quiet"])]
+        status: bool,
     },
     /// Draw a run: the maze with the greedy trajectories for one goal (--goal, one panel per
     /// --run), or one Simple Navigation episode (--episode, with --gif for an animation)
@@ -236,10 +244,18 @@ fn run() -> Result<()> {
             }
             println!("run directory: {}", out.display());
         }
-        Command::Sweep { file, out, jobs, processes, quiet } => {
+        Command::Sweep { file, out, jobs, processes, quiet, status } => {
             let runs = maal::sweep::expand(&file)?;
             let stem = file.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().to_string());
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sweep-{stem}")));
+            if status {
+                if !out.is_dir() {
+                    bail!("--status: no sweep folder {} (give the sweep's --out)", out.display());
+                }
+                let p = maal::sweep::progress(&runs, &out, std::time::SystemTime::now());
+                print!("{}", maal::sweep::status_lines(&out, &p));
+                return Ok(());
+            }
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let opts = maal::sweep::SweepOptions { out: out.clone(), jobs, processes, quiet };
             let results = maal::sweep::run(&runs, &opts)?;

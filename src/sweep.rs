@@ -1,6 +1,7 @@
 //! `maal sweep FILE.toml`: methods x betas x P^i modes x seeds x mazes, run in parallel, each in
 //! its own run directory, resumable (finished runs are skipped, interrupted ones resume from
-//! their checkpoint), with one progress bar for the whole sweep.
+//! their checkpoint), with one progress bar for the whole sweep. `--status` runs nothing and
+//! prints each run's progress from its folder ([`progress`], [`status_lines`]).
 //!
 //! Expansion: every method runs for every seed and maze. The MAAL methods (`ql-maal`,
 //! `sarsa-maal`) also run for every beta and every P^i mode. `iql` and `ql` have beta 0, so
@@ -436,5 +437,137 @@ pub fn report_lines(out: &Path, results: &[(String, RunState)]) -> String {
             f("ptr")
         ));
     }
+    s
+}
+
+/// One run's progress as `maal sweep FILE --status` sees it, from its folder alone (nothing
+/// is written and no lock is taken, so it can be asked while the sweep runs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunProgress {
+    pub name: String,
+    pub state: RunState,
+    /// Complete rows in `metrics.csv` (the run's training episodes so far).
+    pub episodes: u64,
+    pub total: u64,
+    /// The latest complete checkpoint: where a resume starts.
+    pub checkpoint: Option<u64>,
+    /// Seconds since `metrics.csv` was last written (a running run writes every few seconds).
+    pub idle_s: Option<f64>,
+    /// Episodes per second since the latest checkpoint, when the run looks alive.
+    pub rate: Option<f64>,
+    /// A finished run's wall time and last-window score, from its `summary.json`.
+    pub wall_s: Option<f64>,
+    pub score: Option<f64>,
+}
+
+/// A run counts as alive while its `metrics.csv` was written within this many seconds.
+const ALIVE_S: f64 = 120.0;
+
+fn complete_rows(path: &Path) -> u64 {
+    // the header line, then one line per episode; a line being written has no newline yet
+    std::fs::read(path).map_or(0, |b| (b.iter().filter(|&&c| c == b'\n').count() as u64).saturating_sub(1))
+}
+
+fn age_s(path: &Path, now: std::time::SystemTime) -> Option<f64> {
+    let m = std::fs::metadata(path).and_then(|m| m.modified()).ok()?;
+    Some(now.duration_since(m).map_or(0.0, |d| d.as_secs_f64()))
+}
+
+/// The progress of every run of the sweep under `out`.
+pub fn progress(runs: &[SweepRun], out: &Path, now: std::time::SystemTime) -> Vec<RunProgress> {
+    runs.iter()
+        .map(|r| {
+            let dir = out.join(&r.name);
+            let state = run_state(&dir, &r.config);
+            let summary = std::fs::read_to_string(dir.join("summary.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+            let rd = maal_shared::rundir::RunDir { root: dir.clone() };
+            let checkpoint = rd.latest_checkpoint().ok().flatten();
+            let metrics = rd.metrics();
+            let episodes = complete_rows(&metrics);
+            let idle_s = age_s(&metrics, now);
+            let rate = match (state, checkpoint, idle_s) {
+                (RunState::Finished, ..) => None,
+                (_, Some(c), Some(idle)) if idle < ALIVE_S && episodes > c => {
+                    let since = age_s(&rd.checkpoint_dir(c), now).map(|a| a - idle);
+                    since.filter(|&s| s >= 1.0).map(|s| (episodes - c) as f64 / s)
+                }
+                _ => None,
+            };
+            let finished = state == RunState::Finished;
+            RunProgress {
+                name: r.name.clone(),
+                state,
+                episodes: if finished { r.config.episodes } else { episodes.min(r.config.episodes) },
+                total: r.config.episodes,
+                checkpoint,
+                idle_s,
+                rate,
+                wall_s: summary.as_ref().filter(|_| finished).and_then(|s| s["wall_time_s"].as_f64()),
+                score: summary.as_ref().filter(|_| finished).and_then(|s| s["last_window"]["score"].as_f64()),
+            }
+        })
+        .collect()
+}
+
+fn duration_text(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min {} s", s / 60, s % 60),
+        _ => format!("{} h {} min", s / 3600, s % 3600 / 60),
+    }
+}
+
+/// `maal sweep FILE --status`: a line per run and the sweep's totals.
+pub fn status_lines(out: &Path, progress: &[RunProgress]) -> String {
+    let mut s = format!("{:<50} {:>12} {:>21} {:>11}  {}\n", "run", "state", "episodes", "checkpoint", "");
+    let (mut done, mut total) = (0u64, 0u64);
+    let mut counts = [0usize; 3];
+    for p in progress {
+        done += p.episodes;
+        total += p.total;
+        let pct = 100.0 * p.episodes as f64 / p.total.max(1) as f64;
+        let (state, detail) = match p.state {
+            RunState::Finished => {
+                counts[0] += 1;
+                let wall = p.wall_s.map_or("-".into(), duration_text);
+                let score = p.score.map_or("-".into(), |x| format!("{x:.3}"));
+                ("finished", format!("wall {wall}, score {score}"))
+            }
+            _ if p.episodes > 0 || p.checkpoint.is_some() => {
+                counts[1] += 1;
+                let detail = match (p.idle_s, p.rate) {
+                    (Some(idle), Some(rate)) if idle < ALIVE_S => format!(
+                        "running, {rate:.0} episodes/s, about {} to go",
+                        duration_text((p.total - p.episodes) as f64 / rate)
+                    ),
+                    (Some(idle), _) if idle < ALIVE_S => "running".to_string(),
+                    (Some(idle), _) => {
+                        format!("last written {} ago: resumes from its checkpoint", duration_text(idle))
+                    }
+                    (None, _) => "resumes from its checkpoint".to_string(),
+                };
+                ("partial", detail)
+            }
+            _ => {
+                counts[2] += 1;
+                ("not started", String::new())
+            }
+        };
+        let ck = p.checkpoint.map_or("-".to_string(), |c| c.to_string());
+        let eps = format!("{}/{} {pct:>3.0}%", p.episodes, p.total);
+        s.push_str(&format!("{:<50} {state:>12} {eps:>21} {ck:>11}  {detail}\n", p.name));
+    }
+    s.push_str(&format!(
+        "{} runs in {}: {} finished, {} partial, {} not started; {done} of {total} episodes ({:.1}%)\n",
+        progress.len(),
+        out.display(),
+        counts[0],
+        counts[1],
+        counts[2],
+        100.0 * done as f64 / total.max(1) as f64
+    ));
     s
 }
