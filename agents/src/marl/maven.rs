@@ -45,7 +45,7 @@ use super::{
     act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, Joint, JointTrainer, MarlError,
     Optimiser,
 };
-use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, loss, Activation, Linear, Mlp, Parameters, F};
+use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, loss, Activation, Batch, Linear, Mlp, Parameters, F};
 
 /// MAVEN's agent: the shared network of the other baselines ([`AgentNet`]) conditioned on the
 /// episode's latent, through its input (`Q_i = AgentNet([x_i, onehot z])`, the default) or
@@ -95,21 +95,21 @@ impl NoiseAgent {
     /// The agent network's input for rows `x` and their `zid`: `[x, onehot z]` with the input
     /// head, `x` itself with the hypernetwork head. Built once per batch and shared by the
     /// online and the target network (they have the same head).
-    pub fn input(&self, x: &Arc<Array2<F>>, zid: &Array2<F>) -> Arc<Array2<F>> {
+    pub fn input(&self, x: &Arc<Array2<F>>, zid: &Array2<F>) -> Batch {
         if self.hyper.is_some() {
-            return x.clone();
+            return Batch::new(x.clone());
         }
-        Arc::new(hcat(x, &zid.slice(ndarray::s![.., ..self.noise_dim]).to_owned()))
+        Batch::new(Arc::new(hcat(x, &zid.slice(ndarray::s![.., ..self.noise_dim]).to_owned())))
     }
 
     /// `zid`: `[onehot(z), onehot(i)]` per row.
     pub fn forward_cached(&self, x: &Array2<F>, zid: &Array2<F>) -> NoiseCache {
-        self.forward_cached_on(self.input(&Arc::new(x.clone()), zid), zid)
+        self.forward_cached_on(&self.input(&Arc::new(x.clone()), zid), zid)
     }
 
     /// [`NoiseAgent::forward_cached`] on [`NoiseAgent::input`]'s result.
-    pub fn forward_cached_on(&self, input: Arc<Array2<F>>, zid: &Array2<F>) -> NoiseCache {
-        let net = self.net.forward_cached_shared(input);
+    pub fn forward_cached_on(&self, input: &Batch, zid: &Array2<F>) -> NoiseCache {
+        let net = self.net.forward_cached_batch(input);
         let Some(hyper) = &self.hyper else {
             return NoiseCache { net, zid: None, w: None, q: None };
         };
@@ -142,11 +142,11 @@ impl NoiseAgent {
 
     /// The Q-values on [`NoiseAgent::input`]'s result, without a cache (the target network's,
     /// the same numbers as [`NoiseAgent::forward_cached_on`]'s).
-    pub fn q_on(&self, input: &Array2<F>, zid: &Array2<F>) -> Array2<F> {
+    pub fn q_on(&self, input: &Batch, zid: &Array2<F>) -> Array2<F> {
         let Some(hyper) = &self.hyper else {
-            return self.net.q(input);
+            return self.net.q_batch(input);
         };
-        self.hyper_q(&self.net.body.forward(input), &hyper.forward(zid))
+        self.hyper_q(&self.net.body.forward_batch(input), &hyper.forward(zid))
     }
 
     pub fn backward(&mut self, c: &NoiseCache, gq: &Array2<F>) {
@@ -283,9 +283,10 @@ impl Maven {
         self.agent.zero_grad();
         self.mixer.zero_grad();
         self.discriminator.zero_grad();
-        let input = b.x.clone();
+        // one batch for both networks: its nonzeros are found once
+        let input = Batch::new(b.x.clone());
         let qt = self.target_agent.q_on(&input, &zid);
-        let cache = self.agent.forward_cached_on(input, &zid);
+        let cache = self.agent.forward_cached_on(&input, &zid);
         let q = cache.q();
         let mut chosen = Array2::zeros((k, n));
         let mut next = Array2::zeros((k, n));
@@ -308,8 +309,8 @@ impl Maven {
         let rows1: Vec<usize> = b.row.iter().map(|r| r + 1).collect();
         let sz_all = sz.as_slice().expect("standard layout");
         let (sz0, sz1) = (gather_rows(sz_all, sd + zd, &b.row), gather_rows(sz_all, sd + zd, &rows1));
-        let mc = self.mixer.forward_cached(&chosen, &sz0);
-        let y1 = self.target_mixer.forward(&next, &sz1);
+        let mc = self.mixer.forward_cached_batch(&chosen, Batch::new(Arc::new(sz0)));
+        let y1 = self.target_mixer.forward_batch(&next, &Batch::new(Arc::new(sz1)));
         let gamma = self.cfg.gamma as F;
         let mut gy = Array2::zeros((k, 1));
         let mut td = 0.0f64;
@@ -493,9 +494,10 @@ mod tests {
                 zid[[r, 2 + r % 2]] = 1.0;
             }
             let input = a.input(&Arc::new(x.clone()), &zid);
-            assert_eq!(input.ncols(), if hyper_head { 80 } else { 82 });
+            assert_eq!(input.matrix().ncols(), if hyper_head { 80 } else { 82 });
+            assert!(input.is_sparse());
             let uncached = a.q_on(&input, &zid);
-            assert_eq!(&uncached, a.forward_cached_on(input, &zid).q());
+            assert_eq!(&uncached, a.forward_cached_on(&input, &zid).q());
             assert_eq!(uncached, a.forward_cached(&x, &zid).q().clone());
         }
     }
@@ -515,7 +517,7 @@ mod tests {
             let latent = if hyper_head { 0 } else { m.cfg.noise_dim };
             let with = Steps::gather_with_latent(&m.featurizer, &m.buffer, &which, latent);
             let zid = m.zid(&plain.z);
-            assert_eq!(*with.x, *m.agent.input(&plain.x, &zid), "hyper head {hyper_head}");
+            assert_eq!(*with.x, *m.agent.input(&plain.x, &zid).matrix(), "hyper head {hyper_head}");
             assert_eq!((with.s, with.row, with.u, with.z), (plain.s, plain.row, plain.u, plain.z));
         }
     }

@@ -36,7 +36,7 @@ use maal_shared::seeding::Rng;
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, Observation};
 
-use crate::nn::{Activation, Linear, Mlp, MlpCache, Parameters, F};
+use crate::nn::{Activation, Batch, Linear, Mlp, MlpCache, Parameters, F};
 
 #[derive(Debug, thiserror::Error)]
 pub enum MarlError {
@@ -155,9 +155,19 @@ impl AgentNet {
 
     /// [`AgentNet::forward_cached`] on an input the cache shares rather than copies.
     pub fn forward_cached_shared(&self, x: Arc<Array2<F>>) -> AgentCache {
-        let body = self.body.forward_cached_shared(x);
+        self.forward_cached_batch(&Batch::new(x))
+    }
+
+    /// [`AgentNet::forward_cached`] on a [`Batch`] (one the target network reads too).
+    pub fn forward_cached_batch(&self, x: &Batch) -> AgentCache {
+        let body = self.body.forward_cached_batch(x);
         let q = self.head.forward(&body.out);
         AgentCache { body, q }
+    }
+
+    /// [`AgentNet::q`] on a [`Batch`].
+    pub fn q_batch(&self, x: &Batch) -> Array2<F> {
+        self.head.forward(&self.body.forward_batch(x))
     }
 
     /// Add the gradients for `gq = dL/dQ` and, if given, `gh = dL/dh` from a network that

@@ -19,6 +19,7 @@
 //! `standardise_rewards` is not applied.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use ndarray::Array2;
 use serde::{Deserialize, Serialize};
@@ -34,7 +35,7 @@ use super::qmix::QmixMixer;
 use super::{
     act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, JointTrainer, MarlError, Optimiser,
 };
-use crate::nn::{clip_grad_norm, gather_rows, hard_update, Parameters, F};
+use crate::nn::{clip_grad_norm, gather_rows, hard_update, Batch, Parameters, F};
 
 /// How the agents' values are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -132,8 +133,10 @@ impl QLearner {
         let which = self.buffer.sample(self.cfg.batch_episodes, &mut self.rng);
         let b = Steps::gather(&self.featurizer, &self.buffer, &which);
         let (n, k) = (b.n, b.k());
-        let cache = self.agent.forward_cached_shared(b.x.clone());
-        let qt = self.target_agent.q(&b.x);
+        // one batch for both networks: its nonzeros are found once
+        let xb = Batch::new(b.x.clone());
+        let cache = self.agent.forward_cached_batch(&xb);
+        let qt = self.target_agent.q_batch(&xb);
         let mut chosen = Array2::zeros((k, n));
         let mut next = Array2::zeros((k, n));
         for j in 0..k {
@@ -179,8 +182,9 @@ impl QLearner {
                 let s1 = gather_rows(b.s.as_slice().expect("standard layout"), sd, &rows1);
                 let mixer = self.mixer.as_mut().expect("qmix has a mixer");
                 mixer.zero_grad();
-                let mc = mixer.forward_cached(&chosen, &s0);
-                let y1 = self.target_mixer.as_ref().expect("qmix has a target mixer").forward(&next, &s1);
+                let mc = mixer.forward_cached_batch(&chosen, Batch::new(Arc::new(s0)));
+                let target = self.target_mixer.as_ref().expect("qmix has a target mixer");
+                let y1 = target.forward_batch(&next, &Batch::new(Arc::new(s1)));
                 let mut gy = Array2::zeros((k, 1));
                 let mut sum = 0.0f64;
                 for j in 0..k {

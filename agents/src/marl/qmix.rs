@@ -15,7 +15,7 @@ use ndarray::{Array2, Axis};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{Activation, Linear, Mlp, MlpCache, Parameters, F};
+use crate::nn::{Activation, Batch, Linear, Mlp, MlpCache, Parameters, F};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QmixMixer {
@@ -29,7 +29,7 @@ pub struct QmixMixer {
 
 /// What [`QmixMixer::backward`] needs (the state once, shared by the hypernetworks' caches).
 pub struct MixerCache {
-    s: Arc<Array2<F>>,
+    s: Batch,
     q: Array2<F>,
     w1: MlpCache,
     w2: MlpCache,
@@ -78,16 +78,27 @@ impl QmixMixer {
     /// `Q_tot` for agent values `q` `(batch, N)` in states `s` `(batch, S)` (inference: the
     /// same numbers as [`QmixMixer::forward_cached`], nothing kept).
     pub fn forward(&self, q: &Array2<F>, s: &Array2<F>) -> Array2<F> {
-        let (w1, w2, v) = (self.hyper_w1.forward(s), self.hyper_w2.forward(s), self.hyper_v.forward(s));
-        self.mix(q, &w1, self.hyper_b1.forward(s), &w2, &v).1
+        self.forward_batch(q, &Batch::new(Arc::new(s.clone())))
+    }
+
+    /// [`QmixMixer::forward`] on the states as a [`Batch`]: its nonzeros (the maze's one-hot
+    /// state) are found once for the four hypernetworks.
+    pub fn forward_batch(&self, q: &Array2<F>, s: &Batch) -> Array2<F> {
+        let (w1, w2, v) =
+            (self.hyper_w1.forward_batch(s), self.hyper_w2.forward_batch(s), self.hyper_v.forward_batch(s));
+        self.mix(q, &w1, self.hyper_b1.forward_batch(s), &w2, &v).1
     }
 
     pub fn forward_cached(&self, q: &Array2<F>, s: &Array2<F>) -> MixerCache {
-        let s = Arc::new(s.clone());
-        let w1 = self.hyper_w1.forward_cached_shared(s.clone());
-        let b1 = self.hyper_b1.forward(&s);
-        let w2 = self.hyper_w2.forward_cached_shared(s.clone());
-        let v = self.hyper_v.forward_cached_shared(s.clone());
+        self.forward_cached_batch(q, Batch::new(Arc::new(s.clone())))
+    }
+
+    /// [`QmixMixer::forward_cached`] on the states as a [`Batch`], which the caches share.
+    pub fn forward_cached_batch(&self, q: &Array2<F>, s: Batch) -> MixerCache {
+        let w1 = self.hyper_w1.forward_cached_batch(&s);
+        let b1 = self.hyper_b1.forward_batch(&s);
+        let w2 = self.hyper_w2.forward_cached_batch(&s);
+        let v = self.hyper_v.forward_cached_batch(&s);
         let (hidden, out) = self.mix(q, &w1.out, b1, &w2.out, &v.out);
         MixerCache { s, q: q.clone(), w1, w2, v, hidden, out }
     }
@@ -155,7 +166,7 @@ impl QmixMixer {
             }
         }
         self.hyper_w1.backward_params(&c.w1, &g_w1);
-        self.hyper_b1.backward_params(&c.s, &g_pre);
+        self.hyper_b1.backward_params_batch(&c.s, &g_pre);
         self.hyper_w2.backward_params(&c.w2, &g_w2);
         self.hyper_v.backward_params(&c.v, gy);
         gq

@@ -49,7 +49,7 @@ use super::{
     act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, Joint, JointTrainer, MarlError,
     Optimiser,
 };
-use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, Activation, Mlp, Parameters, F};
+use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, Activation, Batch, Mlp, Parameters, F};
 
 /// QTRAN-base's joint networks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -341,8 +341,9 @@ impl Qtran {
     fn alt_losses(&mut self, b: &Steps) -> Losses {
         let (n, k, a) = (b.n, b.k(), self.n_actions);
         let (w_opt, w_nopt) = (self.cfg.opt_loss as F, self.cfg.alt_nopt_min_loss as F);
-        let cache = self.agent.forward_cached_shared(b.x.clone());
-        let tq = self.target_agent.q(&b.x);
+        let xb = Batch::new(b.x.clone());
+        let cache = self.agent.forward_cached_batch(&xb);
+        let tq = self.target_agent.q_batch(&xb);
         let sd = b.s.ncols();
         let s_all = b.s.as_slice().expect("standard layout");
         let rows1: Vec<usize> = b.row.iter().map(|r| r + 1).collect();

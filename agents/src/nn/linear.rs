@@ -1,5 +1,7 @@
 //! `y = x W^T + b`, PyTorch's `nn.Linear`.
 
+use std::sync::Arc;
+
 use ndarray::{Array1, Array2, Axis};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -42,6 +44,67 @@ fn for_nonzero(x: &[F], mut f: impl FnMut(usize, F)) {
     }
 }
 
+/// The nonzeros of a sparse matrix, row by row, in column order (the order of
+/// [`for_nonzero`], so a product over them adds in the same order as a scan of the row).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SparseRows {
+    /// Row `r`'s entries are `idx[starts[r]..starts[r + 1]]`, with their values in `val`.
+    starts: Vec<usize>,
+    idx: Vec<u32>,
+    val: Vec<F>,
+}
+
+impl SparseRows {
+    pub fn of(x: &Array2<F>) -> Self {
+        let x = x.as_standard_layout();
+        let mut m = SparseRows { starts: Vec::with_capacity(x.nrows() + 1), ..Default::default() };
+        m.starts.push(0);
+        if x.ncols() > 0 {
+            for row in x.as_slice().expect("standard layout").chunks_exact(x.ncols()) {
+                for_nonzero(row, |k, v| {
+                    m.idx.push(k as u32);
+                    m.val.push(v);
+                });
+                m.starts.push(m.idx.len());
+            }
+        } else {
+            m.starts.resize(x.nrows() + 1, 0);
+        }
+        m
+    }
+
+    /// Row `r`'s (column, value) pairs.
+    #[inline]
+    pub fn row(&self, r: usize) -> impl Iterator<Item = (&u32, &F)> {
+        let (a, b) = (self.starts[r], self.starts[r + 1]);
+        self.idx[a..b].iter().zip(&self.val[a..b])
+    }
+}
+
+/// A batch fed to one or several layers (QMIX's hypernetworks all read the state; a network
+/// and its target read the same inputs): the matrix, shared, and if it is sparse its nonzeros,
+/// found once for every product and weight gradient that reads it rather than once per layer.
+#[derive(Debug, Clone, Default)]
+pub struct Batch {
+    x: Arc<Array2<F>>,
+    nz: Option<Arc<SparseRows>>,
+}
+
+impl Batch {
+    pub fn new(x: Arc<Array2<F>>) -> Self {
+        let nz = is_sparse(&x).then(|| Arc::new(SparseRows::of(&x)));
+        Batch { x, nz }
+    }
+
+    pub fn matrix(&self) -> &Array2<F> {
+        &self.x
+    }
+
+    pub fn is_sparse(&self) -> bool {
+        self.nz.is_some()
+    }
+}
+
 /// `U(-bound, bound)` entries from `rng`.
 pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R, shape: (usize, usize), bound: F) -> Array2<F> {
     Array2::from_shape_simple_fn(shape, || rng.random_range(-bound..=bound))
@@ -71,21 +134,31 @@ impl Linear {
     }
 
     pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
-        let mut y = if is_sparse(x) {
+        let nz = is_sparse(x).then(|| SparseRows::of(x));
+        self.forward_with(x, nz.as_ref())
+    }
+
+    /// [`Linear::forward`] on a [`Batch`], whose nonzeros (if sparse) were found once for every
+    /// layer it feeds.
+    pub fn forward_batch(&self, x: &Batch) -> Array2<F> {
+        self.forward_with(&x.x, x.nz.as_deref())
+    }
+
+    fn forward_with(&self, x: &Array2<F>, nz: Option<&SparseRows>) -> Array2<F> {
+        let mut y = if let Some(nz) = nz {
             // one-hot inputs (the maze's cells): only the columns of W the row switches on,
             // read as rows of W^T
             let o = self.outputs();
             let wt = self.w.t().as_standard_layout().into_owned();
             let wt = wt.as_slice().expect("standard layout");
-            let x = x.as_standard_layout();
             let mut y = Array2::zeros((x.nrows(), o));
             let ys = y.as_slice_mut().expect("standard layout");
-            for (xr, yr) in x.as_slice().expect("standard layout").chunks_exact(x.ncols()).zip(ys.chunks_exact_mut(o)) {
-                for_nonzero(xr, |k, v| {
-                    for (a, &w) in yr.iter_mut().zip(&wt[k * o..(k + 1) * o]) {
+            for (r, yr) in ys.chunks_exact_mut(o).enumerate() {
+                for (&k, &v) in nz.row(r) {
+                    for (a, &w) in yr.iter_mut().zip(&wt[k as usize * o..(k as usize + 1) * o]) {
                         *a += v * w;
                     }
-                });
+                }
             }
             y
         } else {
@@ -95,21 +168,20 @@ impl Linear {
         y
     }
 
-    /// `gW += gy^T x`, skipping the zeros of a sparse `x`.
-    fn add_weight_grad(&mut self, x: &Array2<F>, gy: &Array2<F>) {
-        if is_sparse(x) {
+    /// `gW += gy^T x`, skipping the zeros of a sparse `x` (its nonzeros `nz`).
+    fn add_weight_grad(&mut self, x: &Array2<F>, nz: Option<&SparseRows>, gy: &Array2<F>) {
+        if let Some(nz) = nz {
             // accumulate into rows of gW^T (contiguous), then add it to gW once
             let o = self.outputs();
             let mut gwt = Array2::<F>::zeros((self.inputs(), o));
             let g = gwt.as_slice_mut().expect("standard layout");
-            let (x, gy) = (x.as_standard_layout(), gy.as_standard_layout());
-            let rows = x.as_slice().expect("standard layout").chunks_exact(x.ncols());
-            for (xr, gr) in rows.zip(gy.as_slice().expect("standard layout").chunks_exact(o)) {
-                for_nonzero(xr, |k, v| {
-                    for (a, &d) in g[k * o..(k + 1) * o].iter_mut().zip(gr) {
+            let gy = gy.as_standard_layout();
+            for (r, gr) in gy.as_slice().expect("standard layout").chunks_exact(o).enumerate() {
+                for (&k, &v) in nz.row(r) {
+                    for (a, &d) in g[k as usize * o..(k as usize + 1) * o].iter_mut().zip(gr) {
                         *a += v * d;
                     }
-                });
+                }
             }
             self.gw += &gwt.t();
         } else {
@@ -117,24 +189,37 @@ impl Linear {
         }
     }
 
-    /// Add `dL/dW`, `dL/db` for input `x` and output gradient `gy`; return `dL/dx`.
-    pub fn backward(&mut self, x: &Array2<F>, gy: &Array2<F>) -> Array2<F> {
+    fn add_grads(&mut self, x: &Array2<F>, nz: Option<&SparseRows>, gy: &Array2<F>) {
         self.ensure_grads();
-        self.add_weight_grad(x, gy);
+        self.add_weight_grad(x, nz, gy);
         for row in gy.axis_iter(Axis(0)) {
             self.gb += &row;
         }
+    }
+
+    /// Add `dL/dW`, `dL/db` for input `x` and output gradient `gy`; return `dL/dx`.
+    pub fn backward(&mut self, x: &Array2<F>, gy: &Array2<F>) -> Array2<F> {
+        let nz = is_sparse(x).then(|| SparseRows::of(x));
+        self.add_grads(x, nz.as_ref(), gy);
+        gy.dot(&self.w)
+    }
+
+    /// [`Linear::backward`] on a [`Batch`].
+    pub fn backward_batch(&mut self, x: &Batch, gy: &Array2<F>) -> Array2<F> {
+        self.add_grads(&x.x, x.nz.as_deref(), gy);
         gy.dot(&self.w)
     }
 
     /// [`Linear::backward`] without the input's gradient (a network's first layer, whose input
     /// is data): the same parameter gradients, one matrix product fewer.
     pub fn backward_params(&mut self, x: &Array2<F>, gy: &Array2<F>) {
-        self.ensure_grads();
-        self.add_weight_grad(x, gy);
-        for row in gy.axis_iter(Axis(0)) {
-            self.gb += &row;
-        }
+        let nz = is_sparse(x).then(|| SparseRows::of(x));
+        self.add_grads(x, nz.as_ref(), gy);
+    }
+
+    /// [`Linear::backward_params`] on a [`Batch`].
+    pub fn backward_params_batch(&mut self, x: &Batch, gy: &Array2<F>) {
+        self.add_grads(&x.x, x.nz.as_deref(), gy);
     }
 
     /// Gradients are not checkpointed; a restored layer gets zeroed ones.
@@ -203,6 +288,34 @@ mod tests {
         assert_close(gx.as_slice().unwrap(), gy.dot(&l.w).as_slice().unwrap(), 1e-6, "dx");
         let gb = gy.sum_axis(Axis(0));
         assert_close(a.gb.as_slice().unwrap(), gb.as_slice().unwrap(), 1e-5, "db");
+    }
+
+    /// A [`Batch`] finds the nonzeros once; every product and gradient over it gives the
+    /// per-call numbers bit for bit, and a dense batch keeps the dense product.
+    #[test]
+    fn a_batch_gives_the_per_call_numbers_bit_for_bit() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+        let l = Linear::new(100, 7, &mut rng);
+        let mut x = Array2::zeros((40, 100));
+        for r in 0..40 {
+            x[[r, (r * 13) % 100]] = 1.0;
+            x[[r, (r * 7 + 3) % 100]] = 0.5;
+        }
+        let nz = SparseRows::of(&x);
+        assert_eq!(nz.row(0).map(|(&k, &v)| (k, v)).collect::<Vec<_>>(), [(0, 1.0), (3, 0.5)]);
+        assert_eq!(nz.row(9).map(|(&k, &v)| (k, v)).collect::<Vec<_>>(), [(17, 1.0), (66, 0.5)]);
+        let gy = matrix(40, 7, 6);
+        for (x, sparse) in [(x, true), (matrix(40, 100, 2), false)] {
+            let b = Batch::new(Arc::new(x.clone()));
+            assert_eq!(b.is_sparse(), sparse);
+            assert_eq!(l.forward_batch(&b), l.forward(&x));
+            let (mut one, mut two) = (l.clone(), l.clone());
+            assert_eq!(one.backward_batch(&b, &gy), two.backward(&x, &gy));
+            assert_eq!((&one.gw, &one.gb), (&two.gw, &two.gb));
+            one.backward_params_batch(&b, &gy);
+            two.backward_params(&x, &gy);
+            assert_eq!((&one.gw, &one.gb), (&two.gw, &two.gb));
+        }
     }
 
     #[test]

@@ -7,7 +7,7 @@ use ndarray::Array2;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{Activation, Linear, Parameters, F};
+use super::{Activation, Batch, Linear, Parameters, F};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Mlp {
@@ -22,7 +22,7 @@ pub struct Mlp {
 /// derivative is written from its output.
 #[derive(Debug, Clone, Default)]
 pub struct MlpCache {
-    input: Arc<Array2<F>>,
+    input: Batch,
     /// The output of layer `k` for `k` below the last.
     hidden: Vec<Array2<F>>,
     /// The network's output.
@@ -30,13 +30,9 @@ pub struct MlpCache {
 }
 
 impl MlpCache {
-    /// The input of layer `k`.
+    /// The input of layer `k > 0`.
     fn input_of(&self, k: usize) -> &Array2<F> {
-        if k == 0 {
-            &self.input
-        } else {
-            &self.hidden[k - 1]
-        }
+        &self.hidden[k - 1]
     }
 
     /// The output of layer `k`.
@@ -71,7 +67,16 @@ impl Mlp {
 
     /// Inference.
     pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
-        let mut h = self.layers[0].forward(x);
+        self.forward_from(self.layers[0].forward(x))
+    }
+
+    /// [`Mlp::forward`] on a [`Batch`] (its nonzeros found once for every network it feeds).
+    pub fn forward_batch(&self, x: &Batch) -> Array2<F> {
+        self.forward_from(self.layers[0].forward_batch(x))
+    }
+
+    /// The rest of the forward pass from the first layer's output.
+    fn forward_from(&self, mut h: Array2<F>) -> Array2<F> {
         self.activation(0).apply(&mut h);
         for (k, l) in self.layers.iter().enumerate().skip(1) {
             h = l.forward(&h);
@@ -87,15 +92,20 @@ impl Mlp {
 
     /// [`Mlp::forward_cached`] on an input the cache shares rather than copies.
     pub fn forward_cached_shared(&self, x: Arc<Array2<F>>) -> MlpCache {
+        self.forward_cached_batch(&Batch::new(x))
+    }
+
+    /// [`Mlp::forward_cached`] on a [`Batch`], which the cache shares.
+    pub fn forward_cached_batch(&self, x: &Batch) -> MlpCache {
         let mut hidden = Vec::with_capacity(self.layers.len() - 1);
-        let mut h = self.layers[0].forward(&x);
+        let mut h = self.layers[0].forward_batch(x);
         self.activation(0).apply(&mut h);
         for (k, l) in self.layers.iter().enumerate().skip(1) {
             let mut y = l.forward(&h);
             self.activation(k).apply(&mut y);
             hidden.push(std::mem::replace(&mut h, y));
         }
-        MlpCache { input: x, hidden, out: h }
+        MlpCache { input: x.clone(), hidden, out: h }
     }
 
     /// Add the parameter gradients for output gradient `gy`; return the input's gradient.
@@ -103,7 +113,11 @@ impl Mlp {
         let mut g = gy.clone();
         for k in (0..self.layers.len()).rev() {
             self.activation(k).backward(cache.output_of(k), &mut g);
-            g = self.layers[k].backward(cache.input_of(k), &g);
+            g = if k == 0 {
+                self.layers[0].backward_batch(&cache.input, &g)
+            } else {
+                self.layers[k].backward(cache.input_of(k), &g)
+            };
         }
         g
     }
@@ -115,7 +129,7 @@ impl Mlp {
         for k in (0..self.layers.len()).rev() {
             self.activation(k).backward(cache.output_of(k), &mut g);
             if k == 0 {
-                self.layers[0].backward_params(cache.input_of(0), &g);
+                self.layers[0].backward_params_batch(&cache.input, &g);
             } else {
                 g = self.layers[k].backward(cache.input_of(k), &g);
             }
@@ -172,6 +186,34 @@ mod tests {
         let mut v = Vec::new();
         m.visit(&mut |_, g| v.extend_from_slice(g));
         v
+    }
+
+    /// Two networks fed one sparse [`Batch`] (QMIX's hypernetworks on the state, a network
+    /// and its target on the inputs) each get the numbers of their own per-call passes.
+    #[test]
+    fn a_shared_batch_gives_each_network_its_own_numbers() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
+        let nets = [
+            Mlp::new(&[96, 8, 3], Activation::Relu, Activation::Identity, &mut rng),
+            Mlp::new(&[96, 5, 2], Activation::Elu, Activation::Tanh, &mut rng),
+        ];
+        let mut x = Array2::zeros((48, 96));
+        for r in 0..48 {
+            x[[r, (r * 5) % 96]] = 1.0;
+        }
+        let b = Batch::new(Arc::new(x.clone()));
+        assert!(b.is_sparse());
+        for net in nets {
+            assert_eq!(net.forward_batch(&b), net.forward(&x));
+            let (mut p, mut q) = (net.clone(), net.clone());
+            let (cp, cq) = (p.forward_cached_batch(&b), q.forward_cached(&x));
+            assert_eq!(cp.out, cq.out);
+            let gy = matrix(48, net.outputs(), 3);
+            assert_eq!(p.backward(&cp, &gy), q.backward(&cq, &gy));
+            p.backward_params(&cp, &gy);
+            q.backward_params(&cq, &gy);
+            assert_eq!(flat(&mut p), flat(&mut q));
+        }
     }
 
     #[test]
