@@ -6,6 +6,10 @@
 //!   loss on the taken actions, backward, Adam;
 //! - an LSTM(64) step of the recognizer: 25 steps, batch 32, a linear head with softmax
 //!   cross-entropy at every step, BPTT, Adam.
+//!
+//! Then two lines of our layers alone: the sparse one-hot first layer of a maze baseline against
+//! the dense product, and QMIX's four hypernetworks on one batch of one-hot states with its
+//! nonzeros found once ([`Batch`]) against a scan per product.
 
 use crate::bench::median;
 use std::fmt::Write as _;
@@ -15,7 +19,7 @@ use anyhow::{Context, Result};
 use ndarray::{Array2, Axis};
 use rand::{Rng, SeedableRng};
 
-use maal_agents::nn::{loss, Activation, Adam, Linear, Lstm, LstmState, Mlp, Parameters, F};
+use maal_agents::nn::{loss, Activation, Adam, Batch, Linear, Lstm, LstmState, Mlp, Parameters, F};
 
 const OBS: usize = 32;
 const ACTIONS: usize = 5;
@@ -218,6 +222,48 @@ fn one_hot_layer(n: u32) -> (f64, f64) {
     (sparse, t0.elapsed().as_secs_f64() / n as f64)
 }
 
+/// QMIX's four hypernetwork first layers on one batch of one-hot maze states (1600 rows, the
+/// 2-cell state of 206), forward and the weight gradient: one [`Batch`], its nonzeros found
+/// once (what the mixer does), against a scan of the matrix in every product and gradient.
+/// Returns seconds per pass of each; fails if their gradients differ.
+fn shared_batch(n: u32) -> Result<(f64, f64)> {
+    const ROWS: usize = 1600;
+    const CELLS: usize = 100;
+    let inputs = 2 * CELLS + 4 + 2;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let layers: Vec<Linear> = [64, 32, 64, 32].iter().map(|&o| Linear::new(inputs, o, &mut rng)).collect();
+    let mut x = Array2::<F>::zeros((ROWS, inputs));
+    for mut row in x.rows_mut() {
+        row[rng.random_range(0..CELLS)] = 1.0;
+        row[CELLS + rng.random_range(0..CELLS)] = 1.0;
+        row[2 * CELLS + rng.random_range(0..4)] = 1.0;
+    }
+    let gys: Vec<Array2<F>> = layers.iter().map(|l| random(&mut rng, ROWS, l.outputs())).collect();
+    let (mut shared, mut apart) = (layers.clone(), layers);
+    let t0 = Instant::now();
+    for _ in 0..n {
+        let b = Batch::new(std::sync::Arc::new(x.clone()));
+        for (l, gy) in shared.iter_mut().zip(&gys) {
+            std::hint::black_box(l.forward_batch(&b));
+            l.backward_params_batch(&b, gy);
+        }
+    }
+    let one = t0.elapsed().as_secs_f64() / n as f64;
+    let t0 = Instant::now();
+    for _ in 0..n {
+        let x = x.clone();
+        for (l, gy) in apart.iter_mut().zip(&gys) {
+            std::hint::black_box(l.forward(&x));
+            l.backward_params(&x, gy);
+        }
+    }
+    let each = t0.elapsed().as_secs_f64() / n as f64;
+    if shared.iter().zip(&apart).any(|(a, b)| a.gw != b.gw || a.gb != b.gb) {
+        anyhow::bail!("the shared batch's gradients differ from the per-layer ones");
+    }
+    Ok((one, each))
+}
+
 /// Rounds of each side, interleaved (the machine's speed drifts between runs).
 const ROUNDS: usize = 5;
 
@@ -274,6 +320,22 @@ pub fn bench(updates: u32) -> Result<String> {
         format!("{:.1} us", sparse * 1e6),
         format!("{:.1} us", dense * 1e6),
         format!("{:.1}x", dense / sparse)
+    )?;
+    let (mut one, mut each) = (vec![], vec![]);
+    for _ in 0..ROUNDS {
+        let (o, e) = shared_batch(n_layer)?;
+        one.push(o);
+        each.push(e);
+    }
+    let (one, each) = (median(&one), median(&each));
+    writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "one batch", "per layer", "speed-up")?;
+    writeln!(
+        out,
+        "{:<58} {:>12} {:>12} {:>12}",
+        "QMIX hypernets: 4 layers on 1600 one-hot states, fwd + dW",
+        format!("{:.1} us", one * 1e6),
+        format!("{:.1} us", each * 1e6),
+        format!("{:.2}x", each / one)
     )?;
     writeln!(out, "targets: DQN update >= 7x PyTorch, LSTM step >= 1x")?;
     writeln!(out, "reproduce: maal bench nn --updates {updates}   (MAAL_PYTHON=path/to/python with torch)")

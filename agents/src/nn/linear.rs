@@ -59,6 +59,9 @@ impl SparseRows {
         let x = x.as_standard_layout();
         let mut m = SparseRows { starts: Vec::with_capacity(x.nrows() + 1), ..Default::default() };
         m.starts.push(0);
+        // room for four nonzeros a row (the maze's inputs have two to five) before growing
+        m.idx.reserve(4 * x.nrows());
+        m.val.reserve(4 * x.nrows());
         if x.ncols() > 0 {
             for row in x.as_slice().expect("standard layout").chunks_exact(x.ncols()) {
                 for_nonzero(row, |k, v| {
@@ -105,6 +108,24 @@ impl Batch {
     }
 }
 
+/// Where a sparse product finds its nonzeros: a scan of the rows (one use of the matrix) or a
+/// [`SparseRows`] found before (a [`Batch`] read by several products). Both give them in
+/// column order, so the products add in the same order and give the same bits.
+enum Nonzeros<'a> {
+    Scan { x: &'a [F], cols: usize },
+    Rows(&'a SparseRows),
+}
+
+impl Nonzeros<'_> {
+    #[inline]
+    fn row(&self, r: usize, mut f: impl FnMut(usize, F)) {
+        match self {
+            Nonzeros::Scan { x, cols } => for_nonzero(&x[r * cols..(r + 1) * cols], f),
+            Nonzeros::Rows(nz) => nz.row(r).for_each(|(&k, &v)| f(k as usize, v)),
+        }
+    }
+}
+
 /// `U(-bound, bound)` entries from `rng`.
 pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R, shape: (usize, usize), bound: F) -> Array2<F> {
     Array2::from_shape_simple_fn(shape, || rng.random_range(-bound..=bound))
@@ -134,17 +155,20 @@ impl Linear {
     }
 
     pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
-        let nz = is_sparse(x).then(|| SparseRows::of(x));
-        self.forward_with(x, nz.as_ref())
+        if !is_sparse(x) {
+            return self.forward_with(x, None);
+        }
+        let std = x.as_standard_layout();
+        self.forward_with(x, Some(Nonzeros::Scan { x: std.as_slice().expect("standard layout"), cols: x.ncols() }))
     }
 
     /// [`Linear::forward`] on a [`Batch`], whose nonzeros (if sparse) were found once for every
     /// layer it feeds.
     pub fn forward_batch(&self, x: &Batch) -> Array2<F> {
-        self.forward_with(&x.x, x.nz.as_deref())
+        self.forward_with(&x.x, x.nz.as_deref().map(Nonzeros::Rows))
     }
 
-    fn forward_with(&self, x: &Array2<F>, nz: Option<&SparseRows>) -> Array2<F> {
+    fn forward_with(&self, x: &Array2<F>, nz: Option<Nonzeros>) -> Array2<F> {
         let mut y = if let Some(nz) = nz {
             // one-hot inputs (the maze's cells): only the columns of W the row switches on,
             // read as rows of W^T
@@ -154,11 +178,11 @@ impl Linear {
             let mut y = Array2::zeros((x.nrows(), o));
             let ys = y.as_slice_mut().expect("standard layout");
             for (r, yr) in ys.chunks_exact_mut(o).enumerate() {
-                for (&k, &v) in nz.row(r) {
-                    for (a, &w) in yr.iter_mut().zip(&wt[k as usize * o..(k as usize + 1) * o]) {
+                nz.row(r, |k, v| {
+                    for (a, &w) in yr.iter_mut().zip(&wt[k * o..(k + 1) * o]) {
                         *a += v * w;
                     }
-                }
+                });
             }
             y
         } else {
@@ -169,7 +193,7 @@ impl Linear {
     }
 
     /// `gW += gy^T x`, skipping the zeros of a sparse `x` (its nonzeros `nz`).
-    fn add_weight_grad(&mut self, x: &Array2<F>, nz: Option<&SparseRows>, gy: &Array2<F>) {
+    fn add_weight_grad(&mut self, x: &Array2<F>, nz: Option<Nonzeros>, gy: &Array2<F>) {
         if let Some(nz) = nz {
             // accumulate into rows of gW^T (contiguous), then add it to gW once
             let o = self.outputs();
@@ -177,11 +201,11 @@ impl Linear {
             let g = gwt.as_slice_mut().expect("standard layout");
             let gy = gy.as_standard_layout();
             for (r, gr) in gy.as_slice().expect("standard layout").chunks_exact(o).enumerate() {
-                for (&k, &v) in nz.row(r) {
-                    for (a, &d) in g[k as usize * o..(k as usize + 1) * o].iter_mut().zip(gr) {
+                nz.row(r, |k, v| {
+                    for (a, &d) in g[k * o..(k + 1) * o].iter_mut().zip(gr) {
                         *a += v * d;
                     }
-                }
+                });
             }
             self.gw += &gwt.t();
         } else {
@@ -189,7 +213,7 @@ impl Linear {
         }
     }
 
-    fn add_grads(&mut self, x: &Array2<F>, nz: Option<&SparseRows>, gy: &Array2<F>) {
+    fn add_grads(&mut self, x: &Array2<F>, nz: Option<Nonzeros>, gy: &Array2<F>) {
         self.ensure_grads();
         self.add_weight_grad(x, nz, gy);
         for row in gy.axis_iter(Axis(0)) {
@@ -199,27 +223,29 @@ impl Linear {
 
     /// Add `dL/dW`, `dL/db` for input `x` and output gradient `gy`; return `dL/dx`.
     pub fn backward(&mut self, x: &Array2<F>, gy: &Array2<F>) -> Array2<F> {
-        let nz = is_sparse(x).then(|| SparseRows::of(x));
-        self.add_grads(x, nz.as_ref(), gy);
+        self.backward_params(x, gy);
         gy.dot(&self.w)
     }
 
     /// [`Linear::backward`] on a [`Batch`].
     pub fn backward_batch(&mut self, x: &Batch, gy: &Array2<F>) -> Array2<F> {
-        self.add_grads(&x.x, x.nz.as_deref(), gy);
+        self.backward_params_batch(x, gy);
         gy.dot(&self.w)
     }
 
     /// [`Linear::backward`] without the input's gradient (a network's first layer, whose input
     /// is data): the same parameter gradients, one matrix product fewer.
     pub fn backward_params(&mut self, x: &Array2<F>, gy: &Array2<F>) {
-        let nz = is_sparse(x).then(|| SparseRows::of(x));
-        self.add_grads(x, nz.as_ref(), gy);
+        if !is_sparse(x) {
+            return self.add_grads(x, None, gy);
+        }
+        let std = x.as_standard_layout();
+        self.add_grads(x, Some(Nonzeros::Scan { x: std.as_slice().expect("standard layout"), cols: x.ncols() }), gy);
     }
 
     /// [`Linear::backward_params`] on a [`Batch`].
     pub fn backward_params_batch(&mut self, x: &Batch, gy: &Array2<F>) {
-        self.add_grads(&x.x, x.nz.as_deref(), gy);
+        self.add_grads(&x.x, x.nz.as_deref().map(Nonzeros::Rows), gy);
     }
 
     /// Gradients are not checkpointed; a restored layer gets zeroed ones.
