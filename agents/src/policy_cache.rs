@@ -12,38 +12,66 @@ use crate::tabular::QTable;
 /// Every action of a state needs its `exp` (never computed, or the maximum moved).
 const ALL: u64 = u64::MAX;
 
+/// A state's record: the dirty mask, the row's maximum, the sum, then the `exp`s, as words;
+/// records start on a 64-byte line, so with the maze's 5 actions a state is one cache line (four
+/// separate arrays cost four misses a lookup in a table larger than the cache).
+const DIRTY: usize = 0;
+const MAX: usize = 1;
+const SUM: usize = 2;
+const EXPS: usize = 3;
+
+/// Eight words on a cache line of their own.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(64))]
+struct Line([u64; 8]);
+
 #[derive(Debug, Clone, Default)]
 pub struct PolicyCache {
     actions: usize,
-    /// `exp((Q(s, a) - max_s) / tau)`, by state then action.
-    exps: Vec<f64>,
-    max: Vec<f64>,
-    sums: Vec<f64>,
-    /// Per state, bit `a`: `Q(s, a)` changed since `exps` was computed ([`ALL`] for every action).
-    dirty: Vec<u64>,
+    /// Words per state (a multiple of 8: whole lines).
+    stride: usize,
+    /// Per state, its record (`max`, `sum` and the `exp`s of `(Q(s, a) - max_s) / tau` as
+    /// `f64` bits; `dirty` bit `a`: `Q(s, a)` changed since the `exp`s were computed, [`ALL`]
+    /// for every action).
+    lines: Vec<Line>,
 }
 
 impl PolicyCache {
     /// An empty cache for `states x actions` (every state is computed on its first use).
     pub fn new(states: usize, actions: usize) -> Self {
-        PolicyCache {
-            actions,
-            exps: vec![0.0; states * actions],
-            max: vec![0.0; states],
-            sums: vec![0.0; states],
-            dirty: vec![ALL; states],
+        let stride = (EXPS + actions).next_multiple_of(8);
+        let mut lines = vec![Line::default(); states * stride / 8];
+        for s in 0..states {
+            lines[s * stride / 8].0[DIRTY] = ALL;
         }
+        PolicyCache { actions, stride, lines }
     }
 
     pub fn is_empty(&self) -> bool {
-        self.dirty.is_empty()
+        self.lines.is_empty()
+    }
+
+    #[inline]
+    fn word(&self, i: usize) -> u64 {
+        self.lines[i >> 3].0[i & 7]
+    }
+
+    #[inline]
+    fn word_mut(&mut self, i: usize) -> &mut u64 {
+        &mut self.lines[i >> 3].0[i & 7]
+    }
+
+    #[inline]
+    fn float(&self, i: usize) -> f64 {
+        f64::from_bits(self.word(i))
     }
 
     /// `Q(s, a)` changed.
     #[inline]
     pub fn touch(&mut self, s: usize, a: usize) {
-        if let Some(d) = self.dirty.get_mut(s) {
-            *d |= if a < 64 { 1 << a } else { ALL };
+        let i = s * self.stride + DIRTY;
+        if i < self.lines.len() * 8 {
+            *self.word_mut(i) |= if a < 64 { 1 << a } else { ALL };
         }
     }
 
@@ -51,21 +79,23 @@ impl PolicyCache {
     #[inline]
     pub fn prob(&mut self, q: &QTable, s: usize, a: usize, temperature: f64) -> f64 {
         let n = self.actions;
-        if self.dirty[s] != 0 {
+        let base = s * self.stride;
+        let dirty = self.word(base + DIRTY);
+        if dirty != 0 {
             let row = q.row(s);
             let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let exps = &mut self.exps[s * n..(s + 1) * n];
-            let dirty = if m.to_bits() == self.max[s].to_bits() { self.dirty[s] } else { ALL };
-            for (b, (e, &v)) in exps.iter_mut().zip(row).enumerate() {
+            let dirty = if m.to_bits() == self.word(base + MAX) { dirty } else { ALL };
+            for (b, &v) in row.iter().enumerate() {
                 if dirty == ALL || dirty & (1 << b) != 0 {
-                    *e = ((v - m) / temperature).exp();
+                    *self.word_mut(base + EXPS + b) = ((v - m) / temperature).exp().to_bits();
                 }
             }
-            self.max[s] = m;
-            self.sums[s] = exps.iter().sum();
-            self.dirty[s] = 0;
+            *self.word_mut(base + MAX) = m.to_bits();
+            let sum: f64 = (0..n).map(|b| self.float(base + EXPS + b)).sum();
+            *self.word_mut(base + SUM) = sum.to_bits();
+            *self.word_mut(base + DIRTY) = 0;
         }
-        self.exps[s * n + a] / self.sums[s]
+        self.float(base + EXPS + a) / self.float(base + SUM)
     }
 }
 
@@ -78,7 +108,14 @@ mod tests {
 
     #[test]
     fn equals_softmax_bit_for_bit_through_random_updates() {
-        let (states, actions, tau) = (7, 5, 0.3);
+        // the maze's 5 actions fill a state's line; 9 spill onto a second one
+        for actions in [5, 9] {
+            random_updates(actions);
+        }
+    }
+
+    fn random_updates(actions: usize) {
+        let (states, tau) = (7, 0.3);
         let mut q = QTable::filled(states, actions, 1.0);
         let mut cache = PolicyCache::new(states, actions);
         let mut rng = agent_rng(3, 1);
