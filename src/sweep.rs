@@ -446,22 +446,29 @@ pub fn report_lines(out: &Path, results: &[(String, RunState)]) -> String {
 pub struct RunProgress {
     pub name: String,
     pub state: RunState,
-    /// Complete rows in `metrics.csv` (the run's training episodes so far).
+    /// Complete rows in `metrics.csv`: the episodes run so far (a running run flushes its rows
+    /// at least every [`maal_shared::rundir::FLUSH_EVERY`]).
     pub episodes: u64,
     pub total: u64,
-    /// The latest complete checkpoint: where a resume starts.
+    /// The latest complete checkpoint: where a resume starts (rows after it are run again).
     pub checkpoint: Option<u64>,
-    /// Seconds since `metrics.csv` was last written (a running run writes every few seconds).
+    /// Seconds since `metrics.csv` was last written: a few while the run runs.
     pub idle_s: Option<f64>,
-    /// Episodes per second since the latest checkpoint, when the run looks alive.
-    pub rate: Option<f64>,
     /// A finished run's wall time and last-window score, from its `summary.json`.
     pub wall_s: Option<f64>,
     pub score: Option<f64>,
 }
 
-/// A run counts as alive while its `metrics.csv` was written within this many seconds.
-const ALIVE_S: f64 = 120.0;
+impl RunProgress {
+    /// Episodes that stay done whatever happens next: all of a finished run's, a partial
+    /// one's up to its checkpoint.
+    pub fn kept(&self) -> u64 {
+        match self.state {
+            RunState::Finished => self.total,
+            _ => self.checkpoint.unwrap_or(0).min(self.total),
+        }
+    }
+}
 
 fn complete_rows(path: &Path) -> u64 {
     // the header line, then one line per episode; a line being written has no newline yet
@@ -479,33 +486,22 @@ pub fn progress(runs: &[SweepRun], out: &Path, now: std::time::SystemTime) -> Ve
         .map(|r| {
             let dir = out.join(&r.name);
             let state = run_state(&dir, &r.config);
-            let summary = std::fs::read_to_string(dir.join("summary.json"))
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
             let rd = maal_shared::rundir::RunDir { root: dir.clone() };
-            let checkpoint = rd.latest_checkpoint().ok().flatten();
-            let metrics = rd.metrics();
-            let episodes = complete_rows(&metrics);
-            let idle_s = age_s(&metrics, now);
-            let rate = match (state, checkpoint, idle_s) {
-                (RunState::Finished, ..) => None,
-                (_, Some(c), Some(idle)) if idle < ALIVE_S && episodes > c => {
-                    let since = age_s(&rd.checkpoint_dir(c), now).map(|a| a - idle);
-                    since.filter(|&s| s >= 1.0).map(|s| (episodes - c) as f64 / s)
-                }
-                _ => None,
-            };
             let finished = state == RunState::Finished;
+            let summary = finished
+                .then(|| std::fs::read_to_string(rd.summary()).ok())
+                .flatten()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+            let metrics = rd.metrics();
             RunProgress {
                 name: r.name.clone(),
                 state,
-                episodes: if finished { r.config.episodes } else { episodes.min(r.config.episodes) },
+                episodes: if finished { r.config.episodes } else { complete_rows(&metrics).min(r.config.episodes) },
                 total: r.config.episodes,
-                checkpoint,
-                idle_s,
-                rate,
-                wall_s: summary.as_ref().filter(|_| finished).and_then(|s| s["wall_time_s"].as_f64()),
-                score: summary.as_ref().filter(|_| finished).and_then(|s| s["last_window"]["score"].as_f64()),
+                checkpoint: rd.latest_checkpoint().ok().flatten(),
+                idle_s: age_s(&metrics, now),
+                wall_s: summary.as_ref().and_then(|s| s["wall_time_s"].as_f64()),
+                score: summary.as_ref().and_then(|s| s["last_window"]["score"].as_f64()),
             }
         })
         .collect()
@@ -522,12 +518,9 @@ fn duration_text(s: f64) -> String {
 
 /// `maal sweep FILE --status`: a line per run and the sweep's totals.
 pub fn status_lines(out: &Path, progress: &[RunProgress]) -> String {
-    let mut s = format!("{:<50} {:>12} {:>21} {:>11}  {}\n", "run", "state", "episodes", "checkpoint", "");
-    let (mut done, mut total) = (0u64, 0u64);
+    let mut s = format!("{:<50} {:>12} {:>21} {:>11}  detail\n", "run", "state", "episodes", "checkpoint");
     let mut counts = [0usize; 3];
     for p in progress {
-        done += p.episodes;
-        total += p.total;
         let pct = 100.0 * p.episodes as f64 / p.total.max(1) as f64;
         let (state, detail) = match p.state {
             RunState::Finished => {
@@ -538,18 +531,14 @@ pub fn status_lines(out: &Path, progress: &[RunProgress]) -> String {
             }
             _ if p.episodes > 0 || p.checkpoint.is_some() => {
                 counts[1] += 1;
-                let detail = match (p.idle_s, p.rate) {
-                    (Some(idle), Some(rate)) if idle < ALIVE_S => format!(
-                        "running, {rate:.0} episodes/s, about {} to go",
-                        duration_text((p.total - p.episodes) as f64 / rate)
-                    ),
-                    (Some(idle), _) if idle < ALIVE_S => "running".to_string(),
-                    (Some(idle), _) => {
-                        format!("last written {} ago: resumes from its checkpoint", duration_text(idle))
-                    }
-                    (None, _) => "resumes from its checkpoint".to_string(),
+                let written = p.idle_s.map_or("metrics.csv not written".into(), |a| {
+                    format!("metrics.csv written {} ago", duration_text(a))
+                });
+                let resume = match p.checkpoint {
+                    Some(c) => format!("if stopped, resumes from episode {c}"),
+                    None => "no checkpoint yet: if stopped, starts again".into(),
                 };
-                ("partial", detail)
+                ("partial", format!("{written}; {resume}"))
             }
             _ => {
                 counts[2] += 1;
@@ -558,16 +547,19 @@ pub fn status_lines(out: &Path, progress: &[RunProgress]) -> String {
         };
         let ck = p.checkpoint.map_or("-".to_string(), |c| c.to_string());
         let eps = format!("{}/{} {pct:>3.0}%", p.episodes, p.total);
-        s.push_str(&format!("{:<50} {state:>12} {eps:>21} {ck:>11}  {detail}\n", p.name));
+        s.push_str(format!("{:<50} {state:>12} {eps:>21} {ck:>11}  {detail}", p.name).trim_end());
+        s.push('\n');
     }
+    let kept: u64 = progress.iter().map(RunProgress::kept).sum();
+    let total: u64 = progress.iter().map(|p| p.total).sum();
     s.push_str(&format!(
-        "{} runs in {}: {} finished, {} partial, {} not started; {done} of {total} episodes ({:.1}%)\n",
+        "{} runs in {}: {} finished, {} partial, {} not started; {kept} of {total} episodes finished or checkpointed ({:.1}%)\n",
         progress.len(),
         out.display(),
         counts[0],
         counts[1],
         counts[2],
-        100.0 * done as f64 / total.max(1) as f64
+        100.0 * kept as f64 / total.max(1) as f64
     ));
     s
 }

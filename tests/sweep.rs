@@ -200,52 +200,60 @@ fn a_sweep_across_processes_equals_the_in_process_sweep() {
 }
 
 /// `maal sweep FILE --status` reads each run's folder: a finished run (its wall time and
-/// score), a partial one (its episodes and the checkpoint a resume starts from; called running
-/// only while its metrics are fresh) and one not started, then the sweep's totals.
+/// score), a partial one (its episodes, how long ago it wrote them, and the checkpoint a resume
+/// starts from), one with rows but no checkpoint, and one not started; then the episodes kept.
 #[test]
 fn the_status_tells_finished_partial_and_not_started_runs_apart() {
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("s.toml");
-    std::fs::write(&file, "methods = [\"ql\"]\nseeds = [0, 1, 2]\nepisodes = 300\n[base]\ncheckpoint_every = 100\n")
+    std::fs::write(&file, "methods = [\"ql\"]\nseeds = [0, 1, 2, 3]\nepisodes = 300\n[base]\ncheckpoint_every = 100\n")
         .unwrap();
     let runs = expand(&file).unwrap();
     let out = tmp.path().join("out");
     let quiet = SessionOptions { quiet: true, ..Default::default() };
     maal::runner::train_in_process(&runs[0].config, &out.join(&runs[0].name), &quiet).unwrap();
-    let stop = SessionOptions { stop_after: Some(250), ..quiet };
+    let stop = SessionOptions { stop_after: Some(250), ..quiet.clone() };
     maal::runner::train_in_process(&runs[1].config, &out.join(&runs[1].name), &stop).unwrap();
+    // stopped before its first checkpoint
+    let early = SessionOptions { stop_after: Some(60), ..quiet };
+    maal::runner::train_in_process(&runs[2].config, &out.join(&runs[2].name), &early).unwrap();
+    let _ = std::fs::remove_dir_all(out.join(&runs[2].name).join("checkpoints"));
 
     let now = std::time::SystemTime::now();
     let p = progress(&runs, &out, now);
-    assert_eq!(
-        p.iter().map(|r| r.state).collect::<Vec<_>>(),
-        [RunState::Finished, RunState::Resumable, RunState::Fresh]
-    );
-    assert_eq!(p.iter().map(|r| r.episodes).collect::<Vec<_>>(), [300, 250, 0]);
-    assert_eq!(p.iter().map(|r| r.checkpoint).collect::<Vec<_>>(), [Some(300), Some(200), None]);
+    use RunState::*;
+    assert_eq!(p.iter().map(|r| r.state).collect::<Vec<_>>(), [Finished, Resumable, Fresh, Fresh]);
+    assert_eq!(p.iter().map(|r| r.episodes).collect::<Vec<_>>(), [300, 250, 60, 0]);
+    assert_eq!(p.iter().map(|r| r.checkpoint).collect::<Vec<_>>(), [Some(300), Some(200), None, None]);
+    assert_eq!(p.iter().map(|r| r.kept()).collect::<Vec<_>>(), [300, 200, 0, 0]);
     assert!(p[0].wall_s.is_some_and(|w| w > 0.0) && p[0].score.is_some());
-    assert!(p[1].wall_s.is_none() && p[2].idle_s.is_none());
+    assert!(p[1].wall_s.is_none() && p[1].idle_s.is_some_and(|a| a < 60.0) && p[3].idle_s.is_none());
     let text = status_lines(&out, &p);
-    for want in [
-        "finished",
-        "partial",
-        "not started",
-        "250/300",
-        "3 runs in",
-        "1 finished, 1 partial, 1 not started; 550 of 900 episodes (61.1%)",
-    ] {
-        assert!(text.contains(want), "no {want:?} in\n{text}");
-    }
-    // an hour later the partial run is a stopped one
+    let line = |k: usize| text.lines().find(|l| l.starts_with(&runs[k].name)).unwrap().to_string();
+    assert!(line(0).contains("finished") && line(0).contains("score"), "{text}");
+    assert!(
+        line(1).contains("partial") && line(1).contains("250/300") && line(1).contains("resumes from episode 200"),
+        "{text}"
+    );
+    assert!(line(2).contains("partial") && line(2).contains("no checkpoint yet: if stopped, starts again"), "{text}");
+    assert!(line(3).contains("not started"), "{text}");
+    assert!(
+        text.contains("4 runs in")
+            && text.contains(
+                "1 finished, 2 partial, 1 not started; 500 of 1200 episodes finished or checkpointed (41.7%)"
+            ),
+        "{text}"
+    );
+    // an hour later the partial run says so
     let later = status_lines(&out, &progress(&runs, &out, now + std::time::Duration::from_secs(3600)));
-    assert!(later.contains("last written 1 h 0 min ago: resumes from its checkpoint"), "{later}");
+    assert!(later.contains("metrics.csv written 1 h 0 min ago; if stopped, resumes from episode 200"), "{later}");
 
     // the command prints the same and runs nothing; a folder that is not there is named
     let bin = env!("CARGO_BIN_EXE_maal");
     let o = std::process::Command::new(bin).args(["sweep", "--status", "--out"]).arg(&out).arg(&file).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("550 of 900 episodes"));
-    assert!(!out.join(&runs[2].name).exists());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("500 of 1200 episodes"));
+    assert!(!out.join(&runs[3].name).exists());
     let missing = tmp.path().join("nowhere");
     let o =
         std::process::Command::new(bin).args(["sweep", "--status", "--out"]).arg(&missing).arg(&file).output().unwrap();

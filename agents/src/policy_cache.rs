@@ -13,8 +13,9 @@ use crate::tabular::QTable;
 const ALL: u64 = u64::MAX;
 
 /// A state's record: the dirty mask, the row's maximum, the sum, then the `exp`s, as words;
-/// records start on a 64-byte line, so with the maze's 5 actions a state is one cache line (four
-/// separate arrays cost four misses a lookup in a table larger than the cache).
+/// records start on a 64-byte line, so with the maze's 5 actions a state is one cache line (in
+/// separate arrays a lookup read three of them, four when the state was dirty, and in a table
+/// larger than the cache each read missed).
 const DIRTY: usize = 0;
 const MAX: usize = 1;
 const SUM: usize = 2;

@@ -256,7 +256,13 @@ pub struct MetricsWriter {
     out: csv::Writer<BufWriter<File>>,
     /// The fields of the row being written, reused.
     fields: Vec<String>,
+    /// When the rows were last flushed: they reach the file at least every [`FLUSH_EVERY`], so
+    /// its size and time say how far a running run is (`maal sweep --status`).
+    flushed: std::time::Instant,
 }
+
+/// The longest a written row waits in the buffer.
+pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_secs(2);
 
 impl MetricsWriter {
     /// Start `metrics.csv` afresh with `rows` already in it (empty for a new run, the
@@ -297,7 +303,7 @@ impl MetricsWriter {
         atomic_write(path, &bytes)?;
         let f = std::fs::OpenOptions::new().append(true).open(path).map_err(io_err(path))?;
         let out = csv::WriterBuilder::new().has_headers(false).from_writer(BufWriter::with_capacity(1 << 16, f));
-        Ok(MetricsWriter { path: path.into(), out, fields })
+        Ok(MetricsWriter { path: path.into(), out, fields, flushed: std::time::Instant::now() })
     }
 
     pub fn append(&mut self, m: &EpisodeMetrics) -> Result<(), RunDirError> {
@@ -306,10 +312,15 @@ impl MetricsWriter {
             path: self.path.clone(),
             line: m.episode + 2,
             message: e.to_string(),
-        })
+        })?;
+        if self.flushed.elapsed() >= FLUSH_EVERY {
+            self.flush()?;
+        }
+        Ok(())
     }
 
     pub fn flush(&mut self) -> Result<(), RunDirError> {
+        self.flushed = std::time::Instant::now();
         self.out.flush().map_err(io_err(&self.path))
     }
 }

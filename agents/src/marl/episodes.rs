@@ -339,7 +339,8 @@ pub struct Steps {
     pub n: usize,
     /// Step rows in all.
     pub m: usize,
-    /// `(m * n, agent_dim)`, shared with the agent network's cache rather than copied into it.
+    /// `(m * n, agent_dim + latent)` ([`Steps::gather_with_latent`]; `latent` is 0 but for
+    /// MAVEN), shared with the agent network's cache rather than copied into it.
     pub x: Arc<Array2<F>>,
     /// `(m, state_dim)`.
     pub s: Array2<F>,

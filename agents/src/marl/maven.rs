@@ -93,9 +93,9 @@ impl NoiseAgent {
     }
 
     /// The agent network's input for rows `x` and their `zid`: `[x, onehot z]` with the input
-    /// head, `x` itself with the hypernetwork head. Built once per batch and shared by the
-    /// online and the target network (they have the same head).
-    pub fn input(&self, x: &Arc<Array2<F>>, zid: &Array2<F>) -> Batch {
+    /// head, `x` itself with the hypernetwork head (the acting path; a train step builds the
+    /// same matrix in place with [`Steps::gather_with_latent`], tested against this).
+    pub fn batch_input(&self, x: &Arc<Array2<F>>, zid: &Array2<F>) -> Batch {
         if self.hyper.is_some() {
             return Batch::new(x.clone());
         }
@@ -104,11 +104,11 @@ impl NoiseAgent {
 
     /// `zid`: `[onehot(z), onehot(i)]` per row.
     pub fn forward_cached(&self, x: &Array2<F>, zid: &Array2<F>) -> NoiseCache {
-        self.forward_cached_on(&self.input(&Arc::new(x.clone()), zid), zid)
+        self.forward_cached_batch(&self.batch_input(&Arc::new(x.clone()), zid), zid)
     }
 
-    /// [`NoiseAgent::forward_cached`] on [`NoiseAgent::input`]'s result.
-    pub fn forward_cached_on(&self, input: &Batch, zid: &Array2<F>) -> NoiseCache {
+    /// [`NoiseAgent::forward_cached`] on [`NoiseAgent::batch_input`]'s result.
+    pub fn forward_cached_batch(&self, input: &Batch, zid: &Array2<F>) -> NoiseCache {
         let net = self.net.forward_cached_batch(input);
         let Some(hyper) = &self.hyper else {
             return NoiseCache { net, zid: None, w: None, q: None };
@@ -137,12 +137,12 @@ impl NoiseAgent {
     }
 
     pub fn q(&self, x: &Array2<F>, zid: &Array2<F>) -> Array2<F> {
-        self.q_on(&self.input(&Arc::new(x.clone()), zid), zid)
+        self.q_batch(&self.batch_input(&Arc::new(x.clone()), zid), zid)
     }
 
-    /// The Q-values on [`NoiseAgent::input`]'s result, without a cache (the target network's,
-    /// the same numbers as [`NoiseAgent::forward_cached_on`]'s).
-    pub fn q_on(&self, input: &Batch, zid: &Array2<F>) -> Array2<F> {
+    /// The Q-values on [`NoiseAgent::batch_input`]'s result, without a cache (the target network's,
+    /// the same numbers as [`NoiseAgent::forward_cached_batch`]'s).
+    pub fn q_batch(&self, input: &Batch, zid: &Array2<F>) -> Array2<F> {
         let Some(hyper) = &self.hyper else {
             return self.net.q_batch(input);
         };
@@ -274,7 +274,7 @@ impl Maven {
 
     pub fn train(&mut self) -> f64 {
         let which = self.buffer.sample(self.cfg.batch_episodes, &mut self.rng);
-        // with the input head, x already holds [x_i, onehot z] (NoiseAgent::input)
+        // with the input head, x already holds [x_i, onehot z] (what NoiseAgent::batch_input builds)
         let latent = if self.agent.hyper.is_some() { 0 } else { self.cfg.noise_dim };
         let b = Steps::gather_with_latent(&self.featurizer, &self.buffer, &which, latent);
         let (n, k, zd) = (b.n, b.k(), self.cfg.noise_dim);
@@ -285,8 +285,8 @@ impl Maven {
         self.discriminator.zero_grad();
         // one batch for both networks: its nonzeros are found once
         let input = Batch::new(b.x.clone());
-        let qt = self.target_agent.q_on(&input, &zid);
-        let cache = self.agent.forward_cached_on(&input, &zid);
+        let qt = self.target_agent.q_batch(&input, &zid);
+        let cache = self.agent.forward_cached_batch(&input, &zid);
         let q = cache.q();
         let mut chosen = Array2::zeros((k, n));
         let mut next = Array2::zeros((k, n));
@@ -493,17 +493,17 @@ mod tests {
                 zid[[r, (r / 2) % 2]] = 1.0;
                 zid[[r, 2 + r % 2]] = 1.0;
             }
-            let input = a.input(&Arc::new(x.clone()), &zid);
+            let input = a.batch_input(&Arc::new(x.clone()), &zid);
             assert_eq!(input.matrix().ncols(), if hyper_head { 80 } else { 82 });
             assert!(input.is_sparse());
-            let uncached = a.q_on(&input, &zid);
-            assert_eq!(&uncached, a.forward_cached_on(&input, &zid).q());
+            let uncached = a.q_batch(&input, &zid);
+            assert_eq!(&uncached, a.forward_cached_batch(&input, &zid).q());
             assert_eq!(uncached, a.forward_cached(&x, &zid).q().clone());
         }
     }
 
     /// The batch's agent input, built in place with the latent's columns, is the
-    /// concatenation [`NoiseAgent::input`] makes, with either head.
+    /// concatenation [`NoiseAgent::batch_input`] makes, with either head.
     #[test]
     fn the_batch_input_with_the_latent_is_the_concatenated_one() {
         for hyper_head in [false, true] {
@@ -517,7 +517,7 @@ mod tests {
             let latent = if hyper_head { 0 } else { m.cfg.noise_dim };
             let with = Steps::gather_with_latent(&m.featurizer, &m.buffer, &which, latent);
             let zid = m.zid(&plain.z);
-            assert_eq!(*with.x, *m.agent.input(&plain.x, &zid).matrix(), "hyper head {hyper_head}");
+            assert_eq!(*with.x, *m.agent.batch_input(&plain.x, &zid).matrix(), "hyper head {hyper_head}");
             assert_eq!((with.s, with.row, with.u, with.z), (plain.s, plain.row, plain.u, plain.z));
         }
     }

@@ -226,8 +226,9 @@ impl Qtran {
         let (w_opt, w_nopt) = (self.cfg.opt_loss as F, self.cfg.nopt_min_loss as F);
         let JointNets::Base(nets) = &mut self.nets else { unreachable!("base nets") };
         let JointNets::Base(tnets) = &self.target_nets else { unreachable!("base nets") };
-        let cache = self.agent.forward_cached_shared(b.x.clone());
-        let t_body = self.target_agent.body.forward(&b.x);
+        let xb = Batch::new(b.x.clone());
+        let cache = self.agent.forward_cached_batch(&xb);
+        let t_body = self.target_agent.body.forward_batch(&xb);
         let sd = b.s.ncols();
         let s_all = b.s.as_slice().expect("standard layout");
         let rows1: Vec<usize> = b.row.iter().map(|r| r + 1).collect();

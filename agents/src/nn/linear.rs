@@ -47,7 +47,7 @@ fn for_nonzero(x: &[F], mut f: impl FnMut(usize, F)) {
 /// The nonzeros of a sparse matrix, row by row, in column order (the order of
 /// [`for_nonzero`], so a product over them adds in the same order as a scan of the row).
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct SparseRows {
+pub(crate) struct SparseRows {
     /// Row `r`'s entries are `idx[starts[r]..starts[r + 1]]`, with their values in `val`.
     starts: Vec<usize>,
     idx: Vec<u32>,
@@ -116,6 +116,16 @@ enum Nonzeros<'a> {
     Rows(&'a SparseRows),
 }
 
+/// `f` of a one-use matrix's nonzeros: a scan of its rows when it is sparse, else `None` (the
+/// dense product).
+fn scanned<R>(x: &Array2<F>, f: impl FnOnce(Option<Nonzeros>) -> R) -> R {
+    if !is_sparse(x) {
+        return f(None);
+    }
+    let std = x.as_standard_layout();
+    f(Some(Nonzeros::Scan { x: std.as_slice().expect("standard layout"), cols: x.ncols() }))
+}
+
 impl Nonzeros<'_> {
     #[inline]
     fn row(&self, r: usize, mut f: impl FnMut(usize, F)) {
@@ -155,11 +165,7 @@ impl Linear {
     }
 
     pub fn forward(&self, x: &Array2<F>) -> Array2<F> {
-        if !is_sparse(x) {
-            return self.forward_with(x, None);
-        }
-        let std = x.as_standard_layout();
-        self.forward_with(x, Some(Nonzeros::Scan { x: std.as_slice().expect("standard layout"), cols: x.ncols() }))
+        scanned(x, |nz| self.forward_with(x, nz))
     }
 
     /// [`Linear::forward`] on a [`Batch`], whose nonzeros (if sparse) were found once for every
@@ -236,11 +242,7 @@ impl Linear {
     /// [`Linear::backward`] without the input's gradient (a network's first layer, whose input
     /// is data): the same parameter gradients, one matrix product fewer.
     pub fn backward_params(&mut self, x: &Array2<F>, gy: &Array2<F>) {
-        if !is_sparse(x) {
-            return self.add_grads(x, None, gy);
-        }
-        let std = x.as_standard_layout();
-        self.add_grads(x, Some(Nonzeros::Scan { x: std.as_slice().expect("standard layout"), cols: x.ncols() }), gy);
+        scanned(x, |nz| self.add_grads(x, nz, gy))
     }
 
     /// [`Linear::backward_params`] on a [`Batch`].

@@ -23,7 +23,7 @@ mod mlp;
 pub mod optim;
 
 pub use activation::Activation;
-pub use linear::{Batch, Linear, SparseRows};
+pub use linear::{Batch, Linear};
 pub use lstm::{GruCache, GruCell, Lstm, LstmCache, LstmState};
 pub use mlp::{Mlp, MlpCache};
 pub use optim::{clip_grad_norm, hard_update, soft_update, Adam, Parameters, RmsProp};
