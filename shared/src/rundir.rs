@@ -464,6 +464,39 @@ mod tests {
         assert!(matches!(load_checkpoint::<u32>(&p), Err(RunDirError::Version { found: 99, .. })));
     }
 
+    /// Rows reach the file without a flush once [`FLUSH_EVERY`] has passed (what `maal sweep
+    /// --status` reads), and wait in the buffer before that.
+    #[test]
+    fn rows_reach_the_file_at_least_every_flush_interval() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("metrics.csv");
+        let names = vec!["leader".to_string()];
+        let mut w = MetricsWriter::start(&p, &names, &MetricsLayout::default(), &[]).unwrap();
+        let row = |episode| EpisodeMetrics {
+            episode,
+            goal: "A".into(),
+            success: true,
+            terminated: true,
+            truncated: false,
+            steps: 3,
+            ptr: 0.5,
+            final_prediction_correct: 1.0,
+            estimator_error: 0.0,
+            oracle_steps: None,
+            oracle_gap: None,
+            returns: vec![0.5],
+            shaped_returns: vec![0.5],
+            score: None,
+            pairs: Vec::new(),
+        };
+        let lines = || std::fs::read_to_string(&p).unwrap().lines().count();
+        w.append(&row(0)).unwrap();
+        assert_eq!(lines(), 1, "the first row waits in the buffer");
+        std::thread::sleep(FLUSH_EVERY + std::time::Duration::from_millis(100));
+        w.append(&row(1)).unwrap();
+        assert_eq!(lines(), 3, "both rows are in the file, unflushed by the caller");
+    }
+
     #[test]
     fn metrics_round_trip() {
         let dir = tempfile::tempdir().unwrap();
