@@ -223,6 +223,18 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
                 rules.move_cost,
                 rules.success_reward
             )?;
+            let b = maze.first_move_bound();
+            let moves: Vec<&str> = b.moves.iter().map(|&a| maal_env_server::maze::ACTIONS[a]).collect();
+            let steps: Vec<String> = maze.exit_letters.iter().zip(&b.steps).map(|(e, n)| format!("{e} {n}")).collect();
+            writeln!(
+                s,
+                "first-move bound (the follower learns the goal from the leader's first move at the earliest; \
+                 its first move {}): team {} steps, {:.2} on average, oracle gap {:.3}; no team beats it",
+                moves.join(", "),
+                steps.join(", "),
+                b.steps.iter().map(|&n| n as f64).sum::<f64>() / k,
+                b.gap
+            )?;
         }
         Some(dir) => {
             let (maze, trajs) = greedy_trajectories(dir)?;

@@ -22,6 +22,17 @@ const DELTAS: [(i32, i32); 5] = [(-1, 0), (1, 0), (0, -1), (0, 1), (0, 0)];
 /// Distance marking "unreachable".
 pub const UNREACHABLE: u32 = u32::MAX;
 
+/// See [`Maze::first_move_bound`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FirstMoveBound {
+    /// Each follower's first move (an index into [`ACTIONS`]).
+    pub moves: Vec<usize>,
+    /// The team's completion time for each goal.
+    pub steps: Vec<u32>,
+    /// The mean over the goals of `steps` over the oracle team's.
+    pub gap: f64,
+}
+
 /// A parse error, with the place it was found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{source_name}:{line}:{column}: {message}")]
@@ -289,6 +300,49 @@ impl Maze {
             .unwrap_or(0)
     }
 
+    /// A lower bound on any team's completion time when the followers, unlike the oracle's,
+    /// do not know the goal before their first move: every follower makes one move (the same
+    /// for every goal, since nothing has told it the goal yet), learns the goal from the
+    /// leader's first move at the earliest, and then walks its shortest route; the leader walks
+    /// its own. The first moves are the ones with the least mean oracle gap (team steps over
+    /// the oracle's, the gap `eval.csv` reports), over every combination of the followers'.
+    /// No learner can beat it; a team whose leader cannot say its goal with its first move
+    /// (because its first moves are shared by several goals) is slower still.
+    pub fn first_move_bound(&self) -> FirstMoveBound {
+        let k = self.follower_starts.len();
+        let goals = self.n_exits();
+        let mut best: Option<FirstMoveBound> = None;
+        // the followers' first moves as a base-5 number; more than a few followers on one
+        // start share their best move, so the search is capped at 5^4 combinations
+        let combos = 5usize.pow(k.min(4) as u32);
+        for code in 0..combos {
+            // digit 0 is `stay`, so that a tie (a move into a wall) keeps the plainer move
+            let moves: Vec<usize> = (0..k).map(|f| ((code / 5usize.pow(f.min(3) as u32)) % 5 + STAY) % 5).collect();
+            let steps: Vec<u32> = (0..goals)
+                .map(|g| {
+                    let followers = self.follower_starts.iter().zip(&moves).map(|(&c, &a)| {
+                        let d = self.distance(g, self.step(c, a));
+                        if d == UNREACHABLE {
+                            UNREACHABLE
+                        } else {
+                            d + 1
+                        }
+                    });
+                    followers.fold(self.distance(g, self.leader_start), u32::max)
+                })
+                .collect();
+            if steps.contains(&UNREACHABLE) {
+                continue;
+            }
+            let gap = (0..goals).map(|g| steps[g] as f64 / self.oracle_steps(g) as f64).sum::<f64>() / goals as f64;
+            if best.as_ref().is_none_or(|b| gap < b.gap) {
+                best = Some(FirstMoveBound { moves, steps, gap });
+            }
+        }
+        // staying put is always possible, so some combination is feasible
+        best.expect("the followers can stay")
+    }
+
     /// The oracle team's score for `goal` under `rules`: every agent walks its shortest route
     /// and pays for its own moves, and the team succeeds (the mean return per agent).
     pub fn oracle_score(&self, goal: usize, rules: &maal_shared::config::MazeRules) -> f64 {
@@ -411,6 +465,31 @@ mod tests {
         // C can only be reached through B
         let e = parse_err("#####\n#LFBC\n#A###\n");
         assert!(e.message.contains("exit C cannot be reached"), "{e}");
+    }
+
+    #[test]
+    fn the_first_move_bound_matches_the_hand_count() {
+        // fork3: A and C are 8 steps from the follower in opposite directions, B 17; the
+        // leader's 5, 14 and 5. Staying costs a step on every goal (gap 1.103); going up costs
+        // nothing on A and B and 2 steps on C (gap 1.083), as does going down with A and C
+        // swapped (up is found first)
+        let m = Maze::parse(include_str!("../../../experiments/mazes/fork3.maze"), "fork3").unwrap();
+        assert_eq!((0..3).map(|g| m.oracle_steps(g)).collect::<Vec<_>>(), [8, 17, 8]);
+        let b = m.first_move_bound();
+        assert_eq!((b.moves.as_slice(), b.steps.as_slice()), (&[0][..], &[8, 17, 10][..]));
+        assert!((b.gap - (1.0 + 1.0 + 10.0 / 8.0) / 3.0).abs() < 1e-12, "{}", b.gap);
+        // hall6: the follower's first move into its corridor helps three goals and hurts two
+        // by more than a step each; staying (its up and down are walls) costs one step on A, B
+        // and C, where the follower is the team's slower member
+        let m = Maze::parse(include_str!("../../../experiments/mazes/hall6.maze"), "hall6").unwrap();
+        assert_eq!((0..6).map(|g| m.oracle_steps(g)).collect::<Vec<_>>(), [9, 14, 11, 8, 13, 8]);
+        let b = m.first_move_bound();
+        assert_eq!((b.moves.as_slice(), b.steps.as_slice()), (&[STAY][..], &[10, 15, 12, 8, 13, 8][..]));
+        let want = (10.0 / 9.0 + 15.0 / 14.0 + 12.0 / 11.0 + 3.0) / 6.0;
+        assert!((b.gap - want).abs() < 1e-12, "{}", b.gap);
+        // two followers on one start each get their own move: the bound is the one-follower one
+        let two = m.clone().with_followers(2).first_move_bound();
+        assert_eq!((two.steps, two.gap), (b.steps, b.gap));
     }
 
     #[test]
