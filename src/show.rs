@@ -229,7 +229,7 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
             writeln!(
                 s,
                 "first-move bound (the follower learns the goal from the leader's first move at the earliest; \
-                 its first move {}): team {} steps, {:.2} on average, oracle gap {:.3}; no team beats it",
+                 its first move {}): team {} steps, {:.2} on average, oracle gap {:.3}; no team that reaches every goal beats it",
                 moves.join(", "),
                 steps.join(", "),
                 b.steps.iter().map(|&n| n as f64).sum::<f64>() / k,

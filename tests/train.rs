@@ -285,9 +285,9 @@ fn cli_train_then_show_then_refuse_to_overwrite() {
         "{msg}"
     );
     assert!(msg.contains("oracle on average over the exits: team 14.50 steps, score 0.8900"), "{msg}");
-    // the follower's first move is blind: down costs B two steps and saves C one
+    // the follower's first move is blind: down costs B two steps over the oracle and C none
     assert!(
-        msg.contains("its first move down): team A 12, B 20, C 17, D 11 steps, 15.00 on average, oracle gap 1.028"),
+        msg.contains("its first move down): team A 12, B 20, C 17, D 11 steps, 15.00 on average, oracle gap 1.028; no team that reaches every goal beats it"),
         "{msg}"
     );
 }

@@ -300,35 +300,37 @@ impl Maze {
             .unwrap_or(0)
     }
 
-    /// A lower bound on any team's completion time when the followers, unlike the oracle's,
-    /// do not know the goal before their first move: every follower makes one move (the same
-    /// for every goal, since nothing has told it the goal yet), learns the goal from the
-    /// leader's first move at the earliest, and then walks its shortest route; the leader walks
-    /// its own. The first moves are the ones with the least mean oracle gap (team steps over
-    /// the oracle's, the gap `eval.csv` reports), over every combination of the followers'.
-    /// No learner can beat it; a team whose leader cannot say its goal with its first move
-    /// (because its first moves are shared by several goals) is slower still.
+    /// A lower bound on the mean oracle gap of any team that reaches every goal, when the
+    /// followers, unlike the oracle's, do not know the goal before their first move: every
+    /// follower makes one move (the same for every goal, since nothing has told it the goal
+    /// yet), learns the goal from the leader's first move at the earliest, and then walks its
+    /// shortest route; the leader walks its own. The first moves are the ones with the least
+    /// mean oracle gap (team steps over the oracle's, the gap `eval.csv` reports). Followers
+    /// on one start share their move: the team waits for its slowest member, so a second move
+    /// from the same cell never lowers the bound. A leader whose first moves are shared by
+    /// several goals may tell its goal later, so the best a team can do may be slower still.
+    /// (A team that fails a goal has no gap on it, and can report less.)
     pub fn first_move_bound(&self) -> FirstMoveBound {
-        let k = self.follower_starts.len();
         let goals = self.n_exits();
+        let mut starts: Vec<u32> = self.follower_starts.clone();
+        starts.sort_unstable();
+        starts.dedup();
         let mut best: Option<FirstMoveBound> = None;
-        // the followers' first moves as a base-5 number; more than a few followers on one
-        // start share their best move, so the search is capped at 5^4 combinations
-        let combos = 5usize.pow(k.min(4) as u32);
+        // every combination of the starts' first moves, as a base-5 number (at most 5^7 with
+        // the 7 followers a run can have); digit 0 is `stay`, so that a tie (a move into a
+        // wall) keeps the plainer move
+        let combos = 5usize.pow(starts.len() as u32);
         for code in 0..combos {
-            // digit 0 is `stay`, so that a tie (a move into a wall) keeps the plainer move
-            let moves: Vec<usize> = (0..k).map(|f| ((code / 5usize.pow(f.min(3) as u32)) % 5 + STAY) % 5).collect();
+            let per_start: Vec<usize> =
+                (0..starts.len()).map(|i| ((code / 5usize.pow(i as u32)) % 5 + STAY) % 5).collect();
             let steps: Vec<u32> = (0..goals)
                 .map(|g| {
-                    let followers = self.follower_starts.iter().zip(&moves).map(|(&c, &a)| {
-                        let d = self.distance(g, self.step(c, a));
-                        if d == UNREACHABLE {
-                            UNREACHABLE
-                        } else {
-                            d + 1
+                    starts.iter().zip(&per_start).fold(self.distance(g, self.leader_start), |t, (&c, &a)| {
+                        match self.distance(g, self.step(c, a)) {
+                            UNREACHABLE => UNREACHABLE,
+                            d => t.max(d + 1),
                         }
-                    });
-                    followers.fold(self.distance(g, self.leader_start), u32::max)
+                    })
                 })
                 .collect();
             if steps.contains(&UNREACHABLE) {
@@ -336,6 +338,8 @@ impl Maze {
             }
             let gap = (0..goals).map(|g| steps[g] as f64 / self.oracle_steps(g) as f64).sum::<f64>() / goals as f64;
             if best.as_ref().is_none_or(|b| gap < b.gap) {
+                let moves =
+                    self.follower_starts.iter().map(|c| per_start[starts.binary_search(c).expect("a start")]).collect();
                 best = Some(FirstMoveBound { moves, steps, gap });
             }
         }
@@ -478,18 +482,27 @@ mod tests {
         let b = m.first_move_bound();
         assert_eq!((b.moves.as_slice(), b.steps.as_slice()), (&[0][..], &[8, 17, 10][..]));
         assert!((b.gap - (1.0 + 1.0 + 10.0 / 8.0) / 3.0).abs() < 1e-12, "{}", b.gap);
-        // hall6: the follower's first move into its corridor helps three goals and hurts two
-        // by more than a step each; staying (its up and down are walls) costs one step on A, B
-        // and C, where the follower is the team's slower member
+        // hall6: staying (its up and down are walls) costs one step on A, B and C, where the
+        // follower is the team's slower member; going left saves A and B that step but costs
+        // C and G one each (gap 1.051), going right the reverse (1.066)
         let m = Maze::parse(include_str!("../../../experiments/mazes/hall6.maze"), "hall6").unwrap();
         assert_eq!((0..6).map(|g| m.oracle_steps(g)).collect::<Vec<_>>(), [9, 14, 11, 8, 13, 8]);
         let b = m.first_move_bound();
         assert_eq!((b.moves.as_slice(), b.steps.as_slice()), (&[STAY][..], &[10, 15, 12, 8, 13, 8][..]));
         let want = (10.0 / 9.0 + 15.0 / 14.0 + 12.0 / 11.0 + 3.0) / 6.0;
         assert!((b.gap - want).abs() < 1e-12, "{}", b.gap);
-        // two followers on one start each get their own move: the bound is the one-follower one
+        // two followers on one start share the move: the bound is the one-follower one
         let two = m.clone().with_followers(2).first_move_bound();
-        assert_eq!((two.steps, two.gap), (b.steps, b.gap));
+        assert_eq!((two.moves, two.steps, two.gap), (vec![STAY, STAY], b.steps, b.gap));
+        // followers on two starts each get their own move. A second follower at (1,1), beside
+        // A, makes G the second one's (15 steps, oracle 15): staying would cost G a step, so it
+        // moves (down, found before right, ties); the first goes left, which costs only C
+        let mut m2 = m.clone();
+        m2.follower_starts.push(m.cell_at(1, 1).unwrap());
+        assert_eq!((0..6).map(|g| m2.oracle_steps(g)).collect::<Vec<_>>(), [9, 14, 11, 8, 13, 15]);
+        let b2 = m2.first_move_bound();
+        assert_eq!((b2.moves.as_slice(), b2.steps.as_slice()), (&[2, 1][..], &[9, 14, 13, 8, 13, 15][..]));
+        assert!((b2.gap - (5.0 + 13.0 / 11.0) / 6.0).abs() < 1e-12, "{}", b2.gap);
     }
 
     #[test]
