@@ -268,6 +268,32 @@ fn shared_batch(n: u32) -> Result<(f64, f64)> {
 const ROUNDS: usize = 5;
 
 /// `maal bench nn`.
+/// The medians over [`ROUNDS`] runs of a timing that gives two figures.
+fn median_pair(mut time: impl FnMut() -> Result<(f64, f64)>) -> Result<(f64, f64)> {
+    let (mut a, mut b) = (vec![], vec![]);
+    for _ in 0..ROUNDS {
+        let (x, y) = time()?;
+        a.push(x);
+        b.push(y);
+    }
+    Ok((median(&a), median(&b)))
+}
+
+/// A header and one row: `ours` against `theirs` (seconds), and their ratio with `digits`
+/// decimals.
+fn comparison(out: &mut String, heads: [&str; 2], name: &str, ours: f64, theirs: f64, digits: usize) -> Result<()> {
+    writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", heads[0], heads[1], "speed-up")?;
+    writeln!(
+        out,
+        "{:<58} {:>12} {:>12} {:>12}",
+        name,
+        format!("{:.1} us", ours * 1e6),
+        format!("{:.1} us", theirs * 1e6),
+        format!("{:.digits$}x", theirs / ours)
+    )?;
+    Ok(())
+}
+
 pub fn bench(updates: u32) -> Result<String> {
     let n_lstm = (updates / 20).max(10);
     let mut out =
@@ -305,37 +331,23 @@ pub fn bench(updates: u32) -> Result<String> {
         writeln!(out, "PyTorch skipped: {e}")?;
     }
     let n_layer = (updates / 10).max(10);
-    let (mut sparse, mut dense) = (vec![], vec![]);
-    for _ in 0..ROUNDS {
-        let (s, d) = one_hot_layer(n_layer);
-        sparse.push(s);
-        dense.push(d);
-    }
-    let (sparse, dense) = (median(&sparse), median(&dense));
-    writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "ours", "dense GEMM", "speed-up")?;
-    writeln!(
-        out,
-        "{:<58} {:>12} {:>12} {:>12}",
+    let (sparse, dense) = median_pair(|| Ok(one_hot_layer(n_layer)))?;
+    comparison(
+        &mut out,
+        ["ours", "dense GEMM"],
         "maze first layer: 3200 one-hot rows (206 -> 64), fwd + dW",
-        format!("{:.1} us", sparse * 1e6),
-        format!("{:.1} us", dense * 1e6),
-        format!("{:.1}x", dense / sparse)
+        sparse,
+        dense,
+        1,
     )?;
-    let (mut one, mut each) = (vec![], vec![]);
-    for _ in 0..ROUNDS {
-        let (o, e) = shared_batch(n_layer)?;
-        one.push(o);
-        each.push(e);
-    }
-    let (one, each) = (median(&one), median(&each));
-    writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "one batch", "per layer", "speed-up")?;
-    writeln!(
-        out,
-        "{:<58} {:>12} {:>12} {:>12}",
+    let (one, each) = median_pair(|| shared_batch(n_layer))?;
+    comparison(
+        &mut out,
+        ["one batch", "per layer"],
         "QMIX hypernets: 4 layers on 1600 one-hot states, fwd + dW",
-        format!("{:.1} us", one * 1e6),
-        format!("{:.1} us", each * 1e6),
-        format!("{:.2}x", each / one)
+        one,
+        each,
+        2,
     )?;
     writeln!(out, "targets: DQN update >= 7x PyTorch, LSTM step >= 1x")?;
     writeln!(out, "reproduce: maal bench nn --updates {updates}   (MAAL_PYTHON=path/to/python with torch)")
