@@ -26,10 +26,10 @@ fn parse_recognizer(s: &str) -> Result<RecognizerKind, String> {
 }
 
 fn parse_env(s: &str) -> Result<EnvKind, String> {
-    [EnvKind::Maze, EnvKind::SimpleNavigation, EnvKind::SimpleSpread]
+    EnvKind::ALL
         .into_iter()
         .find(|k| k.name() == s)
-        .ok_or_else(|| format!("unknown domain {s:?}; choose maze, simple-navigation or simple-spread"))
+        .ok_or_else(|| format!("unknown domain {s:?}; choose one of {}", EnvKind::ALL.map(|k| k.name()).join(", ")))
 }
 
 fn parse_pi(s: &str) -> Result<PiMode, String> {
@@ -40,8 +40,9 @@ fn parse_pi(s: &str) -> Result<PiMode, String> {
 /// The flags that define a training run.
 #[derive(Debug, Clone, Args, Default)]
 pub struct TrainArgs {
-    /// Domain: maze (default), simple-navigation (method scripted unless given) or
-    /// simple-spread (PettingZoo's, for the MARL baselines)
+    /// Domain: maze (default), simple-navigation (method scripted unless given),
+    /// simple-spread (PettingZoo's, for the MARL baselines), or Gymnasium's cartpole (dqn) and
+    /// pendulum (ddpg, td3; td3 unless given), the learners' known-solvable checks
     #[arg(long, value_parser = parse_env)]
     pub env: Option<EnvKind>,
     /// Maze file (default: the paper's Lead-Follow Maze, embedded)
@@ -127,12 +128,11 @@ impl TrainArgs {
         if let Some(k) = self.env {
             c.env.kind = k;
             let said = self.method.is_some() || self.algorithm.is_some();
-            if k == EnvKind::SimpleNavigation && !said && c.algorithm.is_tabular() {
-                c.apply_method(Method::Scripted);
-            }
-            if k == EnvKind::SimpleSpread && !said && !c.algorithm.is_joint() {
-                c.apply_method(Method::Iql);
-                c.beta = 0.0;
+            if let Some(m) = k.default_method(c.algorithm).filter(|_| !said) {
+                c.apply_method(m);
+                if !m.is_maal() {
+                    c.beta = 0.0;
+                }
             }
         }
         if let Some(m) = self.method {

@@ -112,6 +112,12 @@ enum Command {
         #[command(subcommand)]
         command: ParticleCommand,
     },
+    /// Gymnasium's CartPole-v1 and Pendulum-v1: `maal control replay TRACE.json ...` checks them
+    /// against Gymnasium's own trajectories
+    Control {
+        #[command(subcommand)]
+        command: ControlCommand,
+    },
     /// Tables and pictures from the run directories under DIR (writes DIR/report/)
     Report { dir: PathBuf },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
@@ -167,6 +173,16 @@ enum Command {
         query: bool,
         #[arg(long, default_value_t = 0)]
         work_ns: u64,
+    },
+}
+
+#[derive(Subcommand)]
+enum ControlCommand {
+    /// Replay Gymnasium traces (tools/make_control_traces.py); print the largest errors, fail
+    /// unless every state, reward, observation and flag is Gymnasium's bit for bit
+    Replay {
+        #[arg(required = true)]
+        traces: Vec<PathBuf>,
     },
 }
 
@@ -282,6 +298,9 @@ fn run() -> Result<()> {
             let out = maal::report::report(&dir)?;
             print!("{}", std::fs::read_to_string(out.join("summary.md"))?);
             println!("report written to {}", out.display());
+        }
+        Command::Control { command: ControlCommand::Replay { traces } } => {
+            print!("{}", maal::particle::replay_control_traces(&traces)?)
         }
         Command::Particle { command: ParticleCommand::Replay { traces } } => {
             print!("{}", maal::particle::replay_traces(&traces)?)

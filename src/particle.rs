@@ -1,4 +1,5 @@
-//! `maal particle replay` (the physics against PettingZoo traces) and `maal bench particle`
+//! `maal particle replay` (the physics against PettingZoo traces), `maal control replay`
+//! (CartPole and Pendulum against Gymnasium's) and `maal bench particle`
 //! (joint env steps per second, against PettingZoo's `parallel_env` measured in the same
 //! command when Python and PettingZoo are installed).
 
@@ -48,6 +49,40 @@ pub fn replay_traces(paths: &[PathBuf]) -> Result<String> {
     if !failed.is_empty() {
         print!("{out}");
         bail!("{} exceed the tolerances", failed.join(", "));
+    }
+    Ok(out)
+}
+
+/// Replay every Gymnasium control trace; the report, and an error unless every one is exact.
+pub fn replay_control_traces(paths: &[PathBuf]) -> Result<String> {
+    use maal_env_server::domains::control;
+    let mut out = format!(
+        "{:<50} {:>12} {:>6} {:>10} {:>10} {:>10} {:>6}\n",
+        "trace", "env", "steps", "state", "reward", "obs", "flags"
+    );
+    let mut failed = Vec::new();
+    for p in paths {
+        let trace = control::Trace::from_file(p)?;
+        let e = control::replay(&trace).map_err(|m| anyhow::anyhow!("{}: {m}", p.display()))?;
+        writeln!(
+            out,
+            "{:<50} {:>12} {:>6} {:>10.3e} {:>10.3e} {:>10.3e} {:>6}",
+            p.display(),
+            trace.env,
+            e.steps,
+            e.state,
+            e.reward,
+            e.obs,
+            e.flag_mismatches
+        )?;
+        if e != (control::ReplayErrors { steps: e.steps, ..Default::default() }) {
+            failed.push(p.display().to_string());
+        }
+    }
+    writeln!(out, "largest absolute differences from Gymnasium; every one must be 0 (bit for bit)")?;
+    if !failed.is_empty() {
+        print!("{out}");
+        bail!("{} differ from Gymnasium", failed.join(", "));
     }
     Ok(out)
 }

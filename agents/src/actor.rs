@@ -143,6 +143,28 @@ impl<T: Agent + ?Sized> Agent for Box<T> {
     }
 }
 
+/// Agent `id`'s state from the checkpoint taken after `episodes` episodes in `dir`, refused
+/// unless it is that agent's, at that episode, with networks of the fresh agent's `shape`
+/// (`meta` reads a state's id, next episode and shape).
+pub fn load_agent_checkpoint<S: serde::de::DeserializeOwned>(
+    dir: &RunDir,
+    episodes: u64,
+    id: usize,
+    shape: String,
+    meta: impl Fn(&S) -> (usize, u64, String),
+) -> Result<S, BuildError> {
+    let path = dir.agent_checkpoint(episodes, id);
+    let state: S = maal_shared::rundir::load_checkpoint(&path)?;
+    let (found_id, next_episode, found) = meta(&state);
+    if next_episode != episodes || found_id != id {
+        return Err(BuildError::Mismatch { path: path.display().to_string(), found: next_episode, expected: episodes });
+    }
+    if found != shape {
+        return Err(BuildError::Shape { path: path.display().to_string(), found, expected: shape });
+    }
+    Ok(state)
+}
+
 /// Agent `id` of a run on `spec`, fresh or from the checkpoint taken after `from.1` episodes.
 pub fn build(
     id: usize,
@@ -162,6 +184,7 @@ pub fn build(
             Box::new(crate::agent::build_agent(id, spec, Box::new(table), config, from)?)
         }
         EnvKind::SimpleNavigation => Box::new(crate::navigation::NavAgent::build(id, spec, config, from)?),
+        EnvKind::Cartpole | EnvKind::Pendulum => Box::new(crate::control::ControlAgent::build(id, spec, config, from)?),
         EnvKind::SimpleSpread => {
             return Err(BuildError::Agent(AgentError::Unsupported {
                 agent: id,

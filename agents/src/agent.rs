@@ -661,7 +661,11 @@ impl MaalAgent {
         if status.done() {
             return Ok(None);
         }
-        let eps = if self.evaluation || self.ep.eval { 0.0 } else { dqn.config.epsilon(episode, self.config.episodes) };
+        let eps = if self.evaluation || self.ep.eval {
+            0.0
+        } else {
+            dqn.config.epsilon_at(episode, self.config.episodes, dqn.steps)
+        };
         let a = dqn.act(&self.ep.input, eps, &mut self.state.rng).map_err(failed)?;
         std::mem::swap(&mut self.ep.prev_input, &mut self.ep.input);
         Ok(Some(a))

@@ -6,8 +6,11 @@
 //! config), each default with its source: CleanRL's `dqn.py` (gamma 0.99, tau 1, epsilon
 //! 1 -> 0.05 over half the run, a 120-84 ReLU network), with the departures said and measured
 //! there (a buffer of 100,000, double DQN, learning rate 1e-3, batch 32, target every 200
-//! steps, an update every 4 steps from step 1,000). Two more, asked for by the MAAL issue: the
-//! Huber loss instead of MSE, and gradients clipped at a global norm of 10. Truncation is not
+//! steps, an update every 4 steps from step 1,000). One more, asked for by the MAAL issue:
+//! gradients clipped at a global norm of 10. The loss is CleanRL's MSE; the Huber loss is an
+//! option (`loss = "huber"`), no longer the default since it failed CartPole (docs/control.md).
+//! Epsilon falls over episodes, or over environment steps as CleanRL's does
+//! (`exploration_steps`). Truncation is not
 //! terminal: the target bootstraps unless the episode terminated. The MAAL agents that drive
 //! it are `crate::navigation` (Simple Navigation) and `crate::agent` (the maze).
 
@@ -17,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::nn::{clip_grad_norm, gather_rows, loss, soft_update, Activation, Adam, Mlp, Parameters, F};
 
-pub use maal_shared::neural::DqnConfig;
+pub use maal_shared::neural::{DqnConfig, TdLoss};
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum DqnError {
@@ -190,7 +193,10 @@ impl Dqn {
             goal[[b, actions[b]]] = rewards[b] + bootstrap;
         }
         // the mean over the taken actions only, as CleanRL's gather does
-        let (l, mut g) = loss::huber(&cache.out, &goal);
+        let (l, mut g) = match self.config.loss {
+            TdLoss::Huber => loss::huber(&cache.out, &goal),
+            TdLoss::Mse => loss::mse(&cache.out, &goal),
+        };
         let scale = self.q.outputs() as F;
         g.mapv_inplace(|x| x * scale);
         let l = l * scale as f64;

@@ -353,20 +353,9 @@ impl NavAgent {
     ) -> Result<Self, BuildError> {
         let mut a = NavAgent::new(id, spec, config)?;
         if let Some((dir, episodes)) = from {
-            let path = dir.agent_checkpoint(episodes, id);
-            let state: NavState = maal_shared::rundir::load_checkpoint(&path)?;
-            if state.next_episode != episodes || state.id != id {
-                return Err(BuildError::Mismatch {
-                    path: path.display().to_string(),
-                    found: state.next_episode,
-                    expected: episodes,
-                });
-            }
-            let (found, want) = (state.shape(), a.state.shape());
-            if found != want {
-                return Err(BuildError::Shape { path: path.display().to_string(), found, expected: want });
-            }
-            a.state = state;
+            a.state = crate::actor::load_agent_checkpoint(dir, episodes, id, a.state.shape(), |s: &NavState| {
+                (s.id, s.next_episode, s.shape())
+            })?;
         }
         Ok(a)
     }
@@ -525,7 +514,7 @@ impl NavAgent {
         }
         let (taken, action) = match learner {
             NavLearner::Dqn(d) => {
-                let eps = d.config.epsilon(h.episode, self.config.episodes);
+                let eps = d.config.epsilon_at(h.episode, self.config.episodes, d.steps);
                 let a = d.act(&self.input, eps, rng).map_err(|e| failed(e.to_string()))?;
                 (Taken::Discrete(a), ActionData::discrete(a))
             }

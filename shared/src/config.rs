@@ -420,9 +420,44 @@ pub enum EnvKind {
     /// `env.max_steps`, `env.continuous`): no private goals, so only the MARL baselines run
     /// on it; the field's standard small cooperative check.
     SimpleSpread,
+    /// Gymnasium's `CartPole-v1`, one agent, discrete actions (`dqn`): a known-solvable check
+    /// of the learners (docs/control.md). No goals, so no recognition and no legibility reward.
+    Cartpole,
+    /// Gymnasium's `Pendulum-v1`, one agent, one continuous torque (`ddpg`, `td3`).
+    Pendulum,
 }
 
 impl EnvKind {
+    pub const ALL: [EnvKind; 5] =
+        [EnvKind::Maze, EnvKind::SimpleNavigation, EnvKind::SimpleSpread, EnvKind::Cartpole, EnvKind::Pendulum];
+
+    /// One agent and no goals: Gymnasium's classic-control checks.
+    pub fn is_control(self) -> bool {
+        matches!(self, EnvKind::Cartpole | EnvKind::Pendulum)
+    }
+
+    /// The learners a control domain runs (its action space's), `None` for the others.
+    pub fn control_learners(self) -> Option<&'static [Algorithm]> {
+        match self {
+            EnvKind::Cartpole => Some(&[Algorithm::Dqn]),
+            EnvKind::Pendulum => Some(&[Algorithm::Ddpg, Algorithm::Td3]),
+            _ => None,
+        }
+    }
+
+    /// The method a run on this domain gets when none is named and the config's learner does
+    /// not run here (Simple Navigation: the scripted agents; simple-spread: iql; the control
+    /// domains: dqn and td3); `None` for the maze, whose learners are the defaults.
+    pub fn default_method(self, algorithm: Algorithm) -> Option<Method> {
+        match self {
+            EnvKind::Maze => None,
+            EnvKind::SimpleNavigation => algorithm.is_tabular().then_some(Method::Scripted),
+            EnvKind::SimpleSpread => (!algorithm.is_joint()).then_some(Method::Iql),
+            EnvKind::Cartpole => (algorithm != Algorithm::Dqn).then_some(Method::Dqn),
+            EnvKind::Pendulum => (!matches!(algorithm, Algorithm::Ddpg | Algorithm::Td3)).then_some(Method::Td3),
+        }
+    }
+
     /// The recognizer this domain gives `algorithm` unless told otherwise: the maze's Dirichlet
     /// counts; on Simple Navigation the Boltzmann model for the scripted agents (their lookahead
     /// predicts KLG with it) and the paper's LSTM for the neural learners.
@@ -430,7 +465,10 @@ impl EnvKind {
         match self {
             EnvKind::Maze => RecognizerKind::Dirichlet,
             EnvKind::SimpleNavigation if algorithm.is_neural() => NEURAL_NAV_RECOGNIZER,
-            EnvKind::SimpleNavigation | EnvKind::SimpleSpread => RecognizerKind::Boltzmann,
+            // one agent: nothing is recognised; the field keeps a value no code reads
+            EnvKind::SimpleNavigation | EnvKind::SimpleSpread | EnvKind::Cartpole | EnvKind::Pendulum => {
+                RecognizerKind::Boltzmann
+            }
         }
     }
 
@@ -439,7 +477,9 @@ impl EnvKind {
         match self {
             EnvKind::Maze => &[RecognizerKind::Dirichlet],
             EnvKind::SimpleNavigation if algorithm.is_neural() => NEURAL_NAV_RECOGNIZERS,
-            EnvKind::SimpleNavigation | EnvKind::SimpleSpread => &[RecognizerKind::Boltzmann],
+            EnvKind::SimpleNavigation | EnvKind::SimpleSpread | EnvKind::Cartpole | EnvKind::Pendulum => {
+                &[RecognizerKind::Boltzmann]
+            }
         }
     }
 
@@ -448,6 +488,8 @@ impl EnvKind {
             EnvKind::Maze => "maze",
             EnvKind::SimpleNavigation => "simple-navigation",
             EnvKind::SimpleSpread => "simple-spread",
+            EnvKind::Cartpole => "cartpole",
+            EnvKind::Pendulum => "pendulum",
         }
     }
 }
@@ -553,7 +595,8 @@ impl EnvConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |key: &str, message: String| Err(ConfigError::Field { key: format!("env.{key}"), message });
         match self.kind {
-            EnvKind::Maze => return Ok(()),
+            // Gymnasium's constants are the domain's own; `[env]` sets none of them
+            EnvKind::Maze | EnvKind::Cartpole | EnvKind::Pendulum => return Ok(()),
             EnvKind::SimpleSpread => {
                 // N agents, N landmarks; an observation of 4 + 2N + 4(N - 1) values
                 if !(2..=crate::wire::MAX_AGENTS).contains(&self.agents) {
@@ -843,12 +886,13 @@ impl TrainConfig {
             }
             // nothing said: the domain's default method (Simple Navigation: the scripted agents;
             // simple-spread: iql)
-            (false, false) => match cfg.env.kind {
-                EnvKind::SimpleNavigation => cfg.apply_method(Method::Scripted),
-                // no private goals: the simplest baseline
-                EnvKind::SimpleSpread => cfg.apply_method(Method::Iql),
-                EnvKind::Maze => {}
-            },
+            // simple-spread, with no private goals, the simplest baseline; the control domains
+            // their learner)
+            (false, false) => {
+                if let Some(m) = cfg.env.kind.default_method(cfg.algorithm) {
+                    cfg.apply_method(m);
+                }
+            }
         }
         // beta defaults to 0 for the methods without the legibility reward
         if cfg.method.is_some_and(|m| !m.is_maal()) && !given("beta") {
@@ -937,7 +981,7 @@ impl TrainConfig {
         if let Some(m) = self.method {
             if !m.is_maal() && self.beta != 0.0 {
                 return bad(format!(
-                    "method {} trains without the legibility reward (beta = 0), got beta {}; use ql-maal or sarsa-maal",
+                    "method {} trains without the legibility reward (beta = 0), got beta {}; use a -maal method (ql-maal, sarsa-maal, dqn-maal, ddpg-maal, td3-maal)",
                     m.name(),
                     self.beta
                 ));
@@ -1020,11 +1064,11 @@ impl TrainConfig {
             if self.eval_episodes == 0 {
                 return field("eval_episodes", "an evaluation block needs at least 1 episode".into());
             }
-            if self.env.kind != EnvKind::Maze {
+            if !matches!(self.env.kind, EnvKind::Maze | EnvKind::Cartpole | EnvKind::Pendulum) {
                 return field(
                     "eval_every",
                     format!(
-                        "greedy evaluation is built for the maze (its exits take turns as the goal), not yet for the {}; set eval_every = 0",
+                        "greedy evaluation is built for the maze (its exits take turns as the goal) and the control domains, not yet for the {}; set eval_every = 0",
                         self.env.kind.name()
                     ),
                 );
@@ -1054,7 +1098,30 @@ impl TrainConfig {
             (EnvKind::Maze, a) if !(a.is_tabular() || a == Algorithm::Dqn || a.is_joint()) => {
                 return field(key, format!("{} runs on simple-navigation, not on the maze", self.method_name()))
             }
+            (k, a) if k.control_learners().is_some_and(|l| !l.contains(&a)) => {
+                let l = k.control_learners().expect("a control domain");
+                return field(
+                    key,
+                    format!(
+                        "{} runs {} (its action space's learners), not {}",
+                        k.name(),
+                        l.iter().map(|a| a.name()).collect::<Vec<_>>().join(" or "),
+                        self.method_name()
+                    ),
+                );
+            }
             _ => {}
+        }
+        if self.env.kind.is_control() && self.beta != 0.0 {
+            return field(
+                if self.method.is_some() { "method" } else { "beta" },
+                format!(
+                    "{} has one agent and no goals, so nothing to make legible: beta must be 0 (use dqn, ddpg or td3, not {}), got {}",
+                    self.env.kind.name(),
+                    self.method_name(),
+                    self.beta
+                ),
+            );
         }
         if self.env.kind != EnvKind::Maze {
             if let Some(c) = self.algorithm.continuous_actions() {

@@ -74,7 +74,8 @@ impl MetricsLayout {
     /// The maze keeps the columns it always had; other domains score per step and keep every
     /// recognition pair.
     pub fn of(spec: &EnvSpec) -> Self {
-        if spec.domain == "maze" {
+        // the maze, and the one-agent control domains, whose score is the episode's return
+        if matches!(spec.domain.as_str(), "maze" | "cartpole" | "pendulum") {
             return MetricsLayout::default();
         }
         let name = |i: usize| spec.agents[i].name.clone();

@@ -49,8 +49,28 @@ pub struct DqnConfig {
     /// target network values it. CleanRL: off; here on (the overestimation above).
     pub double: bool,
     /// Global gradient-norm limit, 0 for none. CleanRL: none; 10 as in PyMARL's `grad_norm_clip`
-    /// (the MAAL issue asks for clipping).
+    /// (the MAAL issue asks for clipping, together with the Huber loss of `loss`).
     pub max_grad_norm: f64,
+    /// Environment steps over which epsilon falls, as CleanRL counts it
+    /// (`exploration_fraction * total_timesteps`); 0 (the default) counts
+    /// `exploration_fraction` of the run's episodes instead. For domains whose episodes vary
+    /// ten-fold in length as the agent learns (CartPole: 10 to 500 steps), a schedule in
+    /// episodes explores for a number of steps no one chose.
+    pub exploration_steps: u64,
+    /// The TD loss: `mse` (CleanRL's `dqn.py`, the default) or `huber` (delta 1). Huber was
+    /// the default until CartPole showed what it costs (docs/control.md): at CleanRL's
+    /// settings, 0 of 6 runs kept balancing with Huber and 10 of 10 learned to with MSE. It
+    /// caps every TD error's gradient at one, so the few transitions that end an episode, whose
+    /// errors are the largest and say which action fails, weigh no more than any other.
+    pub loss: TdLoss,
+}
+
+/// The TD error's loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TdLoss {
+    Huber,
+    Mse,
 }
 
 impl Default for DqnConfig {
@@ -70,6 +90,8 @@ impl Default for DqnConfig {
             hidden: vec![120, 84],
             double: true,
             max_grad_norm: 10.0,
+            exploration_steps: 0,
+            loss: TdLoss::Mse,
         }
     }
 }
@@ -78,6 +100,20 @@ impl DqnConfig {
     /// CleanRL's `linear_schedule`: epsilon at `t` of `total` (steps or episodes).
     pub fn epsilon(&self, t: u64, total: u64) -> f64 {
         let duration = (self.exploration_fraction * total as f64).max(1.0);
+        self.linear(t, duration)
+    }
+
+    /// Epsilon at episode `episode` of `episodes` after `steps` environment steps: over
+    /// `exploration_steps` steps when set, else over `exploration_fraction` of the episodes.
+    pub fn epsilon_at(&self, episode: u64, episodes: u64, steps: u64) -> f64 {
+        if self.exploration_steps > 0 {
+            self.linear(steps, self.exploration_steps as f64)
+        } else {
+            self.epsilon(episode, episodes)
+        }
+    }
+
+    fn linear(&self, t: u64, duration: f64) -> f64 {
         let slope = (self.end_e - self.start_e) / duration;
         (slope * t as f64 + self.start_e).max(self.end_e.min(self.start_e))
     }

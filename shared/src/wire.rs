@@ -595,7 +595,9 @@ pub fn decode_step(
     report: &mut StepReport,
 ) -> Result<(), WireError> {
     let (dim, n_goals) = (h.action_dim as usize, h.n_goals as usize);
-    if dim > MAX_ACTION_DIM || n_goals > MAX_GOALS || n_goals == 0 {
+    // a domain without goals (the control checks) sends no belief
+    let carries_beliefs = h.belief_mask != 0 || h.estimate_valid != 0;
+    if dim > MAX_ACTION_DIM || n_goals > MAX_GOALS || (n_goals == 0 && carries_beliefs) {
         return Err(WireError::Field(format!("header out of bounds: action of {dim} values, {n_goals} goals")));
     }
     let n_beliefs = (h.belief_mask & ((1u32 << MAX_AGENTS) - 1)).count_ones() as usize;

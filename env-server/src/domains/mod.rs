@@ -3,10 +3,13 @@
 //! - [`particle`]: the particle world of PettingZoo's MPE (its physics, `simple_spread`, and
 //!   the replay of PettingZoo traces that checks them);
 //! - [`navigation`]: Simple Navigation, the paper's particle domain;
-//! - [`spread`]: PettingZoo's `simple_spread_v3`, for the MARL baselines.
+//! - [`spread`]: PettingZoo's `simple_spread_v3`, for the MARL baselines;
+//! - [`control`]: Gymnasium's CartPole-v1 and Pendulum-v1, one agent, the known-solvable
+//!   checks of the neural learners.
 //!
 //! [`build`] is the one place a run's domain is made from its config.
 
+pub mod control;
 pub mod lfm;
 pub mod maze;
 pub mod navigation;
@@ -30,5 +33,7 @@ pub fn build(config: &TrainConfig) -> Result<Box<dyn Environment + Send>, Domain
         EnvKind::Maze => Box::new(lfm::LeadFollowMaze::new(lfm::load_maze(config)?, config.rules)),
         EnvKind::SimpleNavigation => Box::new(navigation::SimpleNavigation::new(&config.env)),
         EnvKind::SimpleSpread => Box::new(spread::SpreadEnv::new(&config.env)),
+        EnvKind::Cartpole => Box::new(control::CartPole::new()),
+        EnvKind::Pendulum => Box::new(control::Pendulum::new()),
     })
 }
