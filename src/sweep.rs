@@ -196,7 +196,8 @@ fn expand_variant(
     let variant = base.tag.as_ref().map_or(String::new(), |v| format!("_{v}"));
     let dir = path.parent().unwrap_or(Path::new("."));
     for maze in mazes {
-        let (maze_path, maze_tag) = if base.env.kind == maal_shared::config::EnvKind::SimpleNavigation {
+        // a domain without mazes is named by its kind
+        let (maze_path, maze_tag) = if base.env.kind != maal_shared::config::EnvKind::Maze {
             (None, base.env.kind.name().to_string())
         } else if maze == "default" {
             (None, "default".to_string())
