@@ -83,7 +83,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
     /// Run greedy evaluation episodes (epsilon 0, no learning; eval.csv) after every N
-    /// training episodes and at the end (maze; default 0, off)
+    /// training episodes and at the end (maze, cartpole, pendulum; default 0, off)
     #[arg(long)]
     pub eval_every: Option<u64>,
     /// Episodes per evaluation block (default 20; the maze's goals take turns)

@@ -42,6 +42,7 @@ SKIP = [
     ("maal report DIR", "a synopsis"),
     ("maal render --run DIR", "a synopsis"),
     ("maal particle replay TRACE.json", "a synopsis; the replay of tests/fixtures/particle runs above"),
+    ("maal control replay TRACE.json", "a synopsis; the replay of tests/fixtures/control runs above"),
     ("maal bench [--episodes N]", "a synopsis; `cargo run --release -- bench` runs below"),
     ("maal bench ipc [--episodes N]", "a synopsis; `cargo run --release -- bench ipc` runs below"),
     ("maal bench particle [--episodes N]", "a synopsis"),

@@ -715,7 +715,7 @@ pub struct TrainConfig {
     /// Run a block of greedy evaluation episodes (epsilon 0, no learning, no recognizer
     /// update; `eval.csv`) after every this many training episodes and at the end; 0 is off.
     /// Evaluation draws from its own generators (a MARL baseline's is played by a frozen copy
-    /// of its trainer): it changes no training episode. Maze only.
+    /// of its trainer): it changes no training episode. The maze and the control domains.
     pub eval_every: u64,
     /// Episodes per evaluation block. The maze cycles through its exits as the goal, so a
     /// multiple of the exit count weighs every goal alike.
