@@ -21,10 +21,13 @@
 //! follower its current prediction (no term while undecided).
 //!
 //! **Policy**: each step, the discrete move with the best one-step objective: minus the
-//! distance to the agent's goal after the move takes effect (MPE moves the position with the
+//! path length around the obstacles ([`path_length`]) to the agent's aim after the move takes
+//! effect (MPE moves the position with the
 //! old velocity first, so a move shows two steps on: `p + v dt + (v (1 - damping) + 5 u dt)
-//! dt`), plus `beta` times the KLG that the agent's `P^i` predicts for that move. A follower's
-//! goal is its predicted target; undecided, it holds still. Ties go to the lower index.
+//! dt`), plus `beta` times the KLG that the agent's `P^i` predicts for that move. The aim is the
+//! agent's goal: the leader's target, a follower's predicted target; undecided, a follower
+//! heads for its best guess, the landmarks weighted by its belief (no legibility term then).
+//! Ties go to the lower index.
 //!
 //! **Neural policies** (DQN, DDPG, TD3): the input is the paper's `[o^i, onehot(g)]`, `g` the
 //! leader's target or an observer's predicted target (zeros while undecided; with
@@ -530,16 +533,49 @@ impl NavAgent {
         Ok(Some(action))
     }
 
-    /// The lookahead policy: the discrete move with the best one-step objective.
+    /// Obstacle `k` relative to this agent in observation `o`.
+    fn obstacle(&self, o: &Observation, k: usize) -> [f64; 2] {
+        let base = 4 + 2 * (self.n_landmarks + k);
+        [Self::value(o, base), Self::value(o, base + 1)]
+    }
+
+    /// Where an agent heads: its goal's landmark, or while undecided its best guess of the
+    /// target, the landmarks weighted by its belief about the agent it recognises (`None`
+    /// for an agent that recognises no one).
+    fn aim(&self, goal: Option<usize>) -> Option<[f64; 2]> {
+        if let Some(g) = goal {
+            return Some(Self::landmark(&self.obs, g));
+        }
+        let (t, _) = *self.targets.first()?;
+        let b = self.beliefs[t]?;
+        let mut p = [0.0; 2];
+        for g in 0..self.n_landmarks {
+            let l = Self::landmark(&self.obs, g);
+            p = [p[0] + b.prob(g) * l[0], p[1] + b.prob(g) * l[1]];
+        }
+        Some(p)
+    }
+
+    /// The lookahead policy: the discrete move with the best one-step objective, the path
+    /// length to the aim around the obstacles (see [`path_length`]) plus beta times the KLG
+    /// of the move.
     fn choose(&mut self, goal: Option<usize>, estimate: Option<&Belief>) -> usize {
-        let Some(g) = goal else { return 0 };
+        let Some(l) = self.aim(goal) else { return 0 };
         let o = &self.obs;
         let v = [Self::value(o, 0), Self::value(o, 1)];
-        let l = Self::landmark(o, g);
+        // obstacles grown by the agent's radius and the contact margin: the agent's centre
+        // must stay out of them
+        let grow = self.config.env.agent_radius + CLEARANCE;
+        let mut obstacles = [([0.0; 2], 0.0); MAX_OBSTACLES];
+        let n_obstacles = self.n_obstacles.min(MAX_OBSTACLES);
+        for (k, ob) in obstacles.iter_mut().enumerate().take(n_obstacles) {
+            *ob = (self.obstacle(o, k), self.config.env.obstacle_radius + grow);
+        }
+        let obstacles = &obstacles[..n_obstacles];
         let keep = 1.0 - mpe::DAMPING;
         let mut directions = [[0.0; 2]; MAX_GOALS];
         self.directions_from(o, [0.0, 0.0], &mut directions);
-        let legible = estimate.is_some() && self.config.beta > 0.0;
+        let legible = estimate.is_some() && goal.is_some() && self.config.beta > 0.0;
         let table = legible.then(|| self.recognizer.table(&directions[..self.n_landmarks]));
         if let Some(t) = table {
             self.own_table = Some(((o.header.episode, o.header.step), t));
@@ -550,8 +586,8 @@ impl NavAgent {
             let u = discrete_control(a).expect("0..5");
             let v1 = [v[0] * keep + u[0] * mpe::SENSITIVITY * mpe::DT, v[1] * keep + u[1] * mpe::SENSITIVITY * mpe::DT];
             let p2 = [v[0] * mpe::DT + v1[0] * mpe::DT, v[1] * mpe::DT + v1[1] * mpe::DT];
-            let mut j = -((l[0] - p2[0]).powi(2) + (l[1] - p2[1]).powi(2)).sqrt();
-            if let (Some(b), Some(table)) = (estimate, &table) {
+            let mut j = -path_length(p2, l, obstacles);
+            if let (Some(b), Some(table), Some(g)) = (estimate, &table, goal) {
                 let mut next = *b;
                 table.likelihoods(a, &mut lik[..self.n_landmarks]);
                 next.update(|g| lik[g]);
@@ -776,6 +812,43 @@ impl Agent for NavAgent {
     }
 }
 
+/// The scripted agents plan around at most this many obstacles (the rest are not seen).
+const MAX_OBSTACLES: usize = 8;
+
+/// Distance kept from an obstacle's edge beyond the agent's radius when planning (MPE's
+/// contact margin is 1e-3; a little more keeps the soft contact force from pushing).
+const CLEARANCE: f64 = 0.02;
+
+/// The length of the shortest path from `p` to `q` that stays out of each disc
+/// `(centre, radius)` it meets, each detour taken on its own: along the tangent from `p`, the
+/// arc and the tangent to `q` (the shortest path around one disc). A point inside a disc
+/// leaves it straight (its tangent is 0 long). Detours around several discs add up; the
+/// obstacles here are few and small, so they rarely overlap.
+pub fn path_length(p: [f64; 2], q: [f64; 2], discs: &[([f64; 2], f64)]) -> f64 {
+    let sub = |a: [f64; 2], b: [f64; 2]| [a[0] - b[0], a[1] - b[1]];
+    let norm = |a: [f64; 2]| (a[0] * a[0] + a[1] * a[1]).sqrt();
+    let d = sub(q, p);
+    let straight = norm(d);
+    let mut extra = 0.0;
+    for &(c, r) in discs {
+        // the segment's nearest point to the centre
+        let t =
+            if straight > 0.0 { ((c[0] - p[0]) * d[0] + (c[1] - p[1]) * d[1]) / (straight * straight) } else { 0.0 };
+        let t = t.clamp(0.0, 1.0);
+        let near = [p[0] + t * d[0], p[1] + t * d[1]];
+        if norm(sub(near, c)) >= r {
+            continue;
+        }
+        let (dp, dq) = (norm(sub(p, c)).max(r), norm(sub(q, c)).max(r));
+        let (tp, tq) = ((dp * dp - r * r).sqrt(), (dq * dq - r * r).sqrt());
+        let (u, w) = (sub(p, c), sub(q, c));
+        let cos = ((u[0] * w[0] + u[1] * w[1]) / (norm(u) * norm(w)).max(f64::MIN_POSITIVE)).clamp(-1.0, 1.0);
+        let arc = (cos.acos() - (r / dp).acos() - (r / dq).acos()).max(0.0);
+        extra += (tp + tq + r * arc - straight).max(0.0);
+    }
+    straight + extra
+}
+
 fn lstm_failed(agent: usize, episode: u64, e: crate::lstm_recognizer::LstmError) -> AgentError {
     AgentError::Learner { agent, episode, message: e.to_string() }
 }
@@ -783,6 +856,22 @@ fn lstm_failed(agent: usize, episode: u64, e: crate::lstm_recognizer::LstmError)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Around a unit disc at the origin from (-2, 0) to (2, 0): two tangents of sqrt(3) and
+    /// the arc between the tangent points, pi - 2 * acos(1/2) = pi/3.
+    #[test]
+    fn path_length_goes_around_a_disc_by_hand() {
+        let disc = [([0.0, 0.0], 1.0)];
+        let want = 2.0 * 3f64.sqrt() + std::f64::consts::PI / 3.0;
+        assert!((path_length([-2.0, 0.0], [2.0, 0.0], &disc) - want).abs() < 1e-12);
+        // a segment that misses the disc is straight, and so is any path without discs
+        assert_eq!(path_length([-2.0, 1.5], [2.0, 1.5], &disc), 4.0);
+        assert_eq!(path_length([0.0, 0.0], [3.0, 4.0], &[]), 5.0);
+        // shorter as the start moves round the disc: the planner's objective has no pit there
+        let a = path_length([-2.0, 0.0], [2.0, 0.0], &disc);
+        let b = path_length([-2.0, 0.3], [2.0, 0.0], &disc);
+        assert!(b < a, "{b} < {a}");
+    }
 
     /// The likelihoods by hand: kappa 1, a target straight along +x.
     #[test]

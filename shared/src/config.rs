@@ -213,8 +213,9 @@ pub enum Method {
     /// SARSA with plan recognition and the legibility reward.
     SarsaMaal,
     /// Simple Navigation without a learner: each agent takes the discrete move with the best
-    /// one-step shaped reward (progress to its goal plus beta times the predicted KLG); a
-    /// follower drives to its predicted target and holds still while undecided.
+    /// one-step shaped reward (progress to its goal around the obstacles plus beta times the
+    /// predicted KLG); a follower drives to its predicted target, and while undecided to its
+    /// best guess (the landmarks weighted by its belief).
     Scripted,
     /// DQN with plan recognition, beta = 0 (both domains).
     Dqn,
@@ -494,6 +495,18 @@ impl EnvKind {
     }
 }
 
+/// When a Simple Navigation team succeeds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SuccessRule {
+    /// Every agent has touched the target by the last step (the default since issue 26: the
+    /// oracle team meets it in nearly every episode).
+    Reached,
+    /// Every agent touches the target at the last step (before issue 26: three agents of
+    /// radius 0.15 push each other off a point, so even the oracle team rarely meets it).
+    AtEnd,
+}
+
 /// Simple Navigation's recognizer for neural learners unless told otherwise.
 const NEURAL_NAV_RECOGNIZER: RecognizerKind = RecognizerKind::Lstm;
 const NEURAL_NAV_RECOGNIZERS: &[RecognizerKind] = &[RecognizerKind::Lstm, RecognizerKind::Boltzmann];
@@ -516,10 +529,16 @@ pub struct EnvConfig {
     pub obstacle_radius: f64,
     /// Everything is placed uniformly in [-arena, arena]^2.
     pub arena: f64,
-    /// Truncation (MPE's `max_cycles`: 25).
-    pub max_steps: u32,
-    /// An agent touches the target within this distance; success = all touch at the last step.
+    /// Truncation; unset, the domain's own ([`EnvConfig::max_steps`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<u32>,
+    /// An agent touches the target within this distance (its radius plus the landmark's).
     pub touch_distance: f64,
+    /// When a Simple Navigation episode succeeds (see [`SuccessRule`]).
+    pub success: SuccessRule,
+    /// Every agent is told the target, not only agent1: the oracle team that the success rule
+    /// is calibrated on (docs/simple-navigation.md). Nothing is left to recognise.
+    pub oracle: bool,
     /// MPE's continuous actions (5 numbers in [0, 1]) instead of the 5 discrete moves.
     pub continuous: bool,
     /// Concentration `kappa` of the goal-directed Boltzmann recognizer:
@@ -542,8 +561,10 @@ impl Default for EnvConfig {
             landmark_radius: 0.05,
             obstacle_radius: 0.2,
             arena: 1.0,
-            max_steps: 25,
+            max_steps: None,
             touch_distance: 0.2,
+            success: SuccessRule::Reached,
+            oracle: false,
             continuous: false,
             kappa: 2.0,
             observes: Default::default(),
@@ -551,7 +572,25 @@ impl Default for EnvConfig {
     }
 }
 
+/// simple-spread's episode length: MPE's `max_cycles` (25), as the EPyMARL benchmark runs it.
+pub const SPREAD_MAX_STEPS: u32 = 25;
+
+/// Simple Navigation's episode length: 40 steps, not `simple_spread`'s 25. With the five
+/// discrete moves (axis-aligned pushes) a diagonal crossing of the arena takes about 23
+/// steps, so at 25 the oracle team (everyone told the target) reached it in 86.6% of episodes,
+/// at 40 in 98.0% (docs/simple-navigation.md).
+pub const NAVIGATION_MAX_STEPS: u32 = 40;
+
 impl EnvConfig {
+    /// The episode length: `max_steps` when set, else the domain's own
+    /// ([`NAVIGATION_MAX_STEPS`], [`SPREAD_MAX_STEPS`]).
+    pub fn max_steps(&self) -> u32 {
+        self.max_steps.unwrap_or(match self.kind {
+            EnvKind::SimpleNavigation => NAVIGATION_MAX_STEPS,
+            _ => SPREAD_MAX_STEPS,
+        })
+    }
+
     /// The name of agent `i` (0-based) in Simple Navigation: `agent1`, `agent2`, ...
     pub fn agent_name(i: usize) -> String {
         format!("agent{}", i + 1)
@@ -605,7 +644,7 @@ impl EnvConfig {
                         format!("must be between 2 and {}, got {}", crate::wire::MAX_AGENTS, self.agents),
                     );
                 }
-                if self.max_steps == 0 {
+                if self.max_steps == Some(0) {
                     return bad("max_steps", "must be at least 1".into());
                 }
                 return Ok(());
@@ -635,7 +674,7 @@ impl EnvConfig {
         if !(self.kappa.is_finite() && self.kappa >= 0.0) {
             return bad("kappa", format!("must be a non-negative number, got {}", self.kappa));
         }
-        if self.max_steps == 0 {
+        if self.max_steps == Some(0) {
             return bad("max_steps", "must be at least 1".into());
         }
         // obstacles must leave room: their total area at most half the arena's

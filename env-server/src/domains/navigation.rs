@@ -11,12 +11,14 @@
 //!   obstacle relative to it, then for every agent it observes (the `[env] observes` graph):
 //!   that agent's relative position, velocity and last unit control.
 //! - reward, shared: `r_t = -(1/N) sum_i |p_i - p_target|`; no termination; truncation at
-//!   `max_steps`. Success: every agent within `touch_distance` of the target at the last step.
+//!   `max_steps`. Success (`success`): every agent has touched the target (within
+//!   `touch_distance`) by the last step, or with `at-end` touches it at the last step.
+//! - with `oracle`, every agent is told the target (the team success is calibrated on).
 //! - at the end the target is revealed to everyone as every agent's true goal.
 
 use rand::Rng as _;
 
-use maal_shared::config::EnvConfig;
+use maal_shared::config::{EnvConfig, SuccessRule};
 use maal_shared::particle::{self as mpe, continuous_control, discrete_control};
 use maal_shared::seeding::Rng;
 use maal_shared::spec::{AgentSpec, EnvSpec, Role, Space};
@@ -65,7 +67,7 @@ pub fn navigation_spec(config: &EnvConfig) -> EnvSpec {
         observes: graph,
         n_cells: 0,
         goal_values: None,
-        max_steps: config.max_steps,
+        max_steps: config.max_steps(),
     }
 }
 
@@ -77,6 +79,8 @@ pub struct SimpleNavigation {
     t: u32,
     done: bool,
     controls: [[f64; 2]; MAX_AGENTS],
+    /// Which agents have touched the target this episode.
+    reached: [bool; MAX_AGENTS],
 }
 
 impl SimpleNavigation {
@@ -94,6 +98,7 @@ impl SimpleNavigation {
             t: 0,
             done: true,
             controls: [[0.0; 2]; MAX_AGENTS],
+            reached: [false; MAX_AGENTS],
         }
     }
 
@@ -156,6 +161,7 @@ impl SimpleNavigation {
         self.t = 0;
         self.done = false;
         self.controls = [[0.0; 2]; MAX_AGENTS];
+        self.reached = [false; MAX_AGENTS];
     }
 
     fn write_obs(&self, obs: &mut Observations) {
@@ -212,7 +218,7 @@ impl SimpleNavigation {
 
 impl Goals for SimpleNavigation {
     fn private_goal(&self, agent: usize) -> Option<usize> {
-        (agent == 0).then_some(self.target)
+        (agent == 0 || self.config.oracle).then_some(self.target)
     }
 
     fn true_goal(&self, _agent: usize) -> Option<usize> {
@@ -255,9 +261,16 @@ impl Environment for SimpleNavigation {
         let dists = &dists[..n];
         let r = -dists.iter().sum::<f64>() / n as f64;
         out.rewards[..n].fill(r);
-        if self.t >= self.config.max_steps {
+        let touch = self.config.touch_distance;
+        for (reached, &d) in self.reached.iter_mut().zip(dists) {
+            *reached |= d < touch;
+        }
+        if self.t >= self.config.max_steps() {
             out.truncated = true;
-            out.success = dists.iter().all(|&d| d < self.config.touch_distance);
+            out.success = match self.config.success {
+                SuccessRule::Reached => self.reached[..n].iter().all(|&r| r),
+                SuccessRule::AtEnd => dists.iter().all(|&d| d < touch),
+            };
         }
         self.done = out.done(n);
         self.write_obs(obs);
@@ -324,25 +337,54 @@ mod tests {
         assert_eq!(o[2], me[0] as f32);
         let mut out = Outcome::default();
         let stay = [ActionData::discrete(0); 3];
-        for t in 1..=c.max_steps {
+        for t in 1..=c.max_steps() {
             env.step(&stay, &mut obs, &mut out).unwrap();
-            assert_eq!(out.truncated, t == c.max_steps);
+            assert_eq!(out.truncated, t == c.max_steps());
         }
         let target = env.landmark(env.target()).pos;
         let want = -env.world.agents().iter().map(|a| distance(a.pos, target)).sum::<f64>() / 3.0;
         assert!((out.rewards[1] - want).abs() < 1e-12);
         assert!(env.step(&stay, &mut obs, &mut out).is_err());
         // everyone on the target at the end: success (small agents, so they do not push apart)
-        let mut env = SimpleNavigation::new(&EnvConfig { agent_radius: 0.02, ..c });
+        let mut env = SimpleNavigation::new(&EnvConfig { agent_radius: 0.02, ..c.clone() });
         env.reset(&mut rng, &mut obs);
         let target = env.landmark(env.target()).pos;
         for i in 0..3 {
             env.world.bodies[i].pos = [target[0] + 0.05 * i as f64, target[1]];
         }
-        for _ in 0..c.max_steps {
+        for _ in 0..c.max_steps() {
             env.step(&stay, &mut obs, &mut out).unwrap();
         }
         assert!(out.success && out.truncated);
+    }
+
+    /// `reached`: every agent touched the target at some step; `at-end`: at the last step.
+    /// `oracle`: every agent is told the target.
+    #[test]
+    fn the_success_rules_and_the_oracle() {
+        let mut obs = Observations::for_spec(&navigation_spec(&config()));
+        let mut out = Outcome::default();
+        for (rule, want) in [(SuccessRule::Reached, true), (SuccessRule::AtEnd, false)] {
+            let mut env = SimpleNavigation::new(&EnvConfig { success: rule, max_steps: Some(3), ..config() });
+            env.reset(&mut env_rng(1), &mut obs);
+            let target = env.landmark(env.target()).pos;
+            // agent i is put on the target before step i + 1 only, away from it otherwise
+            for t in 0..3 {
+                for i in 0..3 {
+                    let on = t == i;
+                    env.world.bodies[i].pos = if on { target } else { [target[0] + 0.5 + 0.4 * i as f64, target[1]] };
+                    env.world.bodies[i].vel = [0.0; 2];
+                }
+                env.step(&[ActionData::discrete(0); 3], &mut obs, &mut out).unwrap();
+            }
+            assert!(out.truncated);
+            assert_eq!(out.success, want, "{rule:?}");
+        }
+        let env = SimpleNavigation::new(&config());
+        assert_eq!((env.private_goal(0).is_some(), env.private_goal(1)), (true, None));
+        let env = SimpleNavigation::new(&EnvConfig { oracle: true, ..config() });
+        assert!((0..3).all(|i| env.private_goal(i) == Some(env.target())));
+        assert_eq!(config().max_steps(), maal_shared::config::NAVIGATION_MAX_STEPS);
     }
 
     #[test]

@@ -39,7 +39,7 @@ pub fn spread_spec(config: &EnvConfig) -> EnvSpec {
         observes: (0..n).map(|i| (0..n).filter(|&j| j != i).collect()).collect(),
         n_cells: 0,
         goal_values: None,
-        max_steps: config.max_steps,
+        max_steps: config.max_steps(),
     }
 }
 
@@ -126,7 +126,7 @@ impl Environment for SpreadEnv {
         self.t += 1;
         *out = Outcome::default();
         self.scenario.rewards(&mut out.rewards[..n]);
-        out.truncated = self.t >= self.config.max_steps;
+        out.truncated = self.t >= self.config.max_steps();
         self.done = out.done(n);
         self.write_obs(obs);
         Ok(())
