@@ -255,10 +255,11 @@ fn render_reproduces_an_episode_and_draws_it() {
     let ep = maal::render_navigation::reproduce(&run, 41).unwrap();
     let row = &maal_shared::rundir::read_metrics(&run.join("metrics.csv")).unwrap()[41];
     assert_eq!(ep.returns, row.returns);
-    assert_eq!(ep.positions.len(), 26);
+    let steps = maal_shared::config::NAVIGATION_MAX_STEPS as usize;
+    assert_eq!(ep.positions.len(), steps + 1);
     for (k, &(_, _, from)) in ep.recognised_from.iter().enumerate() {
         let p = row.pairs[k];
-        assert_eq!(from, p.correct.then(|| (p.ptr * 25.0).round() as usize), "pair {k}: {p:?}");
+        assert_eq!(from, p.correct.then(|| (p.ptr * steps as f64).round() as usize), "pair {k}: {p:?}");
     }
     let o = maal(&["render", "--run", run.to_str().unwrap(), "--episode", "60"]);
     assert!(!o.status.success() && text(&o).contains("has 60 episodes"), "{}", text(&o));
