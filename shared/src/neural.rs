@@ -59,7 +59,7 @@ pub struct DqnConfig {
     pub exploration_steps: u64,
     /// The TD loss: `mse` (CleanRL's `dqn.py`, the default) or `huber` (delta 1). Huber was
     /// the default until CartPole showed what it costs (docs/control.md): near CleanRL's
-    /// settings, 0 of 6 runs kept balancing with Huber and 10 of 10 learned to with MSE. It
+    /// settings, 0 of 6 runs kept balancing with Huber and 11 of 11 learned to with MSE. It
     /// caps every TD error's gradient at one, so the few transitions that end an episode, whose
     /// errors are the largest and say which action fails, weigh no more than any other.
     pub loss: TdLoss,
