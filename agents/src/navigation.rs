@@ -822,8 +822,12 @@ const CLEARANCE: f64 = 0.02;
 /// The length of the shortest path from `p` to `q` that stays out of each disc
 /// `(centre, radius)` it meets, each detour taken on its own: along the tangent from `p`, the
 /// arc and the tangent to `q` (the shortest path around one disc). A point inside a disc
-/// leaves it straight (its tangent is 0 long). Detours around several discs add up; the
-/// obstacles here are few and small, so they rarely overlap.
+/// leaves it straight (its tangent is 0 long). Detours around several discs add up, which is
+/// the shortest path when the discs do not overlap. Grown by the agent's radius, two obstacles
+/// overlap when their centres are within 0.74, and then each detour is taken alone, which can
+/// aim into the gap between them. Merging overlapping discs into the one that holds both
+/// was tried and did worse (the oracle team's success fell from 0.975 to 0.921: a merged disc
+/// can hold the target, and an aim inside a disc is approached only to its edge).
 pub fn path_length(p: [f64; 2], q: [f64; 2], discs: &[([f64; 2], f64)]) -> f64 {
     let sub = |a: [f64; 2], b: [f64; 2]| [a[0] - b[0], a[1] - b[1]];
     let norm = |a: [f64; 2]| (a[0] * a[0] + a[1] * a[1]).sqrt();

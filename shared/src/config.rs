@@ -577,8 +577,8 @@ pub const SPREAD_MAX_STEPS: u32 = 25;
 
 /// Simple Navigation's episode length: 40 steps, not `simple_spread`'s 25. With the five
 /// discrete moves (axis-aligned pushes) a diagonal crossing of the arena takes about 23
-/// steps, so at 25 the oracle team (everyone told the target) reached it in 86.6% of episodes,
-/// at 40 in 98.0% (docs/simple-navigation.md).
+/// steps, so at 25 the oracle team (everyone told the target) reached it in 85.9% of episodes,
+/// at 40 in 97.5% (experiments/navigation-success.toml, docs/simple-navigation.md).
 pub const NAVIGATION_MAX_STEPS: u32 = 40;
 
 impl EnvConfig {
@@ -1007,8 +1007,14 @@ impl TrainConfig {
         self.method.is_none_or(|m| m.is_maal())
     }
 
+    /// The config as a run directory keeps it: every number resolved, the domain's episode
+    /// length included.
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("a config always serialises")
+        let mut resolved = self.clone();
+        if resolved.env.kind != EnvKind::Maze {
+            resolved.env.max_steps = Some(resolved.env.max_steps());
+        }
+        toml::to_string_pretty(&resolved).expect("a config always serialises")
     }
 
     /// Check value ranges; the message names the offending key.

@@ -5,8 +5,8 @@
 //!
 //! Sources: CleanRL's `dqn.py`, `ddpg_continuous_action.py` and `td3_continuous_action.py`
 //! (vwxyzjn/cleanrl), and the paper's Simple Navigation section for the recognizer. CleanRL's
-//! TD3/DDPG runs are 1M steps, which is Simple Navigation's 40k episodes of 25 steps, so their
-//! schedules apply as they are. Where we depart, it is said at the field, with the measurement
+//! TD3/DDPG runs are 1M steps, which was Simple Navigation's 40k episodes of 25 steps (1.6M
+//! since its episodes last 40), so their schedules apply nearly as they are. Where we depart, it is said at the field, with the measurement
 //! that made us.
 
 use serde::{Deserialize, Serialize};
@@ -35,7 +35,7 @@ pub struct DqnConfig {
     pub start_e: f64,
     pub end_e: f64,
     /// Fraction of the run over which epsilon falls from `start_e` to `end_e`. CleanRL: 0.5 of
-    /// the steps; here counted in episodes (Simple Navigation's all have 25 steps, so it is the
+    /// the steps; here counted in episodes (Simple Navigation's all have the same length, so it is the
     /// same schedule; the maze's vary, and an episode-based schedule keeps resumes exact).
     pub exploration_fraction: f64,
     /// Environment steps before the first update. CleanRL: 10,000; here 1,000 (the maze's
@@ -153,7 +153,8 @@ pub struct Td3Config {
     pub batch_size: usize,
     /// Standard deviation of the Gaussian exploration noise. CleanRL: 0.1.
     pub exploration_noise: f64,
-    /// Steps of uniform random actions before learning. CleanRL: 25,000 (1,000 episodes).
+    /// Steps of uniform random actions before learning. CleanRL: 25,000 (625 episodes of Simple
+    /// Navigation).
     pub learning_starts: u64,
     /// Environment steps between critic updates. CleanRL: 1 (an update every step); here 8.
     /// Measured on this machine, three agents of 64-64 networks: batch 256 every 4 steps ran

@@ -204,8 +204,9 @@ impl Environment for CartPole {
         *out = Outcome::default();
         out.rewards[0] = 1.0;
         out.terminated[0] = fell;
-        out.truncated = !fell && self.t >= cp::MAX_STEPS;
-        out.success = out.truncated;
+        // Gymnasium's TimeLimit truncates at step 500 whether or not the pole fell on it
+        out.truncated = self.t >= cp::MAX_STEPS;
+        out.success = !fell && out.truncated;
         self.done = out.done(1);
         self.observation(obs.agent_mut(0));
         Ok(())
@@ -492,6 +493,15 @@ mod tests {
             }
         }
         assert_eq!((t, out.truncated, out.terminated[0], out.success), (500, true, false, true));
+        // a fall on the last step is both terminated and truncated, as under Gymnasium's TimeLimit
+        c.reset(&mut env_rng(0), &mut obs);
+        for _ in 0..499 {
+            let [_, _, th, thd] = c.state;
+            c.step(&[ActionData::discrete((th + 0.5 * thd > 0.0) as usize)], &mut obs, &mut out).unwrap();
+        }
+        c.state[2] = 0.3;
+        c.step(&[ActionData::discrete(1)], &mut obs, &mut out).unwrap();
+        assert_eq!((out.truncated, out.terminated[0], out.success), (true, true, false));
         assert!(matches!(c.step(&[ActionData::discrete(0)], &mut obs, &mut out), Err(EnvError::EpisodeOver)));
 
         let mut p = Pendulum::new();
