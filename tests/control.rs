@@ -155,6 +155,8 @@ fn bad_control_configs_are_refused_by_name() {
     assert!(o.status.success(), "{}", common::text(&o));
     let cfg = TrainConfig::from_toml_file(&out.join("config.toml")).unwrap();
     assert_eq!((cfg.env.kind, cfg.method, cfg.beta), (EnvKind::Pendulum, Some(Method::Td3), 0.0));
+    // Gymnasium's time limit is the domain's own: the run's config holds no episode length
+    assert_eq!(cfg.env.max_steps, None);
 }
 
 /// Gymnasium's own trajectories, replayed through the CLI.

@@ -1011,7 +1011,8 @@ impl TrainConfig {
     /// length included.
     pub fn to_toml(&self) -> String {
         let mut resolved = self.clone();
-        if resolved.env.kind != EnvKind::Maze {
+        // the particle domains read it; the maze's is `rules.max_steps`, Gymnasium's are fixed
+        if matches!(resolved.env.kind, EnvKind::SimpleNavigation | EnvKind::SimpleSpread) {
             resolved.env.max_steps = Some(resolved.env.max_steps());
         }
         toml::to_string_pretty(&resolved).expect("a config always serialises")
@@ -1273,6 +1274,18 @@ mod tests {
         let c = TrainConfig { beta: 0.1, pi: PiMode::Centralized, ..Default::default() };
         let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
         assert_eq!(back, c);
+    }
+
+    /// A run's config.toml holds the episode length the particle domains read, resolved.
+    #[test]
+    fn the_written_config_holds_the_resolved_episode_length() {
+        let mut c = TrainConfig::for_method(Method::Scripted);
+        c.env.kind = EnvKind::SimpleNavigation;
+        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back.env.max_steps, Some(NAVIGATION_MAX_STEPS));
+        assert_eq!(back.env.max_steps(), c.env.max_steps());
+        c.env.kind = EnvKind::Cartpole;
+        assert!(!c.to_toml().contains("max_steps = 25"));
     }
 
     #[test]
