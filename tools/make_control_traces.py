@@ -33,21 +33,16 @@ REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_OUT = os.path.join(REPO_ROOT, "tests", "fixtures", "control")
 
 
-def cartpole_episode(seed: int, balance: bool) -> dict:
-    env = gym.make("CartPole-v1")
+def record(env_id: str, seed: int, act) -> dict:
+    """One episode of `env_id` reset with `seed`, stepped with `act(state)` until it ends."""
+    env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
-    rng = np.random.default_rng(1000 + seed)
-    initial = [float(v) for v in env.unwrapped.state]
-    ep = {"initial_state": initial, "initial_obs": [float(v) for v in obs], "actions": [], "states": [],
-          "obs": [], "rewards": [], "terminated": [], "truncated": []}
+    ep = {"initial_state": [float(v) for v in env.unwrapped.state], "initial_obs": [float(v) for v in obs],
+          "actions": [], "states": [], "obs": [], "rewards": [], "terminated": [], "truncated": []}
     while True:
-        x, x_dot, th, th_dot = env.unwrapped.state
-        if balance and rng.random() > 0.1:
-            a = int(th + 0.5 * th_dot + 0.01 * x + 0.05 * x_dot > 0)
-        else:
-            a = int(rng.integers(0, 2))
+        a = act(env.unwrapped.state)
         obs, r, term, trunc, _ = env.step(a)
-        ep["actions"].append(a)
+        ep["actions"].append(a if isinstance(a, int) else [float(a[0])])
         ep["states"].append([float(v) for v in env.unwrapped.state])
         ep["obs"].append([float(v) for v in obs])
         ep["rewards"].append(float(r))
@@ -55,30 +50,30 @@ def cartpole_episode(seed: int, balance: bool) -> dict:
         ep["truncated"].append(bool(trunc))
         if term or trunc:
             return ep
+
+
+def cartpole_episode(seed: int, balance: bool) -> dict:
+    rng = np.random.default_rng(1000 + seed)
+
+    def act(state):
+        x, x_dot, th, th_dot = state
+        if balance and rng.random() > 0.1:
+            return int(th + 0.5 * th_dot + 0.01 * x + 0.05 * x_dot > 0)
+        return int(rng.integers(0, 2))
+
+    return record("CartPole-v1", seed, act)
 
 
 def pendulum_episode(seed: int, swing: bool) -> dict:
-    env = gym.make("Pendulum-v1")
-    obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(2000 + seed)
-    initial = [float(v) for v in env.unwrapped.state]
-    ep = {"initial_state": initial, "initial_obs": [float(v) for v in obs], "actions": [], "states": [],
-          "obs": [], "rewards": [], "terminated": [], "truncated": []}
-    while True:
-        th, th_dot = env.unwrapped.state
+
+    def act(state):
+        th, th_dot = state
         if swing:
-            u = np.array([2.0 if th_dot >= 0 else -2.0], dtype=np.float32)
-        else:
-            u = rng.uniform(-2.5, 2.5, size=(1,)).astype(np.float32)
-        obs, r, term, trunc, _ = env.step(u)
-        ep["actions"].append([float(u[0])])
-        ep["states"].append([float(v) for v in env.unwrapped.state])
-        ep["obs"].append([float(v) for v in obs])
-        ep["rewards"].append(float(r))
-        ep["terminated"].append(bool(term))
-        ep["truncated"].append(bool(trunc))
-        if term or trunc:
-            return ep
+            return np.array([2.0 if th_dot >= 0 else -2.0], dtype=np.float32)
+        return rng.uniform(-2.5, 2.5, size=(1,)).astype(np.float32)
+
+    return record("Pendulum-v1", seed, act)
 
 
 def main() -> None:

@@ -72,16 +72,23 @@ impl Outcome {
     }
 }
 
-/// A domain's goals, for the session, the metrics and the oracle.
+/// A domain's goals, for the session, the metrics and the oracle. A domain without goals
+/// (simple-spread, CartPole, Pendulum) keeps the defaults: no goal, no oracle.
 pub trait Goals {
     /// The goal agent `i` is told (the leader's private goal; `None` for the others).
-    fn private_goal(&self, agent: usize) -> Option<usize>;
+    fn private_goal(&self, _agent: usize) -> Option<usize> {
+        None
+    }
     /// The goal agent `i`'s behaviour should be recognised as (what its observers are scored
     /// against, revealed to everyone at the episode's end): the leader's goal in the maze, the
     /// team's target for every agent in Simple Navigation.
-    fn true_goal(&self, agent: usize) -> Option<usize>;
+    fn true_goal(&self, _agent: usize) -> Option<usize> {
+        None
+    }
     /// The oracle team's completion time of the current episode, where the domain knows it.
-    fn oracle_steps(&self) -> Option<u32>;
+    fn oracle_steps(&self) -> Option<u32> {
+        None
+    }
 }
 
 /// A multi-agent domain with private goals.

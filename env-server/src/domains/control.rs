@@ -162,17 +162,7 @@ impl CartPole {
     }
 }
 
-impl Goals for CartPole {
-    fn private_goal(&self, _agent: usize) -> Option<usize> {
-        None
-    }
-    fn true_goal(&self, _agent: usize) -> Option<usize> {
-        None
-    }
-    fn oracle_steps(&self) -> Option<u32> {
-        None
-    }
-}
+impl Goals for CartPole {}
 
 fn bad_action(spec: &EnvSpec, a: &ActionData) -> EnvError {
     EnvError::BadAction { agent: 0, name: AGENT.into(), action: *a, space: spec.agents[0].action.describe() }
@@ -266,17 +256,7 @@ impl Pendulum {
     }
 }
 
-impl Goals for Pendulum {
-    fn private_goal(&self, _agent: usize) -> Option<usize> {
-        None
-    }
-    fn true_goal(&self, _agent: usize) -> Option<usize> {
-        None
-    }
-    fn oracle_steps(&self) -> Option<u32> {
-        None
-    }
-}
+impl Goals for Pendulum {}
 
 impl Environment for Pendulum {
     fn spec(&self) -> &EnvSpec {

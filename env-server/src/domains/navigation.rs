@@ -224,10 +224,6 @@ impl Goals for SimpleNavigation {
     fn true_goal(&self, _agent: usize) -> Option<usize> {
         Some(self.target)
     }
-
-    fn oracle_steps(&self) -> Option<u32> {
-        None
-    }
 }
 
 impl Environment for SimpleNavigation {

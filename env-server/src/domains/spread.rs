@@ -71,17 +71,7 @@ impl SpreadEnv {
     }
 }
 
-impl Goals for SpreadEnv {
-    fn private_goal(&self, _agent: usize) -> Option<usize> {
-        None
-    }
-    fn true_goal(&self, _agent: usize) -> Option<usize> {
-        None
-    }
-    fn oracle_steps(&self) -> Option<u32> {
-        None
-    }
-}
+impl Goals for SpreadEnv {}
 
 impl Environment for SpreadEnv {
     fn spec(&self) -> &EnvSpec {
