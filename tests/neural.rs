@@ -128,6 +128,35 @@ fn dqn_learns_the_tiny_maze_and_ddpg_closes_in_on_the_target() {
     assert!(learnt > random + 0.1, "ddpg-maal score: random {random:.3}, after 600 episodes {learnt:.3}");
 }
 
+/// The learned leader heads for its target on the domain's defaults (each agent rewarded with
+/// its own distance), and does not under the team's shared reward that it had before issue 26
+/// (docs/simple-navigation.md, "Learned teams"): the `reached_agent1` and
+/// `final_distance_agent1` columns of the last 400 of 2,000 episodes.
+#[test]
+fn the_learned_leader_reaches_its_target_on_its_own_reward() {
+    let tmp = tempfile::tempdir().unwrap();
+    let body = "algorithm = \"ddpg\"\nbeta = 0.0\nrecognizer = \"boltzmann\"\n[env]\nkind = \"simple-navigation\"\n\
+                continuous = true\nREWARD\n[ddpg]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\n\
+                train_frequency = 2\n";
+    let mut leader = Vec::new();
+    for reward in ["own", "team"] {
+        let p = config_file(tmp.path(), reward, &body.replace("REWARD", &format!("reward = \"{reward}\"")));
+        let mut c = TrainConfig::from_toml_file(&p).unwrap();
+        c.episodes = 2000;
+        let out = tmp.path().join(reward);
+        train_in_process(&c, &out, &SessionOptions { quiet: true, ..Default::default() }).unwrap();
+        let m = read(&out.join("metrics.csv"));
+        leader.push((
+            window_mean(&m, "reached_agent1", 1200..1500),
+            window_mean(&m, "final_distance_agent1", 1200..1500),
+        ));
+    }
+    let ((own, own_d), (team, team_d)) = (leader[0], leader[1]);
+    let both = format!("own reward: touched in {own:.2}, ended {own_d:.2} away; team: {team:.2}, {team_d:.2}");
+    assert!(own >= 0.5 && own_d < 0.4, "{both}");
+    assert!(own > team + 0.25, "{both}");
+}
+
 #[test]
 fn bad_neural_input_is_named() {
     let tmp = tempfile::tempdir().unwrap();

@@ -23,6 +23,7 @@ fn row(episode: u64, success: bool, ret: f64, pcr: f64, ptr: f64) -> EpisodeMetr
         shaped_returns: vec![ret, ret],
         score: None,
         pairs: Vec::new(),
+        arrivals: Vec::new(),
     }
 }
 

@@ -24,16 +24,17 @@ fn the_bundled_quick_sweep_expands_to_the_papers_grid() {
     assert!(runs.iter().all(|r| r.config.episodes == 100_000));
     let lfm = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/lfm.toml")).unwrap();
     assert_eq!(lfm.len(), 5 * (1 + 1 + 6 + 6));
-    // the Simple Navigation study, and its recognizer comparison, whose LSTM runs are the study's
+    // the Simple Navigation study, and its recognizer comparison, whose Boltzmann runs are the
+    // study's (the neural learners' default recognizer since issue 26)
     let sn = expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/simple-navigation.toml")).unwrap();
     assert_eq!(sn.len(), 6 * 5);
-    assert!(sn.iter().all(|r| r.config.episodes == 40_000 && r.config.recognizer.name() == "lstm"));
+    assert!(sn.iter().all(|r| r.config.episodes == 40_000 && r.config.recognizer.name() == "boltzmann"));
     let rec =
         expand(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/simple-navigation-recognizers.toml")).unwrap();
     assert_eq!(rec.len(), 2 * 5);
-    let lstm_runs: Vec<_> = rec.iter().filter(|r| r.config.recognizer.name() == "lstm").collect();
-    assert_eq!(lstm_runs.len(), 5);
-    assert!(lstm_runs.iter().all(|r| sn.iter().any(|s| s.name == r.name && s.config == r.config)));
+    let shared: Vec<_> = rec.iter().filter(|r| r.config.recognizer.name() == "boltzmann").collect();
+    assert_eq!(shared.len(), 5);
+    assert!(shared.iter().all(|r| sn.iter().any(|s| s.name == r.name && s.config == r.config)));
     // the baselines' studies and their quick variants: every baseline is a centralized trainer
     // named without beta or P^i, and runs at the paper's episode counts
     for (file, runs, episodes) in [

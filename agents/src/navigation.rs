@@ -289,7 +289,8 @@ impl NavAgent {
         let continuous = matches!(spec.agents[id].action, Space::Box { .. });
         let obs_dim = spec.agents[id].observation.dim();
         let has_goal_input = spec.has_private_goal(id) || config.recognition_in_policy;
-        let input_dim = obs_dim + if has_goal_input { n_goals } else { 0 };
+        let aim_input = if config.policy_input == PolicyInput::Aim { 2 } else { 0 };
+        let input_dim = obs_dim + if has_goal_input { n_goals + aim_input } else { 0 };
         let learner = match config.algorithm {
             Algorithm::Dqn if continuous => {
                 return Err(unsupported("dqn needs discrete actions (env.continuous = false)"));
@@ -396,7 +397,8 @@ impl NavAgent {
         let mut x = Vec::with_capacity(2 * self.n_landmarks + 4);
         for g in 0..self.n_landmarks {
             let l = Self::landmark(o, g);
-            x.extend([(l[0] - from[0]) as F, (l[1] - from[1]) as F]);
+            let d = [l[0] - from[0], l[1] - from[1]];
+            x.extend([d[0] as F, d[1] as F]);
         }
         x.extend([vel[0] as F, vel[1] as F, u[0] as F, u[1] as F]);
         x
@@ -485,6 +487,10 @@ impl NavAgent {
                         self.input[start + g] = 1.0;
                     }
                 }
+            }
+            if self.config.policy_input == PolicyInput::Aim {
+                let l = self.aim(goal).unwrap_or([0.0; 2]);
+                self.input.extend([l[0] as F, l[1] as F]);
             }
         }
     }

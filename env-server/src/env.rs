@@ -9,6 +9,7 @@
 //! only). An environment never writes protocol headers: the session turns observations and
 //! outcomes into wire messages.
 
+use maal_shared::metrics::Arrival;
 use maal_shared::seeding::Rng;
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, MAX_AGENTS};
@@ -87,6 +88,11 @@ pub trait Goals {
     }
     /// The oracle team's completion time of the current episode, where the domain knows it.
     fn oracle_steps(&self) -> Option<u32> {
+        None
+    }
+    /// Where agent `i` stands relative to the place it heads for, read after the episode's
+    /// last step (Simple Navigation's target; `None` where the domain has no such place).
+    fn arrival(&self, _agent: usize) -> Option<Arrival> {
         None
     }
 }

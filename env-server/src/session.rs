@@ -346,6 +346,8 @@ struct Player {
     measure: bool,
     wants_state: bool,
     state: Vec<f32>,
+    /// The domain's layout has per-agent arrival columns.
+    arrivals: bool,
 }
 
 impl Player {
@@ -363,6 +365,7 @@ impl Player {
             measure,
             wants_state,
             state: Vec::new(),
+            arrivals: MetricsLayout::of(spec).arrivals,
         }
     }
 
@@ -408,7 +411,11 @@ impl Player {
             write_wire_observations(env, e, t, &self.env_obs, &outcome, &self.actions, &mut self.obs[..n]);
             self.obs[..n].iter_mut().for_each(|o| o.flags |= flag);
         }
-        Ok((self.recorder.finish(e, t, &self.obs[0], env.oracle_steps()), t))
+        let mut m = self.recorder.finish(e, t, &self.obs[0], env.oracle_steps());
+        if self.arrivals {
+            m.arrivals.extend((0..n).filter_map(|i| env.arrival(i)));
+        }
+        Ok((m, t))
     }
 }
 

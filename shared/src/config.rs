@@ -460,8 +460,9 @@ impl EnvKind {
     }
 
     /// The recognizer this domain gives `algorithm` unless told otherwise: the maze's Dirichlet
-    /// counts; on Simple Navigation the Boltzmann model for the scripted agents (their lookahead
-    /// predicts KLG with it) and the paper's LSTM for the neural learners.
+    /// counts; on Simple Navigation the Boltzmann model, for the scripted agents (their lookahead
+    /// predicts KLG with it) and, since issue 26, for the neural learners too: the paper's LSTM
+    /// (`recognizer = "lstm"`) read the learned leader worse (docs/simple-navigation.md).
     pub fn default_recognizer(self, algorithm: Algorithm) -> RecognizerKind {
         match self {
             EnvKind::Maze => RecognizerKind::Dirichlet,
@@ -507,8 +508,20 @@ pub enum SuccessRule {
     AtEnd,
 }
 
+/// What each Simple Navigation agent is rewarded with at a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NavReward {
+    /// Its own distance to the target, `-|p_i - p_target|` (the default since issue 26). The
+    /// mean over the agents is the team reward, so the score is the same under both.
+    Own,
+    /// The team's, `-(1/n) sum_j |p_j - p_target|`, the same for every agent (before issue 26:
+    /// independent learners could not tell their own part of it, docs/simple-navigation.md).
+    Team,
+}
+
 /// Simple Navigation's recognizer for neural learners unless told otherwise.
-const NEURAL_NAV_RECOGNIZER: RecognizerKind = RecognizerKind::Lstm;
+const NEURAL_NAV_RECOGNIZER: RecognizerKind = RecognizerKind::Boltzmann;
 const NEURAL_NAV_RECOGNIZERS: &[RecognizerKind] = &[RecognizerKind::Lstm, RecognizerKind::Boltzmann];
 
 /// `[env]`: the domain, and every constant of Simple Navigation (ignored by the maze).
@@ -539,6 +552,12 @@ pub struct EnvConfig {
     /// Every agent is told the target, not only agent1: the oracle team that the success rule
     /// is calibrated on (docs/simple-navigation.md). Nothing is left to recognise.
     pub oracle: bool,
+    /// Simple Navigation's reward (see [`NavReward`]).
+    pub reward: NavReward,
+    /// Agents push each other on contact (MPE's rule). Off by default since issue 26: the first
+    /// agent on the target kept the others more than 0.2 from it (two discs of radius 0.15),
+    /// so learned teams could not all touch it. Obstacles push agents either way.
+    pub agent_contacts: bool,
     /// MPE's continuous actions (5 numbers in [0, 1]) instead of the 5 discrete moves.
     pub continuous: bool,
     /// Concentration `kappa` of the goal-directed Boltzmann recognizer:
@@ -565,6 +584,8 @@ impl Default for EnvConfig {
             touch_distance: 0.2,
             success: SuccessRule::Reached,
             oracle: false,
+            reward: NavReward::Own,
+            agent_contacts: false,
             continuous: false,
             kappa: 2.0,
             observes: Default::default(),
@@ -812,7 +833,7 @@ impl Default for TrainConfig {
             eval_every: 0,
             eval_episodes: 20,
             step_timeout: 30.0,
-            policy_input: PolicyInput::OneHot,
+            policy_input: PolicyInput::Aim,
             dqn: DqnConfig::default(),
             ddpg: Td3Config::ddpg(),
             td3: Td3Config::default(),
@@ -1323,14 +1344,27 @@ mod tests {
             ("landmarks = 1\n", 5, "env.landmarks: must be between 2"),
             ("obstacles = 40\nobstacle_radius = 0.3\n", 5, "cannot be placed"),
             ("[env.observes]\nagent1 = [\"agent2\"]\nagent2 = [\"agent7\"]\n", 7, "agent2 observes \"agent7\""),
+            ("reward = \"shared\"\n", 5, "unknown variant `shared`, expected `own` or `team`"),
+            ("agent_contacts = 1\n", 5, "agent_contacts"),
         ] {
             std::fs::write(&p, format!("{head}{body}")).unwrap();
             let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
-            assert!(e.contains(&format!("nav.toml:{line}:")) && e.contains(want), "{e}");
+            let at = e.contains(&format!("nav.toml:{line}:"))
+                || e.contains(&format!("nav.toml: TOML parse error at line {line}"));
+            assert!(at && e.contains(want), "{e}");
         }
         std::fs::write(&p, head).unwrap();
         let c = TrainConfig::from_toml_file(&p).unwrap();
         assert_eq!(c.env.observation_graph().unwrap(), vec![vec![1, 2], vec![0], vec![1]]);
+        // the defaults since issue 26, and the domain before it
+        assert_eq!((c.env.reward, c.env.agent_contacts, c.policy_input), (NavReward::Own, false, PolicyInput::Aim));
+        let before = "reward = \"team\"\nagent_contacts = true\n";
+        std::fs::write(&p, format!("policy_input = \"one-hot\"\n{head}{before}")).unwrap();
+        let c = TrainConfig::from_toml_file(&p).unwrap();
+        assert_eq!((c.env.reward, c.env.agent_contacts, c.policy_input), (NavReward::Team, true, PolicyInput::OneHot));
+        std::fs::write(&p, format!("policy_input = \"position\"\n{head}")).unwrap();
+        let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
+        assert!(e.contains("line 1") && e.contains("expected one of `one-hot`, `belief`, `aim`"), "{e}");
         std::fs::write(&p, "method = \"ql\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
         let e = TrainConfig::from_toml_file(&p).unwrap_err().to_string();
         assert!(e.contains("nav.toml:1:") && e.contains("tabular"), "{e}");

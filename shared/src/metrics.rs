@@ -45,6 +45,19 @@ pub struct EpisodeMetrics {
     /// Per (observer, target) pair, in the spec's recognition order, where the domain keeps
     /// them (Simple Navigation; empty for the maze, whose `ptr` is already per pair).
     pub pairs: Vec<PairOutcome>,
+    /// Per agent, in spec order, where the domain has a place every agent heads for (Simple
+    /// Navigation's target): how far it ended from it and whether it ever touched it. Empty
+    /// elsewhere.
+    pub arrivals: Vec<Arrival>,
+}
+
+/// Where one agent ended its episode relative to the place it heads for.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Arrival {
+    /// Distance from the agent's centre to the target at the last step.
+    pub final_distance: f64,
+    /// The agent came within the domain's touch distance at some step.
+    pub reached: bool,
 }
 
 /// PTR and final correctness of one (observer, target) pair in one episode.
@@ -68,6 +81,8 @@ pub struct MetricsLayout {
     pub step_score: bool,
     /// `(observer, target)` names of the pairs with their own columns.
     pub pair_names: Vec<(String, String)>,
+    /// `final_distance_<agent>` and `reached_<agent>` columns (Simple Navigation).
+    pub arrivals: bool,
 }
 
 impl MetricsLayout {
@@ -82,6 +97,7 @@ impl MetricsLayout {
         MetricsLayout {
             step_score: true,
             pair_names: spec.recognition.iter().map(|&(o, t)| (name(o), name(t))).collect(),
+            arrivals: spec.domain == "simple-navigation",
         }
     }
 }
@@ -255,6 +271,7 @@ impl EpisodeRecorder {
             shaped_returns: self.shaped[..self.n_agents].to_vec(),
             score,
             pairs,
+            arrivals: Vec::new(),
         }
     }
 }
@@ -492,6 +509,7 @@ mod tests {
             shaped_returns: vec![1.5, 0.5],
             score: None,
             pairs: Vec::new(),
+            arrivals: Vec::new(),
         }
     }
 

@@ -275,6 +275,10 @@ pub enum PolicyInput {
     OneHot,
     /// The belief vector itself for an observer (the leader still gets its one-hot target).
     Belief,
+    /// `onehot(g)` and then where the agent heads, relative to it (2 numbers): the target
+    /// landmark's position for the leader and for a decided observer, the landmarks weighted
+    /// by its belief while undecided (the scripted agents' aim).
+    Aim,
 }
 
 fn check_common(

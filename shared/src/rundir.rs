@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::metrics::{EpisodeMetrics, MetricsLayout, PairOutcome};
+use crate::metrics::{Arrival, EpisodeMetrics, MetricsLayout, PairOutcome};
 
 /// Version of the checkpoint encoding; bump it when a checkpointed type changes
 /// (2: Q-tables are dense or sparse).
@@ -182,6 +182,10 @@ pub fn metrics_header(agents: &[String], layout: &MetricsLayout) -> Vec<String> 
         h.push(format!("ptr_{o}_on_{t}"));
         h.push(format!("correct_{o}_on_{t}"));
     }
+    if layout.arrivals {
+        h.extend(agents.iter().map(|a| format!("final_distance_{a}")));
+        h.extend(agents.iter().map(|a| format!("reached_{a}")));
+    }
     h
 }
 
@@ -246,6 +250,12 @@ fn metrics_record(m: &EpisodeMetrics, r: &mut Vec<String>) {
     for p in &m.pairs {
         put(r, F(p.ptr));
         put(r, b(p.correct));
+    }
+    for a in &m.arrivals {
+        put(r, F(a.final_distance));
+    }
+    for a in &m.arrivals {
+        put(r, b(a.reached));
     }
     r.truncate(k);
 }
@@ -344,7 +354,10 @@ pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>,
     let score_col = headers.iter().position(|h| h == "score");
     let pair_cols: Vec<usize> =
         headers.iter().enumerate().filter(|(_, h)| h.starts_with("ptr_")).map(|(k, _)| k).collect();
-    let n_fields = 11 + 2 * n_returns + score_col.is_some() as usize + 2 * pair_cols.len();
+    let distance_cols: Vec<usize> =
+        headers.iter().enumerate().filter(|(_, h)| h.starts_with("final_distance_")).map(|(k, _)| k).collect();
+    let n_arrivals = distance_cols.len();
+    let n_fields = 11 + 2 * n_returns + score_col.is_some() as usize + 2 * pair_cols.len() + 2 * n_arrivals;
     let mut rows = Vec::new();
     for (i, rec) in rd.records().enumerate().take(n) {
         let line = i as u64 + 2;
@@ -381,6 +394,10 @@ pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>,
             pairs: pair_cols
                 .iter()
                 .map(|&k| Ok(PairOutcome { ptr: f(k)?, correct: f(k + 1)? != 0.0 }))
+                .collect::<Result<_, RunDirError>>()?,
+            arrivals: distance_cols
+                .iter()
+                .map(|&k| Ok(Arrival { final_distance: f(k)?, reached: f(k + n_arrivals)? != 0.0 }))
                 .collect::<Result<_, RunDirError>>()?,
         });
     }
@@ -488,6 +505,7 @@ mod tests {
             shaped_returns: vec![0.5],
             score: None,
             pairs: Vec::new(),
+            arrivals: Vec::new(),
         };
         let lines = || std::fs::read_to_string(&p).unwrap().lines().count();
         w.append(&row(0)).unwrap();
@@ -517,6 +535,7 @@ mod tests {
             shaped_returns: vec![0.95, 0.8],
             score: None,
             pairs: Vec::new(),
+            arrivals: Vec::new(),
         };
         let names = vec!["leader".to_string(), "follower".to_string()];
         let mut w = MetricsWriter::start(&p, &names, &MetricsLayout::default(), std::slice::from_ref(&m)).unwrap();
@@ -537,6 +556,7 @@ mod tests {
         let layout = MetricsLayout {
             step_score: true,
             pair_names: vec![("a2".into(), "a1".into()), ("a3".into(), "a2".into())],
+            arrivals: false,
         };
         let mut m3 = m;
         m3.score = Some(-0.5);
@@ -551,6 +571,25 @@ mod tests {
                 .ends_with(",score,ptr_a2_on_a1,correct_a2_on_a1,ptr_a3_on_a2,correct_a3_on_a2"),
             "{text}"
         );
-        assert_eq!(read_metrics(&p).unwrap(), vec![m3]);
+        assert_eq!(read_metrics(&p).unwrap(), vec![m3.clone()]);
+
+        // and with each agent's final distance and touch (Simple Navigation)
+        let layout = MetricsLayout { arrivals: true, ..layout };
+        let mut m4 = m3;
+        m4.arrivals =
+            vec![Arrival { final_distance: 0.125, reached: true }, Arrival { final_distance: 1.5, reached: false }];
+        let mut w = MetricsWriter::start(&p, &names, &layout, std::slice::from_ref(&m4)).unwrap();
+        w.flush().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let mut lines = text.lines();
+        let header = lines.next().unwrap();
+        assert!(
+            header.ends_with(
+                ",correct_a3_on_a2,final_distance_leader,final_distance_follower,reached_leader,reached_follower"
+            ),
+            "{text}"
+        );
+        assert!(lines.next().unwrap().ends_with(",0.125,1.5,1,0"), "{text}");
+        assert_eq!(read_metrics(&p).unwrap(), vec![m4]);
     }
 }

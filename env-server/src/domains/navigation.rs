@@ -18,7 +18,8 @@
 
 use rand::Rng as _;
 
-use maal_shared::config::{EnvConfig, SuccessRule};
+use maal_shared::config::{EnvConfig, NavReward, SuccessRule};
+use maal_shared::metrics::Arrival;
 use maal_shared::particle::{self as mpe, continuous_control, discrete_control};
 use maal_shared::seeding::Rng;
 use maal_shared::spec::{AgentSpec, EnvSpec, Role, Space};
@@ -224,6 +225,11 @@ impl Goals for SimpleNavigation {
     fn true_goal(&self, _agent: usize) -> Option<usize> {
         Some(self.target)
     }
+
+    fn arrival(&self, agent: usize) -> Option<Arrival> {
+        let a = self.world.agents().get(agent)?;
+        Some(Arrival { final_distance: distance(a.pos, self.landmark(self.target).pos), reached: self.reached[agent] })
+    }
 }
 
 impl Environment for SimpleNavigation {
@@ -245,7 +251,7 @@ impl Environment for SimpleNavigation {
         for (i, a) in actions.iter().enumerate().take(n) {
             self.controls[i] = self.control_of(i, a)?;
         }
-        self.world.step(&self.controls[..n]);
+        self.world.step_with(&self.controls[..n], self.config.agent_contacts);
         self.t += 1;
         *out = Outcome::default();
         let target = self.landmark(self.target).pos;
@@ -256,7 +262,14 @@ impl Environment for SimpleNavigation {
         }
         let dists = &dists[..n];
         let r = -dists.iter().sum::<f64>() / n as f64;
-        out.rewards[..n].fill(r);
+        match self.config.reward {
+            NavReward::Team => out.rewards[..n].fill(r),
+            NavReward::Own => {
+                for (out, &d) in out.rewards.iter_mut().zip(dists) {
+                    *out = -d;
+                }
+            }
+        }
         let touch = self.config.touch_distance;
         for (reached, &d) in self.reached.iter_mut().zip(dists) {
             *reached |= d < touch;
@@ -338,7 +351,8 @@ mod tests {
             assert_eq!(out.truncated, t == c.max_steps());
         }
         let target = env.landmark(env.target()).pos;
-        let want = -env.world.agents().iter().map(|a| distance(a.pos, target)).sum::<f64>() / 3.0;
+        // the default reward: each agent's own distance
+        let want = -distance(env.world.agents()[1].pos, target);
         assert!((out.rewards[1] - want).abs() < 1e-12);
         assert!(env.step(&stay, &mut obs, &mut out).is_err());
         // everyone on the target at the end: success (small agents, so they do not push apart)
@@ -381,6 +395,64 @@ mod tests {
         let env = SimpleNavigation::new(&EnvConfig { oracle: true, ..config() });
         assert!((0..3).all(|i| env.private_goal(i) == Some(env.target())));
         assert_eq!(config().max_steps(), maal_shared::config::NAVIGATION_MAX_STEPS);
+    }
+
+    /// `reward`: own distance or the team's mean (their mean is the same); `agent_contacts`:
+    /// two overlapping agents push apart only when on, an obstacle pushes either way; the
+    /// arrival read after a step.
+    #[test]
+    fn rewards_contacts_and_arrivals() {
+        let mut obs = Observations::for_spec(&navigation_spec(&config()));
+        let mut out = Outcome::default();
+        let stay = [ActionData::discrete(0); 3];
+        let mut rewards = Vec::new();
+        for reward in [NavReward::Own, NavReward::Team] {
+            let mut env = SimpleNavigation::new(&EnvConfig { reward, ..config() });
+            env.reset(&mut env_rng(2), &mut obs);
+            env.step(&stay, &mut obs, &mut out).unwrap();
+            let target = env.landmark(env.target()).pos;
+            let d: Vec<f64> = env.world.agents().iter().map(|a| distance(a.pos, target)).collect();
+            let r = &out.rewards[..3];
+            match reward {
+                NavReward::Own => (0..3).for_each(|i| assert_eq!(r[i], -d[i])),
+                NavReward::Team => assert!(r.iter().all(|&x| (x + d.iter().sum::<f64>() / 3.0).abs() < 1e-12)),
+            }
+            rewards.push(r.iter().sum::<f64>());
+        }
+        assert!((rewards[0] - rewards[1]).abs() < 1e-12, "the team's mean is the same: {rewards:?}");
+        for contacts in [false, true] {
+            let mut env = SimpleNavigation::new(&EnvConfig { agent_contacts: contacts, ..config() });
+            env.reset(&mut env_rng(3), &mut obs);
+            let far = env.obstacle(0).pos;
+            let free = |env: &SimpleNavigation, p: [f64; 2]| (0..3).all(|k| distance(env.obstacle(k).pos, p) > 0.6);
+            let spot = (0..100)
+                .map(|k| [-0.9 + 0.018 * k as f64, 0.9 - 0.018 * k as f64])
+                .find(|&p| free(&env, p))
+                .expect("a free spot");
+            env.world.bodies[0].pos = spot;
+            env.world.bodies[1].pos = [spot[0] + 0.1, spot[1]];
+            env.world.bodies[2].pos = [far[0] + 0.1, far[1]];
+            for b in &mut env.world.bodies[..3] {
+                b.vel = [0.0; 2];
+            }
+            env.step(&stay, &mut obs, &mut out).unwrap();
+            env.step(&stay, &mut obs, &mut out).unwrap();
+            let moved = env.world.bodies[0].pos != spot;
+            assert_eq!(moved, contacts, "agents push each other only with agent_contacts");
+            assert!(distance(env.world.bodies[2].pos, far) > 0.1 + 1e-9, "the obstacle pushes the agent away");
+            let target = env.landmark(env.target()).pos;
+            let a = env.arrival(1).unwrap();
+            assert_eq!(a.final_distance, distance(env.world.bodies[1].pos, target));
+            assert_eq!(a.reached, env.reached[1]);
+            assert!(env.arrival(3).is_none());
+        }
+        let mut env = SimpleNavigation::new(&config());
+        env.reset(&mut env_rng(3), &mut obs);
+        let target = env.landmark(env.target()).pos;
+        env.world.bodies[1].pos = target;
+        env.step(&stay, &mut obs, &mut out).unwrap();
+        let a = env.arrival(1).unwrap();
+        assert!(a.reached && a.final_distance < 0.2, "{a:?}");
     }
 
     #[test]

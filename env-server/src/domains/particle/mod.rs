@@ -145,6 +145,12 @@ impl World {
     /// One `World.step` with unit controls `controls[i]` for agent `i` (scaled here by the
     /// sensitivity, as `_set_action` does).
     pub fn step(&mut self, controls: &[[f64; 2]]) {
+        self.step_with(controls, true)
+    }
+
+    /// [`World::step`], with the contacts between two agents left out unless `agent_contacts`
+    /// (Simple Navigation's `agent_contacts = false`: agents still meet obstacles).
+    pub fn step_with(&mut self, controls: &[[f64; 2]], agent_contacts: bool) {
         let n = self.bodies.len();
         self.force.clear();
         self.force.resize(n, None);
@@ -157,6 +163,9 @@ impl World {
         }
         for a in 0..n {
             for b in a + 1..n {
+                if b < self.n_agents && !agent_contacts {
+                    continue;
+                }
                 let (ba, bb) = (&self.bodies[a], &self.bodies[b]);
                 let Some(f) = contact_force(&self.physics, ba, bb) else { continue };
                 if ba.movable {
