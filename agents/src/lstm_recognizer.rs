@@ -4,15 +4,23 @@
 //! of revealed episodes (hyperparameters: [`LstmConfig`], the `[lstm]` table).
 //!
 //! **Input.** The paper feeds observer `k`'s observation with agent `j`'s action. We feed the
-//! part of `o^k` that concerns `j`, re-expressed around `j`: every landmark relative to `j`
-//! (`(l_g - p_k) - (p_j - p_k)`, both in `o^k`), `j`'s velocity, and `j`'s control `u` (the
-//! force its action carries), taken from the observation at which `j` acted. These are numbers
-//! `k` has; and `j` can compute the same numbers from its own observation, which is what the
+//! part of `o^k` that concerns `j`, re-expressed around `j` and taken from the observation at
+//! which `j` acted: for every landmark `g`, a few numbers of `j`'s move relative to it (the
+//! caller's choice; Simple Navigation's are in `crate::navigation`). These are numbers `k` has;
+//! and `j` can compute the same numbers from its own observation, which is what the
 //! `observer-model` estimate needs: `j` trains its own copy of the recognizer on its own
 //! moves and revealed target, and reads its estimate `b^{j|k}` off that copy. The belief at
 //! step 0 (no action seen yet) is uniform; step `t` sees the moves `1..=t`.
 //!
-//! **Belief.** `softmax(W h_t + b)` in `f32`, then in `f64` with every entry at least
+//! **One LSTM per landmark, shared** (since issue 26). The same LSTM reads each landmark's
+//! numbers as its own sequence, and a linear head turns its state into that landmark's score:
+//! `logit_g = w . h^g_t + b`. So the recognizer treats the landmarks alike, whatever their
+//! order, as the Boltzmann model does, and every revealed episode trains it on six sequences.
+//! The first version, one LSTM over all landmarks' positions at once with a head per landmark,
+//! had to learn which inputs belong to which output and stayed at chance (cross-entropy ln 6)
+//! for 3,000 Simple Navigation episodes (docs/simple-navigation.md).
+//!
+//! **Belief.** `softmax(logit)` in `f32`, then in `f64` with every entry at least
 //! `1e-6` and renormalised, so that the KL terms stay finite. Until `learning_starts` episodes
 //! have been revealed the belief stays uniform (an untrained network's softmax would be noise
 //! that the legibility reward chases).
@@ -37,7 +45,8 @@ pub enum LstmError {
     Shape { got: usize, expected: usize },
 }
 
-/// The recognizer: the LSTM, its softmax head, Adam, and the revealed episodes it trains on.
+/// The recognizer: the shared LSTM, its score head, Adam, and the revealed episodes it trains
+/// on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LstmRecognizer {
     pub config: LstmConfig,
@@ -46,6 +55,8 @@ pub struct LstmRecognizer {
     lstm_opt: Adam,
     head_opt: Adam,
     n_goals: usize,
+    /// Numbers per landmark and step (the LSTM's input width).
+    features: usize,
     /// Revealed episodes: each a `(steps x inputs)` sequence and its target.
     episodes: Vec<(Vec<F>, usize)>,
     /// Where the next revealed episode goes once the buffer is full.
@@ -55,7 +66,8 @@ pub struct LstmRecognizer {
     pub last_loss: Option<f64>,
 }
 
-/// The running state of one episode: the LSTM's `(h, c)` and the inputs seen so far.
+/// The running state of one episode: the LSTM's `(h, c)` per landmark and the inputs seen so
+/// far.
 #[derive(Debug, Clone)]
 pub struct Track {
     h: Vec<F>,
@@ -67,9 +79,10 @@ pub struct Track {
 }
 
 impl LstmRecognizer {
-    pub fn new<R: Rng + ?Sized>(inputs: usize, n_goals: usize, config: LstmConfig, rng: &mut R) -> Self {
-        let lstm = Lstm::new(inputs, config.hidden, rng);
-        let head = Linear::new(config.hidden, n_goals, rng);
+    /// A recognizer of `n_goals` landmarks reading `features` numbers per landmark and step.
+    pub fn new<R: Rng + ?Sized>(features: usize, n_goals: usize, config: LstmConfig, rng: &mut R) -> Self {
+        let lstm = Lstm::new(features, config.hidden, rng);
+        let head = Linear::new(config.hidden, 1, rng);
         let lr = config.learning_rate as F;
         LstmRecognizer {
             lstm,
@@ -77,6 +90,7 @@ impl LstmRecognizer {
             lstm_opt: Adam::new(lr),
             head_opt: Adam::new(lr),
             n_goals,
+            features,
             episodes: Vec::new(),
             next: 0,
             revealed: 0,
@@ -86,21 +100,30 @@ impl LstmRecognizer {
         }
     }
 
+    /// The numbers of one step: `features` for every landmark, landmark by landmark.
     pub fn inputs(&self) -> usize {
-        self.lstm.inputs()
+        self.features * self.n_goals
     }
 
-    /// The networks' shapes by name (`lstm 16-64, head 64-6`), to refuse a checkpoint of another.
+    /// The networks' shapes by name (`lstm 4-64 per landmark x 6, head 64-1`), to refuse a
+    /// checkpoint of another.
     pub fn shape(&self) -> String {
-        format!("lstm {}-{}, head {}-{}", self.lstm.inputs(), self.lstm.hidden, self.head.inputs(), self.head.outputs())
+        format!(
+            "lstm {}-{} per landmark x {}, head {}-{}",
+            self.lstm.inputs(),
+            self.lstm.hidden,
+            self.n_goals,
+            self.head.inputs(),
+            self.head.outputs()
+        )
     }
 
     /// A new episode's track (belief uniform until the first move).
     pub fn begin(&self) -> Track {
         let hd = self.config.hidden;
         Track {
-            h: vec![0.0; hd],
-            c: vec![0.0; hd],
+            h: vec![0.0; hd * self.n_goals],
+            c: vec![0.0; hd * self.n_goals],
             scratch: Vec::with_capacity(4 * hd),
             logits: vec![0.0; self.n_goals],
             inputs: Vec::new(),
@@ -118,11 +141,12 @@ impl LstmRecognizer {
         if self.revealed < self.config.learning_starts {
             return Ok(Belief::uniform(self.n_goals));
         }
-        self.lstm.step_one(x, &mut track.h, &mut track.c, &mut track.scratch);
         let w = self.head.w.as_slice().expect("layout");
-        let hd = track.h.len();
+        let (hd, k) = (self.config.hidden, self.features);
         for (g, z) in track.logits.iter_mut().enumerate() {
-            *z = self.head.b[g] + w[g * hd..(g + 1) * hd].iter().zip(&track.h).map(|(w, h)| w * h).sum::<F>();
+            let (h, c) = (&mut track.h[g * hd..(g + 1) * hd], &mut track.c[g * hd..(g + 1) * hd]);
+            self.lstm.step_one(&x[g * k..(g + 1) * k], h, c, &mut track.scratch);
+            *z = self.head.b[0] + w.iter().zip(h.iter()).map(|(w, h)| w * h).sum::<F>();
         }
         Ok(belief_of(&track.logits))
     }
@@ -155,28 +179,30 @@ impl LstmRecognizer {
             (0..self.config.batch_episodes).map(|_| rng.random_range(0..self.episodes.len())).collect();
         let steps = self.episodes[picks[0]].0.len() / d;
         let picks: Vec<usize> = picks.into_iter().filter(|&i| self.episodes[i].0.len() == steps * d).collect();
-        let b = picks.len();
+        let (b, ng) = (picks.len(), self.n_goals);
+        // row `p * ng + g` of a step: landmark g's numbers in pick p (each episode's steps hold
+        // the landmarks one after the other, so a step is `ng` rows of `features`)
         let xs: Vec<Array2<F>> = (0..steps)
             .map(|t| {
                 let mut rows = Vec::with_capacity(b * d);
                 for &k in &picks {
                     rows.extend_from_slice(&self.episodes[k].0[t * d..(t + 1) * d]);
                 }
-                Array2::from_shape_vec((b, d), rows).expect("b x d")
+                Array2::from_shape_vec((b * ng, self.features), rows).expect("b ng x features")
             })
             .collect();
         let targets: Vec<Option<usize>> = picks.iter().map(|&i| Some(self.episodes[i].1)).collect();
-        let cache = self.lstm.forward_seq(&xs, LstmState::zeros(b, self.config.hidden));
+        let cache = self.lstm.forward_seq(&xs, LstmState::zeros(b * ng, self.config.hidden));
         self.lstm.zero_grad();
         self.head.zero_grad();
         let mut total = 0.0;
         let mut g_out = Vec::with_capacity(steps);
         for h in &cache.outputs {
-            let logits = self.head.forward(h);
+            let logits = self.head.forward(h).into_shape_with_order((b, ng)).expect("b x ng");
             let (l, g) = loss::cross_entropy(&logits, &targets);
             total += l;
             // the mean over the prefixes: each step's loss weighs 1 / steps
-            let g = g.mapv(|v| v / steps as F);
+            let g = g.mapv(|v| v / steps as F).into_shape_with_order((b * ng, 1)).expect("b ng x 1");
             g_out.push(self.head.backward(h, &g));
         }
         let l = total / steps as f64;
@@ -240,7 +266,7 @@ mod tests {
                 learning_rate: 1e-2,
                 ..Default::default()
             };
-            let mut r = LstmRecognizer::new(2, 2, cfg, &mut rng);
+            let mut r = LstmRecognizer::new(1, 2, cfg, &mut rng);
             let mut last = (0.0, 0.0);
             for e in 0..400 {
                 let g = e % 2;
@@ -248,7 +274,9 @@ mod tests {
                 let mut b = Belief::uniform(2);
                 for _ in 0..8 {
                     let sign = if g == 0 { 1.0 } else { -1.0 };
-                    let x = [sign * 0.5 + rng.random_range(-1.0..1.0) as F, rng.random_range(-1.0..1.0) as F];
+                    // one number per target: the move's push towards it, with noise
+                    let x =
+                        [sign * 0.5 + rng.random_range(-1.0..1.0) as F, -sign * 0.5 + rng.random_range(-1.0..1.0) as F];
                     b = r.step(&mut t, &x).unwrap();
                 }
                 last = if g == 0 { (b.prob(0), last.1) } else { (last.0, b.prob(1)) };
@@ -265,6 +293,16 @@ mod tests {
         let back: LstmRecognizer = bincode::deserialize(&bytes).unwrap();
         assert_eq!(bincode::serialize(&back).unwrap(), bytes);
         assert_eq!(r.step(&mut r.begin(), &[0.0]).unwrap_err(), LstmError::Shape { got: 1, expected: 2 });
+        // the landmarks are read alike: swapping their numbers swaps the belief, exactly
+        let (mut t, mut swapped) = (r.begin(), r.begin());
+        let (mut b, mut c) = (Belief::uniform(2), Belief::uniform(2));
+        for k in 0..5 {
+            let x = [0.3 * k as F - 0.4, 0.2 - 0.1 * k as F];
+            b = r.step(&mut t, &x).unwrap();
+            c = r.step(&mut swapped, &[x[1], x[0]]).unwrap();
+        }
+        assert_eq!((b.prob(0), b.prob(1)), (c.prob(1), c.prob(0)));
+        assert!(r.shape().contains("per landmark x 2"), "{}", r.shape());
     }
 
     #[test]

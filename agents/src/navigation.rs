@@ -62,6 +62,9 @@ use crate::lstm_recognizer::{LstmRecognizer, Track};
 use crate::nn::F;
 use crate::td3::Td3;
 
+/// Numbers per landmark and step in the LSTM recognizer's input (see `NavAgent::lstm_input`).
+const LSTM_FEATURES: usize = 4;
+
 /// The goal-directed Boltzmann model of a particle agent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoltzmannRecognizer {
@@ -309,7 +312,7 @@ impl NavAgent {
             Algorithm::Scripted => None,
             a => return Err(unsupported(&format!("{} is a tabular learner (the maze's)", a.name()))),
         };
-        let lstm_dim = 2 * n_goals + 4;
+        let lstm_dim = LSTM_FEATURES;
         let lstm_of = |rng: &mut Rng| LstmRecognizer::new(lstm_dim, n_goals, config.lstm.clone(), rng);
         let use_lstm = config.recognizer == RecognizerKind::Lstm;
         let lstm: Vec<Option<LstmRecognizer>> =
@@ -392,15 +395,20 @@ impl NavAgent {
     }
 
     /// The LSTM recognizer's input for an agent at `from` (relative to the observation's
-    /// owner) with velocity `vel` and control `u`: every landmark relative to it, `vel`, `u`.
+    /// owner) with velocity `vel` and control `u`: for every landmark `g`, with `e` the unit
+    /// vector from the agent to it, the push towards it `u . e`, the velocity towards it
+    /// `vel . e`, its distance, and the push's size `|u|` ([`LSTM_FEATURES`] numbers).
     fn lstm_input(&self, o: &Observation, from: [f64; 2], vel: [f64; 2], u: [f64; 2]) -> Vec<F> {
-        let mut x = Vec::with_capacity(2 * self.n_landmarks + 4);
+        let mut x = Vec::with_capacity(LSTM_FEATURES * self.n_landmarks);
+        let push = (u[0] * u[0] + u[1] * u[1]).sqrt();
         for g in 0..self.n_landmarks {
             let l = Self::landmark(o, g);
             let d = [l[0] - from[0], l[1] - from[1]];
-            x.extend([d[0] as F, d[1] as F]);
+            let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            let e = if dist > 0.0 { [d[0] / dist, d[1] / dist] } else { [0.0; 2] };
+            let toward = |w: [f64; 2]| (w[0] * e[0] + w[1] * e[1]) as F;
+            x.extend([toward(u), toward(vel), dist as F, push as F]);
         }
-        x.extend([vel[0] as F, vel[1] as F, u[0] as F, u[1] as F]);
         x
     }
 
