@@ -408,13 +408,68 @@ fn picture(out: &Path, name: &str, title: &str, x_label: &str, y_label: &str, se
     Ok(())
 }
 
+/// Simple Navigation's second table (runs with per-agent arrival columns), over the last
+/// window of each seed: how far the leader ended from the target, how often each agent
+/// touched it, and how often the first recognition pair (agent2 on agent1) predicted the true
+/// target after a quarter, half, three quarters and all of the episode's moves. `None` when
+/// no run has the columns.
+pub fn navigation_table(runs: &[RunData]) -> Option<String> {
+    let with: Vec<&RunData> = runs.iter().filter(|r| r.rows.first().is_some_and(|m| !m.arrivals.is_empty())).collect();
+    let first = with.first()?;
+    let spec_steps = first.config.env.max_steps();
+    let layout_steps: Vec<u32> =
+        [spec_steps / 4, spec_steps / 2, 3 * spec_steps / 4].into_iter().filter(|&t| t > 0 && t < spec_steps).collect();
+    let n_agents = first.rows[0].arrivals.len();
+    let mut md = String::from("\n| method | seeds | agent1 final distance |");
+    for i in 0..n_agents {
+        md.push_str(&format!(" agent{} touched |", i + 1));
+    }
+    for t in &layout_steps {
+        md.push_str(&format!(" PCR agent2 on agent1 after {t} moves |"));
+    }
+    md.push_str(&format!(" after {spec_steps} |\n|---|---|---|"));
+    md.push_str(&"---|".repeat(n_agents + layout_steps.len() + 1));
+    md.push('\n');
+    let mut g: BTreeMap<String, Vec<&RunData>> = BTreeMap::new();
+    for r in with {
+        g.entry(group_label(&r.config)).or_default().push(r);
+    }
+    for (label, rs) in g {
+        let tails: Vec<&[EpisodeMetrics]> = rs
+            .iter()
+            .map(|r| {
+                let k = maal_shared::metrics::tail_len(r.rows.len(), r.config.summary_window);
+                &r.rows[r.rows.len() - k..]
+            })
+            .collect();
+        let col = |f: &dyn Fn(&EpisodeMetrics) -> f64| {
+            mean_std(&tails.iter().map(|t| t.iter().map(f).sum::<f64>() / t.len().max(1) as f64).collect::<Vec<_>>())
+        };
+        md.push_str(&format!("| {label} | {} | {} |", rs.len(), pm(col(&|m| m.arrivals[0].final_distance))));
+        for i in 0..n_agents {
+            md.push_str(&format!(" {} |", pm(col(&|m| m.arrivals.get(i).is_some_and(|a| a.reached) as u8 as f64))));
+        }
+        // runs written before the prefix columns existed have none
+        let prefixes = rs.iter().all(|r| r.rows[0].prefix_correct.len() >= layout_steps.len());
+        for k in 0..layout_steps.len() {
+            let v = col(&|m| m.prefix_correct.get(k).is_some_and(|&c| c) as u8 as f64);
+            md.push_str(&format!(" {} |", if prefixes { pm(v) } else { "-".into() }));
+        }
+        md.push_str(&format!(" {} |\n", pm(col(&|m| m.pairs.first().is_some_and(|p| p.correct) as u8 as f64))));
+    }
+    Some(md)
+}
+
 /// Write the whole report for the runs under `dir`; returns the report folder.
 pub fn report(dir: &Path) -> Result<PathBuf> {
     let runs = load_runs(dir)?;
     let out = dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let rows = table(&runs);
-    let (md, csv) = table_text(&rows);
+    let (mut md, csv) = table_text(&rows);
+    if let Some(nav) = navigation_table(&runs) {
+        md.push_str(&nav);
+    }
     atomic_write(&out.join("summary.md"), md.as_bytes())?;
     atomic_write(&out.join("summary.csv"), csv.as_bytes())?;
     let g = groups(&runs);

@@ -24,6 +24,7 @@ fn row(episode: u64, success: bool, ret: f64, pcr: f64, ptr: f64) -> EpisodeMetr
         score: None,
         pairs: Vec::new(),
         arrivals: Vec::new(),
+        prefix_correct: Vec::new(),
     }
 }
 
@@ -159,4 +160,49 @@ fn render_draws_greedy_trajectories_side_by_side() {
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG\r\n\x1a\n"));
     let e = format!("{:#}", maal::render::render(&dirs, "Q", &tmp.path().join("x")).unwrap_err());
     assert!(e.contains("--goal Q") && e.contains("exits AB"), "{e}");
+}
+
+/// Simple Navigation's second table: the leader's final distance, each agent's touches and
+/// the first pair's prediction by prefix length, over the last window of each seed.
+#[test]
+fn navigation_table_by_hand() {
+    use maal::report::{navigation_table, RunData};
+    use maal_shared::config::EnvKind;
+    use maal_shared::metrics::{Arrival, PairOutcome};
+    let mut c = TrainConfig::for_method(Method::DdpgMaal);
+    c.env.kind = EnvKind::SimpleNavigation;
+    (c.beta, c.pi) = (0.1, PiMode::ObserverModel);
+    c.summary_window = 0.5;
+    let nav_row = |e: u64, d: f64, touched: bool, prefix: [bool; 3], end: bool| EpisodeMetrics {
+        arrivals: vec![
+            Arrival { final_distance: d, reached: touched },
+            Arrival { final_distance: 1.0, reached: false },
+        ],
+        prefix_correct: prefix.to_vec(),
+        pairs: vec![PairOutcome { ptr: 0.5, correct: end }],
+        ..row(e, false, -1.0, 0.0, 1.0)
+    };
+    let run = |seed: u64, d: f64| RunData {
+        dir: format!("s{seed}").into(),
+        config: TrainConfig { seed, ..c.clone() },
+        // the first half is outside the window
+        rows: vec![
+            nav_row(0, 9.0, false, [true; 3], true),
+            nav_row(1, 9.0, false, [true; 3], true),
+            nav_row(2, d, true, [false, true, true], true),
+            nav_row(3, d, false, [false, false, true], false),
+        ],
+        eval: Vec::new(),
+        wall_time_s: None,
+    };
+    let md = navigation_table(&[run(0, 0.2), run(1, 0.4)]).unwrap();
+    let line = md.lines().find(|l| l.starts_with("| ddpg-maal")).unwrap();
+    assert_eq!(
+        line,
+        "| ddpg-maal beta=0.1 observer-model | 2 | 0.300 ± 0.100 | 0.500 ± 0.000 | 0.000 ± 0.000 | 0.000 ± 0.000 \
+         | 0.500 ± 0.000 | 1.000 ± 0.000 | 0.500 ± 0.000 |",
+        "{md}"
+    );
+    assert!(md.contains("after 10 moves") && md.contains("after 30 moves"), "{md}");
+    assert!(navigation_table(&[]).is_none());
 }

@@ -49,6 +49,9 @@ pub struct EpisodeMetrics {
     /// Navigation's target): how far it ended from it and whether it ever touched it. Empty
     /// elsewhere.
     pub arrivals: Vec<Arrival>,
+    /// Per recognition pair and prefix length of the layout (pair by pair): the observer's
+    /// prediction after that many moves was the true goal. Empty where the layout has none.
+    pub prefix_correct: Vec<bool>,
 }
 
 /// Where one agent ended its episode relative to the place it heads for.
@@ -83,7 +86,14 @@ pub struct MetricsLayout {
     pub pair_names: Vec<(String, String)>,
     /// `final_distance_<agent>` and `reached_<agent>` columns (Simple Navigation).
     pub arrivals: bool,
+    /// Prefix lengths (moves seen) at which each pair's prediction is kept, as
+    /// `correct_at<t>_<observer>_on_<target>` columns (Simple Navigation: a quarter, half and
+    /// three quarters of the episode; the end is `correct_<observer>_on_<target>`).
+    pub prefix_steps: Vec<u32>,
 }
+
+/// At most this many prefix lengths per pair.
+pub const MAX_PREFIXES: usize = 4;
 
 impl MetricsLayout {
     /// The maze keeps the columns it always had; other domains score per step and keep every
@@ -98,6 +108,14 @@ impl MetricsLayout {
             step_score: true,
             pair_names: spec.recognition.iter().map(|&(o, t)| (name(o), name(t))).collect(),
             arrivals: spec.domain == "simple-navigation",
+            prefix_steps: if spec.domain == "simple-navigation" {
+                let m = spec.max_steps;
+                let mut v: Vec<u32> = [m / 4, m / 2, 3 * m / 4].into_iter().filter(|&t| t > 0 && t < m).collect();
+                v.dedup();
+                v
+            } else {
+                Vec::new()
+            },
         }
     }
 }
@@ -108,6 +126,8 @@ struct PairTrack {
     observer: usize,
     correct_from: Option<u32>,
     last_correct: bool,
+    /// The prediction at each of the layout's prefix lengths.
+    at: [bool; MAX_PREFIXES],
 }
 
 /// Accumulates one episode's metrics step by step without allocating.
@@ -140,7 +160,13 @@ impl EpisodeRecorder {
         let pairs = spec
             .recognition
             .iter()
-            .map(|&(observer, target)| PairTrack { target, observer, correct_from: None, last_correct: false })
+            .map(|&(observer, target)| PairTrack {
+                target,
+                observer,
+                correct_from: None,
+                last_correct: false,
+                at: [false; MAX_PREFIXES],
+            })
             .collect();
         let mut targets: Vec<usize> = spec.recognition.iter().map(|&(_, t)| t).collect();
         targets.sort_unstable();
@@ -180,6 +206,7 @@ impl EpisodeRecorder {
         for p in &mut self.pairs {
             p.correct_from = None;
             p.last_correct = false;
+            p.at = [false; MAX_PREFIXES];
         }
     }
 
@@ -201,6 +228,9 @@ impl EpisodeRecorder {
                 p.correct_from = None;
             }
             p.last_correct = correct;
+            if let Some(k) = self.layout.prefix_steps.iter().position(|&s| s == t) {
+                p.at[k] = correct;
+            }
         }
         let mut actual = [Belief::uniform(1); MAX_AGENTS];
         for (target, observers, weights) in &self.targets {
@@ -272,6 +302,11 @@ impl EpisodeRecorder {
             score,
             pairs,
             arrivals: Vec::new(),
+            prefix_correct: self
+                .pairs
+                .iter()
+                .flat_map(|p| p.at[..self.layout.prefix_steps.len()].iter().copied())
+                .collect(),
         }
     }
 }
@@ -510,6 +545,7 @@ mod tests {
             score: None,
             pairs: Vec::new(),
             arrivals: Vec::new(),
+            prefix_correct: Vec::new(),
         }
     }
 
@@ -593,6 +629,49 @@ mod tests {
                 let err = kl_divergence(&Belief::from_probs(&[0.3, 0.7]).unwrap(), &Belief::uniform(2)) / 5.0;
                 assert!((m.estimator_error - err).abs() < 1e-12);
             }
+        }
+    }
+
+    /// Simple Navigation keeps each pair's prediction at a quarter, half and three quarters of
+    /// the episode (here 4 steps: after 1, 2 and 3 moves) and has per-agent arrival columns.
+    #[test]
+    fn the_prediction_at_each_prefix_length() {
+        use crate::spec::{AgentSpec, Role, Space};
+        use crate::wire::WireBelief;
+        let agent = |name: &str, role| AgentSpec {
+            name: name.into(),
+            role,
+            observation: Space::Box { low: 0.0, high: 3.0, shape: 2 },
+            action: Space::Discrete { n: 5 },
+        };
+        let spec = EnvSpec {
+            domain: "simple-navigation".into(),
+            agents: vec![agent("agent1", Role::Leader), agent("agent2", Role::Follower)],
+            goal_names: vec!["A".into(), "B".into()],
+            recognition: vec![(1, 0)],
+            observes: vec![vec![1], vec![0]],
+            n_cells: 0,
+            goal_values: None,
+            max_steps: 4,
+        };
+        let layout = MetricsLayout::of(&spec);
+        assert_eq!((layout.prefix_steps.clone(), layout.arrivals), (vec![1, 2, 3], true));
+        let mut rec = EpisodeRecorder::new(&spec, 0.5);
+        for episode in 0..2 {
+            rec.begin(&[Some(1), Some(1)]);
+            // after 0..=4 moves: undecided, B, A, B, A (the second episode: B throughout)
+            let beliefs = [[0.5, 0.5], [0.3, 0.7], [0.6, 0.4], [0.2, 0.8], [0.9, 0.1]];
+            let obs = [Observation::empty(0, 2), Observation::empty(1, 2)];
+            for (t, b) in beliefs.iter().enumerate() {
+                let b = if episode == 1 { [0.2, 0.8] } else { *b };
+                let mut reports = [StepReport::empty(0), StepReport::empty(1)];
+                reports[1].beliefs[0] = WireBelief::from(&Belief::from_probs(&b).unwrap());
+                rec.record_step(t as u32, &obs, &reports);
+            }
+            let m = rec.finish(episode, 4, &obs[0], None);
+            let want = if episode == 0 { vec![true, false, true] } else { vec![true; 3] };
+            assert_eq!(m.prefix_correct, want, "episode {episode}");
+            assert_eq!(m.pairs[0].correct, episode == 1);
         }
     }
 

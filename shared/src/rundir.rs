@@ -182,6 +182,9 @@ pub fn metrics_header(agents: &[String], layout: &MetricsLayout) -> Vec<String> 
         h.push(format!("ptr_{o}_on_{t}"));
         h.push(format!("correct_{o}_on_{t}"));
     }
+    for (o, t) in &layout.pair_names {
+        h.extend(layout.prefix_steps.iter().map(|s| format!("correct_at{s}_{o}_on_{t}")));
+    }
     if layout.arrivals {
         h.extend(agents.iter().map(|a| format!("final_distance_{a}")));
         h.extend(agents.iter().map(|a| format!("reached_{a}")));
@@ -250,6 +253,9 @@ fn metrics_record(m: &EpisodeMetrics, r: &mut Vec<String>) {
     for p in &m.pairs {
         put(r, F(p.ptr));
         put(r, b(p.correct));
+    }
+    for &c in &m.prefix_correct {
+        put(r, b(c));
     }
     for a in &m.arrivals {
         put(r, F(a.final_distance));
@@ -357,7 +363,10 @@ pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>,
     let distance_cols: Vec<usize> =
         headers.iter().enumerate().filter(|(_, h)| h.starts_with("final_distance_")).map(|(k, _)| k).collect();
     let n_arrivals = distance_cols.len();
-    let n_fields = 11 + 2 * n_returns + score_col.is_some() as usize + 2 * pair_cols.len() + 2 * n_arrivals;
+    let prefix_cols: Vec<usize> =
+        headers.iter().enumerate().filter(|(_, h)| h.starts_with("correct_at")).map(|(k, _)| k).collect();
+    let n_fields =
+        11 + 2 * n_returns + score_col.is_some() as usize + 2 * pair_cols.len() + prefix_cols.len() + 2 * n_arrivals;
     let mut rows = Vec::new();
     for (i, rec) in rd.records().enumerate().take(n) {
         let line = i as u64 + 2;
@@ -399,6 +408,7 @@ pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>,
                 .iter()
                 .map(|&k| Ok(Arrival { final_distance: f(k)?, reached: f(k + n_arrivals)? != 0.0 }))
                 .collect::<Result<_, RunDirError>>()?,
+            prefix_correct: prefix_cols.iter().map(|&k| Ok(f(k)? != 0.0)).collect::<Result<_, RunDirError>>()?,
         });
     }
     Ok(rows)
@@ -506,6 +516,7 @@ mod tests {
             score: None,
             pairs: Vec::new(),
             arrivals: Vec::new(),
+            prefix_correct: Vec::new(),
         };
         let lines = || std::fs::read_to_string(&p).unwrap().lines().count();
         w.append(&row(0)).unwrap();
@@ -536,6 +547,7 @@ mod tests {
             score: None,
             pairs: Vec::new(),
             arrivals: Vec::new(),
+            prefix_correct: Vec::new(),
         };
         let names = vec!["leader".to_string(), "follower".to_string()];
         let mut w = MetricsWriter::start(&p, &names, &MetricsLayout::default(), std::slice::from_ref(&m)).unwrap();
@@ -557,6 +569,7 @@ mod tests {
             step_score: true,
             pair_names: vec![("a2".into(), "a1".into()), ("a3".into(), "a2".into())],
             arrivals: false,
+            prefix_steps: Vec::new(),
         };
         let mut m3 = m;
         m3.score = Some(-0.5);
@@ -574,8 +587,9 @@ mod tests {
         assert_eq!(read_metrics(&p).unwrap(), vec![m3.clone()]);
 
         // and with each agent's final distance and touch (Simple Navigation)
-        let layout = MetricsLayout { arrivals: true, ..layout };
+        let layout = MetricsLayout { arrivals: true, prefix_steps: vec![10, 20], ..layout };
         let mut m4 = m3;
+        m4.prefix_correct = vec![false, true, true, true];
         m4.arrivals =
             vec![Arrival { final_distance: 0.125, reached: true }, Arrival { final_distance: 1.5, reached: false }];
         let mut w = MetricsWriter::start(&p, &names, &layout, std::slice::from_ref(&m4)).unwrap();
@@ -585,11 +599,12 @@ mod tests {
         let header = lines.next().unwrap();
         assert!(
             header.ends_with(
-                ",correct_a3_on_a2,final_distance_leader,final_distance_follower,reached_leader,reached_follower"
+                ",correct_a3_on_a2,correct_at10_a2_on_a1,correct_at20_a2_on_a1,correct_at10_a3_on_a2,\
+                 correct_at20_a3_on_a2,final_distance_leader,final_distance_follower,reached_leader,reached_follower"
             ),
             "{text}"
         );
-        assert!(lines.next().unwrap().ends_with(",0.125,1.5,1,0"), "{text}");
+        assert!(lines.next().unwrap().ends_with(",0,1,1,1,0.125,1.5,1,0"), "{text}");
         assert_eq!(read_metrics(&p).unwrap(), vec![m4]);
     }
 }
