@@ -460,6 +460,63 @@ pub fn navigation_table(runs: &[RunData]) -> Option<String> {
     Some(md)
 }
 
+/// Each MAAL method against the same learner without it (same algorithm, recognizer, domain,
+/// tag and maze, beta 0), seed by seed: the per-seed differences of success and score over the
+/// last window, their mean, and the paired t statistic with its degrees of freedom (n - 1;
+/// none with one seed or when every difference is the same). `None` without such pairs.
+pub fn paired_table(runs: &[RunData]) -> Option<String> {
+    let tail = |r: &RunData| WindowSummary::of_tail(&r.rows, r.config.summary_window);
+    let same = |a: &TrainConfig, b: &TrainConfig| {
+        a.algorithm == b.algorithm
+            && a.recognizer == b.recognizer
+            && a.env == b.env
+            && a.tag == b.tag
+            && a.maze == b.maze
+            && a.episodes == b.episodes
+    };
+    let mut md = String::from(
+        "\n| MAAL against its learner | seeds | success, per seed (MAAL - base) | mean | paired t (df) | score, per seed | mean | paired t (df) |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut any = false;
+    for (label, rs) in groups(runs) {
+        if !rs[0].config.is_maal() {
+            continue;
+        }
+        let mut d_success = Vec::new();
+        let mut d_score = Vec::new();
+        for r in &rs {
+            let base = runs
+                .iter()
+                .find(|b| !b.config.is_maal() && b.config.seed == r.config.seed && same(&b.config, &r.config));
+            if let Some(b) = base {
+                let (m, o) = (tail(r), tail(b));
+                d_success.push(m.success_rate - o.success_rate);
+                d_score.push(m.score - o.score);
+            }
+        }
+        if d_success.is_empty() {
+            continue;
+        }
+        any = true;
+        let list = |d: &[f64]| d.iter().map(|x| format!("{x:+.3}")).collect::<Vec<_>>().join(", ");
+        let t = |d: &[f64]| {
+            let n = d.len() as f64;
+            let m = d.iter().sum::<f64>() / n;
+            let var = d.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0).max(1.0);
+            let t = (d.len() > 1 && var > 0.0).then(|| m / (var / n).sqrt());
+            (m, t.map_or("-".into(), |t| format!("{t:.2} ({})", d.len() - 1)))
+        };
+        let ((ms, ts), (mc, tc)) = (t(&d_success), t(&d_score));
+        md.push_str(&format!(
+            "| {label} | {} | {} | {ms:+.3} | {ts} | {} | {mc:+.3} | {tc} |\n",
+            d_success.len(),
+            list(&d_success),
+            list(&d_score)
+        ));
+    }
+    any.then_some(md)
+}
+
 /// Write the whole report for the runs under `dir`; returns the report folder.
 pub fn report(dir: &Path) -> Result<PathBuf> {
     let runs = load_runs(dir)?;
@@ -469,6 +526,9 @@ pub fn report(dir: &Path) -> Result<PathBuf> {
     let (mut md, csv) = table_text(&rows);
     if let Some(nav) = navigation_table(&runs) {
         md.push_str(&nav);
+    }
+    if let Some(paired) = paired_table(&runs) {
+        md.push_str(&paired);
     }
     atomic_write(&out.join("summary.md"), md.as_bytes())?;
     atomic_write(&out.join("summary.csv"), csv.as_bytes())?;

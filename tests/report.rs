@@ -206,3 +206,33 @@ fn navigation_table_by_hand() {
     assert!(md.contains("after 10 moves") && md.contains("after 30 moves"), "{md}");
     assert!(navigation_table(&[]).is_none());
 }
+
+/// Each MAAL method against its learner without MAAL, seed by seed, with the paired t.
+#[test]
+fn paired_table_by_hand() {
+    use maal::report::{paired_table, RunData};
+    let run = |method, beta: f64, seed: u64, wins: usize| {
+        let c = TrainConfig { beta, seed, episodes: 10, ..TrainConfig::for_method(method) };
+        // the summary window is the last episode; `wins` of the seeds' last episodes succeed
+        let rows =
+            (0..10).map(|e| row(e, e == 9 && wins > 0, if e == 9 { wins as f64 } else { 0.0 }, 0.0, 1.0)).collect();
+        RunData { dir: format!("{seed}").into(), config: c, rows, eval: Vec::new(), wall_time_s: None }
+    };
+    let runs = vec![
+        run(Method::QlMaal, 0.1, 0, 1),
+        run(Method::QlMaal, 0.1, 1, 1),
+        run(Method::QlMaal, 0.1, 2, 3),
+        run(Method::Ql, 0.0, 0, 0),
+        run(Method::Ql, 0.0, 1, 0),
+        run(Method::Ql, 0.0, 2, 1),
+    ];
+    let md = paired_table(&runs).unwrap();
+    let line = md.lines().find(|l| l.starts_with("| ql-maal")).unwrap();
+    // success differences 1, 1, 0: mean 2/3, sd 0.577, t = 2.00; scores 1, 1, 2: mean 4/3, t = 4.00
+    assert_eq!(
+        line,
+        "| ql-maal beta=0.1 observer-model | 3 | +1.000, +1.000, +0.000 | +0.667 | 2.00 (2) | +1.000, +1.000, +2.000 | +1.333 | 4.00 (2) |",
+        "{md}"
+    );
+    assert!(paired_table(&runs[3..]).is_none(), "no MAAL run, no table");
+}
