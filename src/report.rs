@@ -417,8 +417,7 @@ pub fn navigation_table(runs: &[RunData]) -> Option<String> {
     let with: Vec<&RunData> = runs.iter().filter(|r| r.rows.first().is_some_and(|m| !m.arrivals.is_empty())).collect();
     let first = with.first()?;
     let spec_steps = first.config.env.max_steps();
-    let layout_steps: Vec<u32> =
-        [spec_steps / 4, spec_steps / 2, 3 * spec_steps / 4].into_iter().filter(|&t| t > 0 && t < spec_steps).collect();
+    let layout_steps = maal_shared::metrics::MetricsLayout::prefixes(spec_steps);
     let n_agents = first.rows[0].arrivals.len();
     let mut md = String::from("\n| method | seeds | agent1 final distance |");
     for i in 0..n_agents {

@@ -23,7 +23,9 @@ fn config_file(dir: &Path, name: &str, body: &str) -> PathBuf {
 }
 
 const MAZE_DQN: &str = "method = \"dqn-maal\"\n[dqn]\nhidden = [32]\nlearning_starts = 200\n";
-const NAV_DDPG: &str = "method = \"ddpg-maal\"\nbeta = 0.1\n[env]\nkind = \"simple-navigation\"\n\
+// the LSTM recognizer here (the neural default is the Boltzmann model), so that the
+// cross-process and resume tests below cover it
+const NAV_DDPG: &str = "algorithm = \"ddpg\"\nrecognizer = \"lstm\"\nbeta = 0.1\n[env]\nkind = \"simple-navigation\"\n\
                         [ddpg]\nhidden = [32, 32]\nlearning_starts = 500\nbatch_size = 32\ntrain_frequency = 2\n";
 const NAV_TD3: &str = "method = \"td3-maal\"\nbeta = 0.1\npi = \"centralized\"\n[env]\nkind = \"simple-navigation\"\n\
                        [td3]\nhidden = [32]\nlearning_starts = 300\nbatch_size = 16\n";
@@ -147,8 +149,8 @@ fn the_learned_leader_reaches_its_target_on_its_own_reward() {
         train_in_process(&c, &out, &SessionOptions { quiet: true, ..Default::default() }).unwrap();
         let m = read(&out.join("metrics.csv"));
         leader.push((
-            window_mean(&m, "reached_agent1", 1200..1500),
-            window_mean(&m, "final_distance_agent1", 1200..1500),
+            window_mean(&m, "reached_agent1", 1600..2000),
+            window_mean(&m, "final_distance_agent1", 1600..2000),
         ));
     }
     let ((own, own_d), (team, team_d)) = (leader[0], leader[1]);

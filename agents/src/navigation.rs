@@ -29,9 +29,11 @@
 //! heads for its best guess, the landmarks weighted by its belief (no legibility term then).
 //! Ties go to the lower index.
 //!
-//! **Neural policies** (DQN, DDPG, TD3): the input is the paper's `[o^i, onehot(g)]`, `g` the
-//! leader's target or an observer's predicted target (zeros while undecided; with
-//! `policy_input = "belief"` an observer gets its belief vector instead; under
+//! **Neural policies** (DQN, DDPG, TD3): the input is `[o^i, onehot(g), aim]` (`policy_input =
+//! "aim"`, the default), `g` the leader's target or an observer's predicted target (zeros while
+//! undecided), `aim` where the agent heads relative to it (the scripted agents' aim); with
+//! `"one-hot"` the paper's `[o^i, onehot(g)]`; with `"belief"` an observer gets its belief
+//! vector instead of the one-hot; under
 //! `recognition_in_policy = false` an observer gets nothing after `o^i`). Each step the agent
 //! records the transition `(x_{t-1}, a_{t-1}, r_tilde_t, x_t)` that ends at observation `t`,
 //! terminal only if the episode terminated (truncation bootstraps), and learns on its

@@ -444,6 +444,18 @@ pub fn run_session(
             )));
         }
         rows.truncate(ck.next_episode as usize);
+        let layout = MetricsLayout::of(&spec);
+        let want = (layout.arrivals, layout.pair_names.len() * layout.prefix_steps.len());
+        if let Some(r) = rows.first().filter(|r| (!r.arrivals.is_empty(), r.prefix_correct.len()) != want) {
+            return Err(resume_err(format!(
+                "its metrics.csv has {} arrival and {} prefix columns, this build writes {} and {} \
+                 (Simple Navigation runs from before issue 26's part 3): start the run again",
+                2 * r.arrivals.len(),
+                r.prefix_correct.len(),
+                if want.0 { 2 * spec.n_agents() } else { 0 },
+                want.1
+            )));
+        }
         (ck.next_episode, ck.rng, rows, Some(ck.next_episode))
     } else {
         maal_shared::rundir::atomic_write(&dir.config(), config.to_toml().as_bytes())?;

@@ -177,8 +177,8 @@ pub enum RecognizerKind {
     Dirichlet,
     /// A goal-directed Boltzmann model of the observed agent's moves (Simple Navigation).
     Boltzmann,
-    /// An LSTM over the observed agent's inputs and actions, trained on revealed goals (Simple
-    /// Navigation, the paper's recognizer), `[lstm]`.
+    /// An LSTM shared by the landmarks over the observed agent's moves relative to each,
+    /// trained on revealed goals (Simple Navigation, the paper's recognizer), `[lstm]`.
     Lstm,
 }
 
@@ -462,7 +462,8 @@ impl EnvKind {
     /// The recognizer this domain gives `algorithm` unless told otherwise: the maze's Dirichlet
     /// counts; on Simple Navigation the Boltzmann model, for the scripted agents (their lookahead
     /// predicts KLG with it) and, since issue 26, for the neural learners too: the paper's LSTM
-    /// (`recognizer = "lstm"`) read the learned leader worse (docs/simple-navigation.md).
+    /// (`recognizer = "lstm"`) reads the learned leader better but costs 3.5 times the wall
+    /// time (docs/simple-navigation.md).
     pub fn default_recognizer(self, algorithm: Algorithm) -> RecognizerKind {
         match self {
             EnvKind::Maze => RecognizerKind::Dirichlet,
@@ -667,6 +668,13 @@ impl EnvConfig {
                 }
                 if self.max_steps == Some(0) {
                     return bad("max_steps", "must be at least 1".into());
+                }
+                let only = "is Simple Navigation's; simple-spread keeps PettingZoo's reward and contacts";
+                if self.reward != NavReward::Own {
+                    return bad("reward", only.into());
+                }
+                if self.agent_contacts {
+                    return bad("agent_contacts", only.into());
                 }
                 return Ok(());
             }

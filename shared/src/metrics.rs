@@ -108,15 +108,16 @@ impl MetricsLayout {
             step_score: true,
             pair_names: spec.recognition.iter().map(|&(o, t)| (name(o), name(t))).collect(),
             arrivals: spec.domain == "simple-navigation",
-            prefix_steps: if spec.domain == "simple-navigation" {
-                let m = spec.max_steps;
-                let mut v: Vec<u32> = [m / 4, m / 2, 3 * m / 4].into_iter().filter(|&t| t > 0 && t < m).collect();
-                v.dedup();
-                v
-            } else {
-                Vec::new()
-            },
+            prefix_steps: if spec.domain == "simple-navigation" { Self::prefixes(spec.max_steps) } else { Vec::new() },
         }
+    }
+
+    /// The prefix lengths kept for episodes of `max_steps`: a quarter, half and three quarters.
+    pub fn prefixes(max_steps: u32) -> Vec<u32> {
+        let m = max_steps;
+        let mut v: Vec<u32> = [m / 4, m / 2, 3 * m / 4].into_iter().filter(|&t| t > 0 && t < m).collect();
+        v.dedup();
+        v
     }
 }
 
