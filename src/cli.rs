@@ -255,3 +255,58 @@ pub fn config_of_run(dir: &Path) -> Result<TrainConfig> {
     }
     Ok(TrainConfig::from_toml_file(&p)?)
 }
+
+/// What a user can do after a run, in a few lines: where it is, how to look at it, and the
+/// same command with the other `P^i` mode. `command` is how the run was started (`./launch.sh`
+/// or `maal train`) and `args` the flags it was given.
+pub fn next_steps(c: &TrainConfig, out: &Path, command: &str, args: &[String]) -> String {
+    let dir = out.display();
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).map_or(".".into(), |p| p.display().to_string());
+    let look = match c.env.kind {
+        EnvKind::Maze => format!("maal show --run {dir}  (the greedy trajectory for each goal)"),
+        EnvKind::SimpleNavigation => format!("maal render --run {dir} --episode 0 --gif  (one episode, animated)"),
+        _ => format!("{dir}/summary.json and {dir}/metrics.csv"),
+    };
+    let mut lines =
+        vec![format!("next: {look}"), format!("      maal report {parent}  (tables and curves of every run there)")];
+    if c.is_maal() {
+        let other = if c.pi == PiMode::Centralized { PiMode::ObserverModel } else { PiMode::Centralized };
+        let mut kept = Vec::new();
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            match a.as_str() {
+                // the other mode writes its own run directory; --resume names this one
+                "--pi" | "--out" | "--resume" | "--run-id" => {
+                    it.next();
+                }
+                "--force" => {}
+                s if s.starts_with("--pi=") || s.starts_with("--out=") || s.starts_with("--resume=") => {}
+                s => kept.push(s.to_string()),
+            }
+        }
+        kept.extend(["--pi".into(), other.name().into()]);
+        lines.push(format!("      {command} {}  (the same run with P^i {})", kept.join(" "), other.name()));
+    }
+    lines.join("\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn next_steps_name_the_run_a_look_and_the_other_pi_mode() {
+        let mut c = TrainConfig { pi: PiMode::ObserverModel, ..Default::default() };
+        let args: Vec<String> =
+            ["--episodes", "3000", "--pi", "observer-model", "--out", "runs/a", "--force"].map(String::from).to_vec();
+        let t = next_steps(&c, Path::new("runs/a"), "./launch.sh", &args);
+        assert!(t.contains("maal show --run runs/a"), "{t}");
+        assert!(t.contains("maal report runs "), "{t}");
+        assert!(t.contains("./launch.sh --episodes 3000 --pi centralized  (the same run with P^i centralized)"), "{t}");
+        assert!(!t.contains("runs/a --pi") && !t.contains("--force"), "{t}");
+        assert_eq!(t.lines().count(), 3, "{t}");
+        c.pi = PiMode::Centralized;
+        let t = next_steps(&c, Path::new("runs/a"), "maal train", &[]);
+        assert!(t.ends_with("maal train --pi observer-model  (the same run with P^i observer-model)"), "{t}");
+    }
+}

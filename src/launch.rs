@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
-use maal_env_server::session::RunSummary;
+use maal_agents::process::ProcessStats;
+use maal_env_server::session::{ProcessPeak, RunSummary};
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::{atomic_write, RunDir};
 use maal_shared::spec::Role;
@@ -260,15 +261,31 @@ pub fn launch_claimed(plan: &LaunchPlan, _claim: RunIdClaim) -> Result<RunSummar
     let text =
         std::fs::read_to_string(dir.summary()).with_context(|| format!("reading {}", dir.summary().display()))?;
     let mut summary: RunSummary = serde_json::from_str(&text).with_context(|| dir.summary().display().to_string())?;
-    // the largest peak of the run's processes (the env-server's own is in summary.json)
-    summary.peak_rss_kib = children_peak_rss_kib().max(summary.peak_rss_kib);
+    // Each process reports its own peak (the env-server's is in summary.json, each agent's in
+    // its ipc-agent-<id>.json); the run's figure is their sum. Not getrusage(RUSAGE_CHILDREN):
+    // after `cargo build && exec maal launch` that counts the compiler.
+    let mut peaks = Vec::new();
+    if let Some(kib) = summary.peak_rss_kib {
+        peaks.push(ProcessPeak { process: "env-server".into(), kib });
+    }
+    for k in 0..spec.agents.len() {
+        let path = dir.root.join(format!("ipc-agent-{k}.json"));
+        let stats: ProcessStats = std::fs::read(&path)
+            .map_err(anyhow::Error::from)
+            .and_then(|b| Ok(serde_json::from_slice(&b)?))
+            .with_context(|| format!("reading {}", path.display()))?;
+        if let Some(kib) = stats.peak_rss_kib {
+            peaks.push(ProcessPeak { process: format!("agent {k}"), kib });
+        }
+    }
+    if peaks.len() == 1 + spec.agents.len() {
+        summary.peak_rss_kib = Some(peaks.iter().map(|p| p.kib).sum());
+        summary.peak_rss_by_process = peaks;
+    } else {
+        // a process could not say (no /proc): no figure rather than a part of one
+        summary.peak_rss_kib = None;
+    }
+    let json = serde_json::to_vec_pretty(&summary).expect("a summary serialises");
+    atomic_write(&dir.summary(), &json)?;
     Ok(summary)
-}
-
-/// The largest peak resident memory, KiB, of this process's finished children (Linux counts
-/// `ru_maxrss` in KiB).
-fn children_peak_rss_kib() -> Option<u64> {
-    // SAFETY: getrusage only writes the struct we pass it.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    (unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) } == 0 && u.ru_maxrss > 0).then_some(u.ru_maxrss as u64)
 }

@@ -245,6 +245,8 @@ fn run() -> Result<()> {
             let summary = launch_claimed(&plan, claim)?;
             println!("{}", summary.to_text());
             println!("run {} in {} processes; run directory: {}", plan.run_id, summary.agents.len() + 1, out.display());
+            let given: Vec<String> = std::env::args().skip(2).collect();
+            println!("{}", maal::cli::next_steps(&plan.config, &out, "./launch.sh", &given));
         }
         Command::Train { args, run: RunArgs { out, resume, force, quiet }, count_states } => {
             let (config, out, resume) = resolve_run(&args, out, resume, force)?;
@@ -259,6 +261,8 @@ fn run() -> Result<()> {
                 println!("{}", summary.to_text());
             }
             println!("run directory: {}", out.display());
+            let given: Vec<String> = std::env::args().skip(2).collect();
+            println!("{}", maal::cli::next_steps(&config, &out, "maal train", &given));
         }
         Command::Sweep { file, out, jobs, processes, quiet, status } => {
             let runs = maal::sweep::expand(&file)?;

@@ -49,6 +49,9 @@ pub struct ProcessStats {
     pub queries_answered: u64,
     /// Observations that carried a goal other than this agent's own (must stay 0).
     pub foreign_goals_seen: u64,
+    /// This process's own peak resident memory at exit, KiB (`VmHWM`).
+    #[serde(default)]
+    pub peak_rss_kib: Option<u64>,
 }
 
 type Query = ActiveRequest<Ipc, BeliefQuery, (), BeliefAnswer, ()>;
@@ -432,6 +435,7 @@ impl AgentProcess {
                 self.waiter.idle();
             }
         }
+        self.stats.peak_rss_kib = maal_shared::heap::peak_rss_kib();
         let json = serde_json::to_vec_pretty(&self.stats).expect("stats serialise");
         atomic_write(&self.dir.root.join(format!("ipc-agent-{}.json", self.id)), &json)
             .map_err(|x| self.err(x.to_string()))?;

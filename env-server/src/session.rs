@@ -125,10 +125,14 @@ pub struct RunSummary {
     /// Lockstep round trip (observation out, every action and report back), when measured.
     #[serde(default)]
     pub exchange_us: Option<LatencySummary>,
-    /// Peak resident memory of the process that ran the session, KiB (`VmHWM`; for `maal
-    /// launch`, the largest of the run's processes). Flat in the episode count.
+    /// Peak resident memory, KiB (`VmHWM`): of the process that ran the session in process;
+    /// for `maal launch`, the sum of the run's processes' own peaks (each in
+    /// `peak_rss_by_process`). Flat in the episode count.
     #[serde(default)]
     pub peak_rss_kib: Option<u64>,
+    /// For `maal launch`: each process's own peak, the env-server first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peak_rss_by_process: Vec<ProcessPeak>,
     /// The last block of greedy evaluation episodes (`eval_every > 0`; every block is in
     /// `eval.csv`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -157,11 +161,32 @@ impl EvalSummary {
     }
 }
 
-/// This process's peak resident memory in KiB (Linux's `VmHWM`), if the system says.
-pub fn peak_rss_kib() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    line.split_whitespace().nth(1)?.parse().ok()
+pub use maal_shared::heap::peak_rss_kib;
+
+/// One process's own peak resident memory (`VmHWM`, KiB), as a run across processes reports it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ProcessPeak {
+    /// `env-server` or `agent <id>`.
+    pub process: String,
+    pub kib: u64,
+}
+
+/// "peak memory ..." for a summary: the one process's peak in process; across processes the
+/// sum of the run's processes, each named.
+fn peak_text(total: Option<u64>, by_process: &[ProcessPeak]) -> String {
+    let mib = |k: u64| k as f64 / 1024.0;
+    match total {
+        None => String::new(),
+        Some(k) if by_process.is_empty() => format!("\npeak memory {:.1} MiB (this process)", mib(k)),
+        Some(k) => {
+            let each: Vec<String> = by_process.iter().map(|p| format!("{} {:.1}", p.process, mib(p.kib))).collect();
+            format!(
+                "\npeak memory {:.1} MiB (the sum of the run's processes, each its own peak: {} MiB)",
+                mib(k),
+                each.join(", ")
+            )
+        }
+    }
 }
 
 /// Median and 99th percentile of the lockstep round trip, in microseconds.
@@ -228,7 +253,7 @@ impl RunSummary {
                 self.episodes_this_invocation,
                 self.episodes_per_s,
                 self.env_steps_per_s,
-                self.peak_rss_kib.map_or(String::new(), |k| format!("\npeak memory {:.1} MiB", k as f64 / 1024.0))
+                peak_text(self.peak_rss_kib, &self.peak_rss_by_process)
             );
         }
         format!(
@@ -239,7 +264,7 @@ impl RunSummary {
             w.episodes, w.success_rate, w.score, w.pcr, w.ptr, gap, w.estimator_error, w.mean_steps,
             self.eval.as_ref().map_or(String::new(), |e| e.to_text(true)),
             self.wall_time_s, self.episodes_this_invocation, self.episodes_per_s, self.env_steps_per_s,
-            self.peak_rss_kib.map_or(String::new(), |k| format!("\npeak memory {:.1} MiB", k as f64 / 1024.0))
+            peak_text(self.peak_rss_kib, &self.peak_rss_by_process)
         )
     }
 }
@@ -579,6 +604,7 @@ pub fn run_session(
         resumed_from,
         exchange_us: play.latency.summary(),
         peak_rss_kib: peak_rss_kib(),
+        peak_rss_by_process: Vec::new(),
         eval: last_eval,
     };
     let json = serde_json::to_vec_pretty(&summary).expect("a summary serialises");

@@ -1,4 +1,5 @@
-//! The allocator's tunables, set once at the start of every binary.
+//! The allocator's tunables, set once at the start of every binary, and the process's own
+//! peak memory.
 //!
 //! The baselines' trainers build batch matrices of a few hundred kilobytes to a few tens of
 //! megabytes on every train step and free them at its end. glibc's defaults give that memory
@@ -31,6 +32,15 @@ pub fn keep_freed_memory() -> bool {
     {
         true
     }
+}
+
+/// This process's own peak resident memory in KiB (Linux's `VmHWM` in `/proc/self/status`),
+/// if the system says. Only this process: not its children, and not a process it `exec`ed
+/// from (`getrusage(RUSAGE_CHILDREN)` after `cargo build && exec maal` counts the compiler).
+pub fn peak_rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 #[cfg(all(test, target_os = "linux", target_env = "gnu"))]

@@ -3,7 +3,7 @@
 //! `experiments/pendulum.toml`), a run is a function of its seed, a resumed run equals an
 //! uninterrupted one, across processes equals in process, and bad configs are refused by name.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -8,7 +8,7 @@ use maal::runner::train_in_process;
 use maal_env_server::session::SessionOptions;
 use maal_shared::config::{EnvKind, Method, TrainConfig};
 
-mod common;
+use crate::common;
 
 const BASELINES: [Method; 9] = [
     Method::Iql,
@@ -198,7 +198,7 @@ fn greedy_evaluation_of_every_baseline_changes_no_training_episode_and_resumes_e
 }
 
 /// The tiny maze `#AFLB#` (optimum 2.5 steps on average: the follower waits for the leader's
-/// first move or steps right at once; see tests/train.rs). MADDPG learns it on every seed
+/// first move or steps right at once; see tests/it/train.rs). MADDPG learns it on every seed
 /// tried; MATD3 on seeds 0 and 2 (on seed 1 it settles on moving at once, a coin flip: 0.49
 /// success). The value-based methods are asserted on greedy evaluation below: Central-V under
 /// its reference settings, the others at gamma 0.9 (docs/baselines.md has the measurements).

@@ -72,11 +72,14 @@ fn recognizers_are_a_sweep_axis_and_a_base_recognizer_is_kept() {
     let runs = expand(&file).unwrap();
     let got: Vec<_> = runs.iter().map(|r| (r.name.as_str(), r.config.recognizer, r.config.method_name())).collect();
     assert_eq!(got.len(), 3, "{got:?}");
+    // since issue 26 the shorthand ddpg-maal recognises with the Boltzmann model: the LSTM run
+    // is the other one, named by its parts; the Boltzmann run keeps the study's name
     assert_eq!(got[0].1, RecognizerKind::Lstm);
-    assert_eq!(got[0].2, "ddpg-maal");
+    assert!(got[0].0.contains("ddpg-maal_lstm_"), "{got:?}");
+    assert_eq!(got[0].2, "ddpg+lstm-maal", "named by its parts, not as the shorthand");
     assert_eq!(got[1].1, RecognizerKind::Boltzmann);
-    assert!(got[1].0.contains("ddpg-maal_boltzmann_"), "{got:?}");
-    assert_eq!(got[1].2, "ddpg+boltzmann-maal", "named by its parts, not as the shorthand");
+    assert!(got[1].0.contains("_ddpg-maal_beta") && !got[1].0.contains("boltzmann"), "{got:?}");
+    assert_eq!(got[1].2, "ddpg-maal");
     assert_eq!((got[2].1, got[2].2.as_str()), (RecognizerKind::Boltzmann, "scripted"));
     // without the axis, [base]'s recognizer is kept (it was replaced by the method's own)
     std::fs::write(

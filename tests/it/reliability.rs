@@ -3,13 +3,13 @@
 //! stopped observer names that observer; a second launch under a live run's id refuses and
 //! leaves the live run alone; a dead run's id is cleaned and reused.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{agent_pid, bin, maal, processes_of, read, run_id, text, wait_exit, wait_for_checkpoint};
+use crate::common::{agent_pid, bin, maal, processes_of, read, run_id, text, wait_exit, wait_for_checkpoint};
 use maal_shared::transport::run_files;
 
 fn spawn_launch(id: &str, out: &Path, flags: &[&str]) -> std::process::Child {

@@ -2,13 +2,11 @@
 //! (built by `cargo test --workspace`) and check equivalence with the in-process runner,
 //! isolation of parallel runs, information hygiene, rejection of bad messages, and faults.
 
-mod common;
-
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 
 use maal_shared::transport::{remove_run_files, run_files, RunTransport};
 use maal_shared::wire::{
@@ -149,6 +147,12 @@ fn a_launch_prints_its_summary_once() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(stdout.matches("wall time").count(), 1, "{stdout}");
     assert_eq!(stdout.matches("last 3 episodes").count(), 1, "{stdout}");
+    // what to do next: a look at the run, and the same launch with the other P^i mode
+    assert!(stdout.contains(&format!("next: maal show --run {}", out.display())), "{stdout}");
+    assert!(
+        stdout.contains("./launch.sh --episodes 30 --pi centralized  (the same run with P^i centralized)"),
+        "{stdout}"
+    );
 }
 
 #[test]

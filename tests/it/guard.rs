@@ -6,11 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-fn bin(name: &str) -> PathBuf {
-    let p = Path::new(env!("CARGO_BIN_EXE_maal")).parent().unwrap().join(name);
-    assert!(p.exists(), "{} is missing: run the tests with cargo test --workspace", p.display());
-    p
-}
+use crate::common::bin;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -66,6 +62,7 @@ fn maze_in_process_equals_the_pre_reshape_fixtures() {
 
 #[test]
 fn maze_across_processes_equals_the_pre_reshape_fixtures() {
+    let _serial = crate::common::serial();
     let tmp = tempfile::tempdir().unwrap();
     // one per P^i mode, with one and two followers
     for name in ["ql-maal-c-k2-s1", "ql-maal-om-k1-s0", "ql-maal-ai-k2-s0"] {

@@ -2,13 +2,11 @@
 //! `metrics.csv`, byte for byte), information hygiene of the observation chain, a killed agent
 //! named and resumed, and the legibility effect the domain must show.
 
-mod common;
-
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 use maal_shared::transport::{remove_run_files, run_files, RunTransport};
 use maal_shared::wire::{ActionData, FLAG_SHUTDOWN, NO_GOAL};
 
@@ -50,7 +48,11 @@ fn navigation_across_processes_equals_in_process() {
         let (mp, ip) = both(tmp.path(), tag, flags);
         let m = read(&mp.join("metrics.csv"));
         assert_eq!(m, read(&ip.join("metrics.csv")), "{tag}: metrics.csv differs across processes");
-        assert!(m.starts_with("episode,goal,") && m.lines().next().unwrap().ends_with("correct_agent3_on_agent2"));
+        // the recognition pairs, then (since issue 26) their predictions by prefix length and
+        // each agent's final distance and touch
+        let header = m.lines().next().unwrap();
+        assert!(m.starts_with("episode,goal,") && header.contains(",correct_agent3_on_agent2,"), "{header}");
+        assert!(header.contains(",correct_at10_agent2_on_agent1,") && header.ends_with(",reached_agent3"), "{header}");
         assert_eq!(m.lines().count() as u64, episodes + 1);
         if tag == &"c" || tag == &"cont" {
             // agent1 asks agent2, agent2 asks agent3, at every step; agent3 asks nobody

@@ -1,4 +1,4 @@
-//! Helpers of the cross-process tests (`ipc.rs`, `navigation.rs`): the real binaries, run ids,
+//! Helpers of the end-to-end tests (most of all the cross-process ones, `ipc`, `navigation`): the real binaries, run ids,
 //! and the processes of a run.
 #![allow(dead_code)]
 
