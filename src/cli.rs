@@ -256,36 +256,69 @@ pub fn config_of_run(dir: &Path) -> Result<TrainConfig> {
     Ok(TrainConfig::from_toml_file(&p)?)
 }
 
+/// A word for a shell: as it is when it is plain, else in single quotes.
+fn shell_word(w: &str) -> String {
+    if !w.is_empty() && w.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c)) {
+        w.to_string()
+    } else {
+        format!("'{}'", w.replace('\'', "'\\''"))
+    }
+}
+
 /// What a user can do after a run, in a few lines: where it is, how to look at it, and the
-/// same command with the other `P^i` mode. `command` is how the run was started (`./launch.sh`
-/// or `maal train`) and `args` the flags it was given.
-pub fn next_steps(c: &TrainConfig, out: &Path, command: &str, args: &[String]) -> String {
-    let dir = out.display();
+/// same command with the other `P^i` mode where the run has one. `maal` is how to call this
+/// binary, `command` how the run was started (`./launch.sh`, `maal train`) and `args` the
+/// flags it was given. A resumed run's flags are its `config.toml`.
+pub fn next_steps(c: &TrainConfig, out: &Path, maal: &str, command: &str, args: &[String]) -> String {
+    let dir = shell_word(&out.display().to_string());
     let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).map_or(".".into(), |p| p.display().to_string());
     let look = match c.env.kind {
-        EnvKind::Maze => format!("maal show --run {dir}  (the greedy trajectory for each goal)"),
-        EnvKind::SimpleNavigation => format!("maal render --run {dir} --episode 0 --gif  (one episode, animated)"),
-        _ => format!("{dir}/summary.json and {dir}/metrics.csv"),
+        EnvKind::Maze => format!("{maal} show --run {dir}  (the greedy trajectory for each goal)"),
+        EnvKind::SimpleNavigation => format!(
+            "{maal} render --run {dir} --episode {} --gif  (the last episode, animated; replays the run up to it)",
+            c.episodes.saturating_sub(1)
+        ),
+        _ => format!("{dir}/summary.json, {dir}/metrics.csv"),
     };
-    let mut lines =
-        vec![format!("next: {look}"), format!("      maal report {parent}  (tables and curves of every run there)")];
-    if c.is_maal() {
+    let mut lines = vec![
+        format!("next: {look}"),
+        format!(
+            "      {maal} report {}  (tables, and curves in its report/ folder, of every run there)",
+            shell_word(&parent)
+        ),
+    ];
+    // P^i matters to a MAAL agent that is paid for legibility, not to a baseline or a control task
+    if c.is_maal() && !c.algorithm.is_joint() && !c.env.kind.is_control() && c.beta > 0.0 {
         let other = if c.pi == PiMode::Centralized { PiMode::ObserverModel } else { PiMode::Centralized };
         let mut kept = Vec::new();
         let mut it = args.iter();
         while let Some(a) = it.next() {
-            match a.as_str() {
-                // the other mode writes its own run directory; --resume names this one
-                "--pi" | "--out" | "--resume" | "--run-id" => {
-                    it.next();
+            let (flag, inline) = match a.split_once('=') {
+                Some((f, v)) if f.starts_with("--") => (f, Some(v.to_string())),
+                _ => (a.as_str(), None),
+            };
+            let mut value = || inline.clone().or_else(|| it.next().cloned()).unwrap_or_default();
+            match flag {
+                // the other mode is its own run, in its own directory, under its own id
+                "--pi" | "--out" | "--run-id" => {
+                    value();
                 }
                 "--force" => {}
-                s if s.starts_with("--pi=") || s.starts_with("--out=") || s.starts_with("--resume=") => {}
-                s => kept.push(s.to_string()),
+                // a resumed run is configured by its config.toml
+                "--resume" => {
+                    let d = value();
+                    kept.extend(["--config".to_string(), format!("{d}/config.toml")]);
+                }
+                _ => kept.push(a.clone()),
             }
         }
         kept.extend(["--pi".into(), other.name().into()]);
-        lines.push(format!("      {command} {}  (the same run with P^i {})", kept.join(" "), other.name()));
+        if args.iter().any(|a| a == "--out" || a.starts_with("--out=") || a == "--resume" || a.starts_with("--resume="))
+        {
+            kept.extend(["--out".into(), format!("{}-{}", out.display(), other.name())]);
+        }
+        let words: Vec<String> = kept.iter().map(|w| shell_word(w)).collect();
+        lines.push(format!("      {command} {}  (the same run with P^i {})", words.join(" "), other.name()));
     }
     lines.join("\n")
 }
@@ -297,16 +330,41 @@ mod tests {
     #[test]
     fn next_steps_name_the_run_a_look_and_the_other_pi_mode() {
         let mut c = TrainConfig { pi: PiMode::ObserverModel, ..Default::default() };
-        let args: Vec<String> =
-            ["--episodes", "3000", "--pi", "observer-model", "--out", "runs/a", "--force"].map(String::from).to_vec();
-        let t = next_steps(&c, Path::new("runs/a"), "./launch.sh", &args);
+        let words = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let args = words(&["--episodes", "3000", "--pi", "observer-model", "--out", "runs/a", "--force"]);
+        let t = next_steps(&c, Path::new("runs/a"), "maal", "./launch.sh", &args);
         assert!(t.contains("maal show --run runs/a"), "{t}");
         assert!(t.contains("maal report runs "), "{t}");
-        assert!(t.contains("./launch.sh --episodes 3000 --pi centralized  (the same run with P^i centralized)"), "{t}");
-        assert!(!t.contains("runs/a --pi") && !t.contains("--force"), "{t}");
+        assert!(
+            t.contains("./launch.sh --episodes 3000 --pi centralized --out runs/a-centralized  (the same run with P^i centralized)"),
+            "{t}"
+        );
+        assert!(!t.contains("--force") && !t.contains("observer-model --"), "{t}");
         assert_eq!(t.lines().count(), 3, "{t}");
+        // the = forms, and a resume: its flags are its config.toml
+        let args = words(&["--resume=runs/my run", "--run-id=x1", "--pi=observer-model"]);
+        let t = next_steps(&c, Path::new("runs/my run"), "maal", "./launch.sh", &args);
+        assert!(
+            t.contains(
+                "./launch.sh --config 'runs/my run/config.toml' --pi centralized --out 'runs/my run-centralized'"
+            ),
+            "{t}"
+        );
+        assert!(!t.contains("x1"), "{t}");
         c.pi = PiMode::Centralized;
-        let t = next_steps(&c, Path::new("runs/a"), "maal train", &[]);
+        let t = next_steps(&c, Path::new("runs/a"), "maal", "maal train", &[]);
         assert!(t.ends_with("maal train --pi observer-model  (the same run with P^i observer-model)"), "{t}");
+        // no P^i line where P^i means nothing: beta 0, a baseline, a control task
+        for c in [
+            TrainConfig { beta: 0.0, method: None, ..Default::default() },
+            TrainConfig::for_method(Method::Qmix),
+            TrainConfig {
+                env: maal_shared::config::EnvConfig { kind: EnvKind::Pendulum, ..Default::default() },
+                ..TrainConfig::for_method(Method::Td3)
+            },
+        ] {
+            let t = next_steps(&c, Path::new("runs/a"), "maal", "maal train", &[]);
+            assert!(!t.contains("P^i"), "{t}");
+        }
     }
 }

@@ -268,14 +268,18 @@ pub fn launch_claimed(plan: &LaunchPlan, _claim: RunIdClaim) -> Result<RunSummar
     if let Some(kib) = summary.peak_rss_kib {
         peaks.push(ProcessPeak { process: "env-server".into(), kib });
     }
-    for k in 0..spec.agents.len() {
+    for (k, a) in spec.agents.iter().enumerate() {
         let path = dir.root.join(format!("ipc-agent-{k}.json"));
-        let stats: ProcessStats = std::fs::read(&path)
+        let read = std::fs::read(&path)
             .map_err(anyhow::Error::from)
-            .and_then(|b| Ok(serde_json::from_slice(&b)?))
-            .with_context(|| format!("reading {}", path.display()))?;
-        if let Some(kib) = stats.peak_rss_kib {
-            peaks.push(ProcessPeak { process: format!("agent {k}"), kib });
+            .and_then(|b| Ok(serde_json::from_slice::<ProcessStats>(&b)?));
+        match read {
+            Ok(ProcessStats { peak_rss_kib: Some(kib), .. }) => {
+                peaks.push(ProcessPeak { process: format!("agent {k} ({})", a.name), kib })
+            }
+            Ok(_) => {}
+            // the run is done and its results are written: say so, and give no memory figure
+            Err(e) => eprintln!("warning: {}: {e:#}; no peak memory for the run", path.display()),
         }
     }
     if peaks.len() == 1 + spec.agents.len() {

@@ -221,6 +221,16 @@ fn resolve_run(
     })
 }
 
+/// How to call this binary again: its path (nothing puts `maal` on the PATH).
+fn maal_command() -> String {
+    std::env::current_exe().map_or("target/release/maal".into(), |p| p.display().to_string())
+}
+
+/// The flags after the subcommand, as given (lossy where a path is not UTF-8).
+fn given_flags() -> Vec<String> {
+    std::env::args_os().skip(2).map(|a| a.to_string_lossy().into_owned()).collect()
+}
+
 fn run() -> Result<()> {
     match Cli::parse().command {
         Command::Launch { args, run: RunArgs { out, resume, force, quiet }, wait, run_id } => {
@@ -245,8 +255,9 @@ fn run() -> Result<()> {
             let summary = launch_claimed(&plan, claim)?;
             println!("{}", summary.to_text());
             println!("run {} in {} processes; run directory: {}", plan.run_id, summary.agents.len() + 1, out.display());
-            let given: Vec<String> = std::env::args().skip(2).collect();
-            println!("{}", maal::cli::next_steps(&plan.config, &out, "./launch.sh", &given));
+            // launch.sh says how it was called; a direct `maal launch` is this binary
+            let launcher = std::env::var("MAAL_LAUNCHER").unwrap_or_else(|_| format!("{} launch", maal_command()));
+            println!("{}", maal::cli::next_steps(&plan.config, &out, &maal_command(), &launcher, &given_flags()));
         }
         Command::Train { args, run: RunArgs { out, resume, force, quiet }, count_states } => {
             let (config, out, resume) = resolve_run(&args, out, resume, force)?;
@@ -261,8 +272,8 @@ fn run() -> Result<()> {
                 println!("{}", summary.to_text());
             }
             println!("run directory: {}", out.display());
-            let given: Vec<String> = std::env::args().skip(2).collect();
-            println!("{}", maal::cli::next_steps(&config, &out, "maal train", &given));
+            let train = format!("{} train", maal_command());
+            println!("{}", maal::cli::next_steps(&config, &out, &maal_command(), &train, &given_flags()));
         }
         Command::Sweep { file, out, jobs, processes, quiet, status } => {
             let runs = maal::sweep::expand(&file)?;

@@ -148,9 +148,12 @@ fn a_launch_prints_its_summary_once() {
     assert_eq!(stdout.matches("wall time").count(), 1, "{stdout}");
     assert_eq!(stdout.matches("last 3 episodes").count(), 1, "{stdout}");
     // what to do next: a look at the run, and the same launch with the other P^i mode
-    assert!(stdout.contains(&format!("next: maal show --run {}", out.display())), "{stdout}");
+    assert!(stdout.contains(&format!("maal show --run {}", out.display())), "{stdout}");
     assert!(
-        stdout.contains("./launch.sh --episodes 30 --pi centralized  (the same run with P^i centralized)"),
+        stdout.contains(&format!(
+            "maal launch --episodes 30 --pi centralized --out {}-centralized  (the same run with P^i centralized)",
+            out.display()
+        )),
         "{stdout}"
     );
 }

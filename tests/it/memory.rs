@@ -62,7 +62,8 @@ fn peak_memory_does_not_grow_with_the_episode_count() {
 
 /// What `launch.sh` does, with a stand-in for the compiler: a command that holds 390 MiB runs
 /// and exits, then the shell `exec`s the launcher. The printed peak must be the run's (a few
-/// tens of MiB, within a small factor of the same run in one process), each process named.
+/// tens of MiB, within a small factor of the same run in one process: measured 31.1 MiB for
+/// the three processes against 12.7 in one), each process named.
 #[test]
 fn the_launchers_peak_memory_is_the_runs_own_after_a_hungry_command() {
     let _serial = common::serial();
@@ -89,7 +90,7 @@ fn the_launchers_peak_memory_is_the_runs_own_after_a_hungry_command() {
         "the launcher printed {launched} KiB: the stand-in's 400 MiB, not the run's\n{out}"
     );
     assert!(
-        launched <= 8.0 * in_process && launched >= in_process / 2.0,
+        launched <= 4.0 * in_process && launched >= in_process,
         "launched {launched} KiB against {in_process} KiB in one process\n{out}"
     );
     let line = out.lines().find(|l| l.starts_with("peak memory ")).unwrap();

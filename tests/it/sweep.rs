@@ -195,7 +195,22 @@ fn a_sweep_across_processes_equals_the_in_process_sweep() {
     .unwrap();
     let runs = expand(&file).unwrap();
     let (mp, ip) = (tmp.path().join("mp"), tmp.path().join("ip"));
-    run(&runs, &SweepOptions { processes: true, jobs: 1, ..opts(&mp) }).unwrap();
+    {
+        // `maal sweep --processes` as its own process: the launcher installs SIGINT/SIGTERM
+        // handlers, which in this test binary would outlive the test
+        let _serial = crate::common::serial();
+        let o = crate::common::maal(&[
+            "sweep",
+            file.to_str().unwrap(),
+            "--processes",
+            "--jobs",
+            "1",
+            "--quiet",
+            "--out",
+            mp.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", crate::common::text(&o));
+    }
     run(&runs, &opts(&ip)).unwrap();
     for r in &runs {
         let a = std::fs::read_to_string(mp.join(&r.name).join("metrics.csv")).unwrap();
