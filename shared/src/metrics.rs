@@ -579,26 +579,31 @@ mod tests {
         assert_eq!(ptr_of_predictions(&preds, 0), 1.0);
     }
 
-    #[test]
-    fn recorder_from_reports_by_hand() {
+    /// A leader and a follower who recognises it, with two goals, A and B.
+    fn two_agents(domain: &str, names: [&str; 2], n_cells: usize, max_steps: u32) -> EnvSpec {
         use crate::spec::{AgentSpec, Role, Space};
-        use crate::wire::{WireBelief, FLAG_SUCCESS, FLAG_TERMINATED};
         let agent = |name: &str, role| AgentSpec {
             name: name.into(),
             role,
             observation: Space::Box { low: 0.0, high: 3.0, shape: 2 },
             action: Space::Discrete { n: 5 },
         };
-        let spec = EnvSpec {
-            domain: "maze".into(),
-            agents: vec![agent("leader", Role::Leader), agent("follower", Role::Follower)],
+        EnvSpec {
+            domain: domain.into(),
+            agents: vec![agent(names[0], Role::Leader), agent(names[1], Role::Follower)],
             goal_names: vec!["A".into(), "B".into()],
             recognition: vec![(1, 0)],
             observes: vec![vec![1], vec![0]],
-            n_cells: 4,
+            n_cells,
             goal_values: None,
-            max_steps: 50,
-        };
+            max_steps,
+        }
+    }
+
+    #[test]
+    fn recorder_from_reports_by_hand() {
+        use crate::wire::{WireBelief, FLAG_SUCCESS, FLAG_TERMINATED};
+        let spec = two_agents("maze", ["leader", "follower"], 4, 50);
         let mut rec = EpisodeRecorder::new(&spec, 0.5);
         rec.begin(&[Some(1), None]);
         // follower's belief about the leader at t = 0..=4: undecided, B, A, B, B -> PTR 3/4
@@ -637,24 +642,8 @@ mod tests {
     /// the episode (here 4 steps: after 1, 2 and 3 moves) and has per-agent arrival columns.
     #[test]
     fn the_prediction_at_each_prefix_length() {
-        use crate::spec::{AgentSpec, Role, Space};
         use crate::wire::WireBelief;
-        let agent = |name: &str, role| AgentSpec {
-            name: name.into(),
-            role,
-            observation: Space::Box { low: 0.0, high: 3.0, shape: 2 },
-            action: Space::Discrete { n: 5 },
-        };
-        let spec = EnvSpec {
-            domain: "simple-navigation".into(),
-            agents: vec![agent("agent1", Role::Leader), agent("agent2", Role::Follower)],
-            goal_names: vec!["A".into(), "B".into()],
-            recognition: vec![(1, 0)],
-            observes: vec![vec![1], vec![0]],
-            n_cells: 0,
-            goal_values: None,
-            max_steps: 4,
-        };
+        let spec = two_agents("simple-navigation", ["agent1", "agent2"], 0, 4);
         let layout = MetricsLayout::of(&spec);
         assert_eq!((layout.prefix_steps.clone(), layout.arrivals), (vec![1, 2, 3], true));
         let mut rec = EpisodeRecorder::new(&spec, 0.5);
