@@ -74,19 +74,34 @@ fn a_stopped_agent_is_named_and_the_run_resumes_to_the_same_episodes() {
 fn a_centralized_query_to_a_stopped_observer_names_it() {
     let _serial = common::serial();
     let tmp = tempfile::tempdir().unwrap();
-    let id = run_id("qstall");
-    let out = tmp.path().join("mp");
-    let flags = ["--episodes", "100000", "--pi", "centralized", "--step-timeout", "2", "--wait", "event"];
-    let mut child = spawn_launch(&id, &out, &flags);
-    let follower = wait_agent(&id, 1);
-    // let it run, then stop the observer the leader asks every step
-    std::thread::sleep(Duration::from_millis(500));
-    signal(follower, libc::SIGSTOP);
-    let (status, _, err) = wait_exit(&mut child, Duration::from_secs(30));
-    assert!(!status.success());
-    assert!(err.contains("for agent 1's belief at episode") && err.contains("agent 1 stopped or hung"), "{err}");
-    assert_eq!(processes_of(&id), 0, "no process of the run is left");
-    assert!(run_files(&id).is_empty());
+    // SIGSTOP lands where it lands: usually while the leader waits for the follower's belief
+    // (the leader names it after half the step deadline), sometimes after the follower has
+    // answered and before it sent its action (then the env-server names it). Both name the
+    // follower; the query path must show at least once in a few tries.
+    let mut named_by_query = false;
+    for attempt in 0..4 {
+        let id = run_id(&format!("qstall{attempt}"));
+        let out = tmp.path().join(format!("mp{attempt}"));
+        let flags = ["--episodes", "100000", "--pi", "centralized", "--step-timeout", "2", "--wait", "event"];
+        let mut child = spawn_launch(&id, &out, &flags);
+        let follower = wait_agent(&id, 1);
+        // let it run, then stop the observer the leader asks every step
+        std::thread::sleep(Duration::from_millis(500 + 97 * attempt));
+        signal(follower, libc::SIGSTOP);
+        let (status, _, err) = wait_exit(&mut child, Duration::from_secs(30));
+        assert!(!status.success());
+        assert_eq!(processes_of(&id), 0, "no process of the run is left");
+        assert!(run_files(&id).is_empty());
+        if err.contains("for agent 1's belief at episode") && err.contains("agent 1 stopped or hung") {
+            named_by_query = true;
+            break;
+        }
+        assert!(
+            err.contains("agent 1 (follower) has not answered episode") && err.contains("stopped or hung"),
+            "the stopped follower is named either way: {err}"
+        );
+    }
+    assert!(named_by_query, "the leader's query never named the stopped observer in 4 tries");
 }
 
 #[test]
