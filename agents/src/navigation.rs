@@ -42,6 +42,13 @@
 //! `[0, max(-f_x, 0), max(f_x, 0), max(-f_y, 0), max(f_y, 0)]` here, in
 //! [`maal_shared::particle::continuous_action_of`]; MPE's `_set_action` turns them back into
 //! `u = (a2 - a1, a4 - a3) = (f_x, f_y)`.
+//!
+//! **Greedy evaluation** (`eval_every`, an episode flagged `FLAG_EVAL`): recognition, `P^i` and
+//! the legibility gain run as in training (they are what the episode measures), but nothing is
+//! learned and no random number is drawn: no transition is recorded, DQN takes its argmax and
+//! DDPG/TD3 the actor's `mu(x)`, an LSTM recognizer keeps no episode, and the episode does not
+//! count towards the agent's next training episode. A training run therefore plays the same
+//! training episodes with evaluation on or off.
 
 use std::path::Path;
 
@@ -59,7 +66,7 @@ use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport, MAX_
 
 use crate::actor::Agent;
 use crate::agent::{AgentError, BuildError};
-use crate::dqn::Dqn;
+use crate::dqn::{argmax, Dqn};
 use crate::lstm_recognizer::{LstmRecognizer, Track};
 use crate::nn::F;
 use crate::td3::Td3;
@@ -509,14 +516,14 @@ impl NavAgent {
     fn learn_and_act(&mut self, goal: Option<usize>, r_tilde: f64) -> Result<Option<ActionData>, AgentError> {
         let id = self.state.id;
         let h = self.obs.header;
-        let (done, terminated) = (self.obs.done(), self.obs.terminated());
+        let (done, terminated, eval) = (self.obs.done(), self.obs.terminated(), self.obs.is_eval());
         self.fill_input(goal);
         let learner = self.state.learner.as_mut().expect("a neural agent");
         let rng = &mut self.state.rng;
         let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
         // the previous input's buffer is reused for this step's, so a step allocates nothing
         let mut spare = Vec::new();
-        if let Some((x0, a0)) = self.prev.take() {
+        if let Some((x0, a0)) = self.prev.take().filter(|_| !eval) {
             match (&mut *learner, a0) {
                 (NavLearner::Dqn(d), Taken::Discrete(a)) => {
                     d.record(&x0, a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
@@ -533,19 +540,26 @@ impl NavAgent {
         }
         let (taken, action) = match learner {
             NavLearner::Dqn(d) => {
-                let eps = d.config.epsilon_at(h.episode, self.config.episodes, d.steps);
-                let a = d.act(&self.input, eps, rng).map_err(|e| failed(e.to_string()))?;
+                let a = if eval {
+                    argmax(&d.q_values(&self.input).map_err(|e| failed(e.to_string()))?)
+                } else {
+                    let eps = d.config.epsilon_at(h.episode, self.config.episodes, d.steps);
+                    d.act(&self.input, eps, rng).map_err(|e| failed(e.to_string()))?
+                };
                 (Taken::Discrete(a), ActionData::discrete(a))
             }
             NavLearner::Td3(t) => {
-                let a = t.act(&self.input, rng).map_err(|e| failed(e.to_string()))?;
+                let a = if eval { t.policy(&self.input) } else { t.act(&self.input, rng) }
+                    .map_err(|e| failed(e.to_string()))?;
                 let f = [a[0], a[1]];
                 (Taken::Continuous(f), ActionData::continuous(&continuous_action_of([f[0] as f64, f[1] as f64])))
             }
         };
-        spare.clear();
-        spare.extend_from_slice(&self.input);
-        self.prev = Some((spare, taken));
+        if !eval {
+            spare.clear();
+            spare.extend_from_slice(&self.input);
+            self.prev = Some((spare, taken));
+        }
         Ok(Some(action))
     }
 
@@ -686,7 +700,11 @@ impl Agent for NavAgent {
                 }
             }
         }
-        if obs.done() {
+        if obs.done() && obs.is_eval() {
+            // a greedy episode teaches no recognizer
+            self.tracks.iter_mut().for_each(|t| *t = None);
+            self.self_track = None;
+        } else if obs.done() {
             // the target is revealed: every LSTM recognizer keeps the episode and trains
             let rng = &mut self.state.rng;
             for (t, rec) in self.state.lstm.iter_mut().enumerate() {
@@ -768,7 +786,9 @@ impl Agent for NavAgent {
         }
         r.estimate.set(estimate.as_ref());
         if done {
-            self.state.next_episode = h.episode + 1;
+            if !self.obs.is_eval() {
+                self.state.next_episode = h.episode + 1;
+            }
             return Ok(None);
         }
         if let Some(a) = neural {

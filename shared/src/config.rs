@@ -783,10 +783,11 @@ pub struct TrainConfig {
     /// Run a block of greedy evaluation episodes (epsilon 0, no learning, no recognizer
     /// update; `eval.csv`) after every this many training episodes and at the end; 0 is off.
     /// Evaluation draws from its own generators (a MARL baseline's is played by a frozen copy
-    /// of its trainer): it changes no training episode. The maze and the control domains.
+    /// of its trainer): it changes no training episode. Every domain.
     pub eval_every: u64,
-    /// Episodes per evaluation block. The maze cycles through its exits as the goal, so a
-    /// multiple of the exit count weighs every goal alike.
+    /// Episodes per evaluation block. The maze cycles through its exits as the goal, Simple
+    /// Navigation through its landmarks as the target, so a multiple of their count weighs
+    /// every goal alike.
     pub eval_episodes: u64,
     /// Seconds the env-server of a multi-process run waits for an agent's answer to one step
     /// before it names the agent as stopped or hung and the run stops, resumable (an agent
@@ -1135,19 +1136,8 @@ impl TrainConfig {
         }
         self.env.validate()?;
         let field = |key: &str, message: String| Err(ConfigError::Field { key: key.into(), message });
-        if self.eval_every > 0 {
-            if self.eval_episodes == 0 {
-                return field("eval_episodes", "an evaluation block needs at least 1 episode".into());
-            }
-            if !matches!(self.env.kind, EnvKind::Maze | EnvKind::Cartpole | EnvKind::Pendulum) {
-                return field(
-                    "eval_every",
-                    format!(
-                        "greedy evaluation is built for the maze (its exits take turns as the goal) and the control domains, not yet for the {}; set eval_every = 0",
-                        self.env.kind.name()
-                    ),
-                );
-            }
+        if self.eval_every > 0 && self.eval_episodes == 0 {
+            return field("eval_episodes", "an evaluation block needs at least 1 episode".into());
         }
         let key = if self.method.is_some() { "method" } else { "algorithm" };
         match (self.env.kind, self.algorithm) {

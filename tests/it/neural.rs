@@ -95,6 +95,56 @@ fn a_resumed_neural_run_equals_the_uninterrupted_one() {
     }
 }
 
+/// Greedy evaluation on Simple Navigation (issue 26, issue 30 item 1): the blocks change no
+/// training episode and no learner, recognizer or generator (every agent's checkpoint is the
+/// same byte for byte with evaluation on and off, which catches a recorded transition, a
+/// trained LSTM or a drawn number), the landmarks take turns as the target, a resumed run
+/// writes the same eval.csv, and across processes (centralized queries inside the blocks) the
+/// files equal the in-process run's.
+#[test]
+fn navigation_evaluation_changes_no_training_episode() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    for (tag, body) in [("nav-ddpg", NAV_DDPG), ("nav-td3", NAV_TD3), ("nav-dqn", NAV_DQN)] {
+        let p = config_file(tmp.path(), tag, body);
+        let mut off = TrainConfig::from_toml_file(&p).unwrap();
+        (off.episodes, off.checkpoint_every, off.seed) = (90, 45, 6);
+        let on = TrainConfig { eval_every: 30, eval_episodes: 6, ..off.clone() };
+        let (a, b, c) = (
+            tmp.path().join(format!("{tag}-off")),
+            tmp.path().join(format!("{tag}-on")),
+            tmp.path().join(format!("{tag}-cut")),
+        );
+        let quiet = SessionOptions { quiet: true, ..Default::default() };
+        train_in_process(&off, &a, &quiet).unwrap();
+        let s = train_in_process(&on, &b, &quiet).unwrap();
+        assert_eq!(read(&a.join("metrics.csv")), read(&b.join("metrics.csv")), "{tag}: evaluation changed training");
+        assert_eq!(checkpoint_bytes(&a, 90, 3), checkpoint_bytes(&b, 90, 3), "{tag}: evaluation changed an agent");
+        let eval = maal_shared::rundir::read_metrics(&b.join("eval.csv")).unwrap();
+        let afters: Vec<u64> = eval.iter().map(|r| r.episode).collect();
+        assert_eq!(afters, [30, 60, 90].iter().flat_map(|&x| [x; 6]).collect::<Vec<u64>>(), "{tag}");
+        let goals: Vec<&str> = eval.iter().map(|r| r.goal.as_str()).collect();
+        let mut first: Vec<&str> = goals[..6].to_vec();
+        first.sort();
+        first.dedup();
+        assert_eq!(first.len(), 6, "{tag}: each landmark is the target once a block: {goals:?}");
+        assert_eq!(goals[..6], goals[6..12], "{tag}: in the same order every block");
+        assert_eq!(s.eval.as_ref().expect("the last block in summary.json").after_episodes, 90);
+        // stopped past the second block, resumed from the checkpoint at 45
+        train_in_process(&on, &c, &SessionOptions { stop_after: Some(70), ..quiet.clone() }).unwrap();
+        train_in_process(&on, &c, &SessionOptions { resume: true, ..quiet.clone() }).unwrap();
+        assert_eq!(read(&b.join("eval.csv")), read(&c.join("eval.csv")), "{tag}: resumed eval.csv");
+        assert_eq!(read(&b.join("metrics.csv")), read(&c.join("metrics.csv")), "{tag}: resumed metrics.csv");
+    }
+    // across processes, with the leader's centralized queries inside the blocks
+    let cfg = config_file(tmp.path(), "td3-x", NAV_TD3);
+    let flags = ["--config", cfg.to_str().unwrap(), "--episodes", "60", "--eval-every", "20", "--eval-episodes", "6"];
+    let (mp, ip) = both(tmp.path(), "nav-eval", &flags);
+    assert_eq!(read(&mp.join("eval.csv")), read(&ip.join("eval.csv")), "eval.csv differs across processes");
+    assert_eq!(read(&mp.join("metrics.csv")), read(&ip.join("metrics.csv")));
+    assert_eq!(read(&mp.join("eval.csv")).lines().count(), 1 + 3 * 6);
+}
+
 fn window_mean(csv: &str, column: &str, rows: std::ops::Range<usize>) -> f64 {
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

@@ -235,8 +235,6 @@ fn cli_reports_bad_input_clearly() {
     assert!(!ok && msg.contains("config.toml is missing"), "{msg}");
     let (ok, msg) = maal(&["show", "--maze", bad.to_str().unwrap()]);
     assert!(!ok && msg.contains("ragged row"), "{msg}");
-    let (ok, msg) = maal(&["train", "--env", "simple-navigation", "--eval-every", "100"]);
-    assert!(!ok && msg.contains("eval_every: greedy evaluation is built for the maze"), "{msg}");
     let (ok, msg) = maal(&["train", "--eval-every", "100", "--eval-episodes", "0"]);
     assert!(!ok && msg.contains("eval_episodes"), "{msg}");
 }

@@ -243,6 +243,15 @@ impl Environment for SimpleNavigation {
         self.write_obs(obs);
     }
 
+    /// The landmarks take turns as the target (episode `k` of a block heads for landmark
+    /// `k mod landmarks`), so a block of a multiple of `landmarks` episodes weighs them alike;
+    /// the placements are drawn from the block's generator.
+    fn reset_eval(&mut self, k: u64, rng: &mut Rng, obs: &mut Observations) {
+        self.reset_placements(rng);
+        self.target = (k % self.config.landmarks as u64) as usize;
+        self.write_obs(obs);
+    }
+
     fn step(&mut self, actions: &[ActionData], obs: &mut Observations, out: &mut Outcome) -> Result<(), EnvError> {
         if self.done {
             return Err(EnvError::EpisodeOver);
