@@ -53,6 +53,12 @@ enum Command {
         #[arg(long)]
         count_states: bool,
     },
+    /// Print the config.toml that `maal train` with the same flags would write: every value
+    /// resolved, only the keys and sections that the domain and method read
+    Config {
+        #[command(flatten)]
+        args: TrainArgs,
+    },
     /// Run env-server plus one process per agent over iceoryx2 (what ./launch.sh does)
     Launch {
         #[command(flatten)]
@@ -274,6 +280,9 @@ fn run() -> Result<()> {
             println!("run directory: {}", out.display());
             let train = format!("{} train", maal_command());
             println!("{}", maal::cli::next_steps(&config, &out, &maal_command(), &train, &given_flags()));
+        }
+        Command::Config { args } => {
+            print!("{}", args.resolve()?.to_toml());
         }
         Command::Sweep { file, out, jobs, processes, quiet, status } => {
             let runs = maal::sweep::expand(&file)?;

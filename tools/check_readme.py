@@ -38,6 +38,7 @@ SKIP = [
     ("maal show [--maze FILE]", "a synopsis; `maal show` and `maal show --maze ...` run elsewhere"),
     ("maal show --run DIR", "a synopsis; `show --run runs/tiny` runs below"),
     ("maal launch [train flags]", "a synopsis"),
+    ("maal config [train flags]", "a synopsis; `maal config --method ...` runs above"),
     ("maal sweep FILE.toml", "a synopsis"),
     ("maal report DIR", "a synopsis"),
     ("maal render --run DIR", "a synopsis"),

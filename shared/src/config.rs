@@ -603,6 +603,39 @@ pub const SPREAD_MAX_STEPS: u32 = 25;
 /// at 40 in 97.5% (experiments/navigation-success.toml, docs/simple-navigation.md).
 pub const NAVIGATION_MAX_STEPS: u32 = 40;
 
+/// The domains that read top-level key `key`, or `None` for a key every domain reads. A key of
+/// another domain is left out of a run's config.toml and refused in a user's file.
+pub fn key_domains(key: &str) -> Option<&'static [EnvKind]> {
+    match key {
+        "maze"
+        | "followers"
+        | "rules"
+        | "learner"
+        | "recognizer_prior"
+        | "recognizer_decay"
+        | "observer_model_temperature"
+        | "action_inference_temperature" => Some(&[EnvKind::Maze]),
+        "policy_input" | "lstm" => Some(&[EnvKind::SimpleNavigation]),
+        _ => None,
+    }
+}
+
+/// The domains that read `[env]` key `key` (`kind`: every one).
+pub fn env_key_domains(key: &str) -> Option<&'static [EnvKind]> {
+    match key {
+        "kind" => None,
+        "agents" | "continuous" | "max_steps" => Some(&[EnvKind::SimpleNavigation, EnvKind::SimpleSpread]),
+        _ => Some(&[EnvKind::SimpleNavigation]),
+    }
+}
+
+impl EnvKind {
+    /// Whether this domain reads `[env]` key `key`.
+    pub fn reads_env(self, key: &str) -> bool {
+        env_key_domains(key).is_none_or(|d| d.contains(&self))
+    }
+}
+
 impl EnvConfig {
     /// The episode length: `max_steps` when set, else the domain's own
     /// ([`NAVIGATION_MAX_STEPS`], [`SPREAD_MAX_STEPS`]).
@@ -978,6 +1011,7 @@ impl TrainConfig {
             },
             e => ConfigError::Parse { path: path.into(), message: e.to_string() },
         })?;
+        cfg.refuse_foreign_keys(&table, &text, path)?;
         Ok(cfg)
     }
 
@@ -1038,14 +1072,99 @@ impl TrainConfig {
     }
 
     /// The config as a run directory keeps it: every number resolved, the domain's episode
-    /// length included.
+    /// length included, and only the keys and sections this run reads ([`TrainConfig::reads`]);
+    /// a left-out key reads back as its default, which the run does not read either.
     pub fn to_toml(&self) -> String {
         let mut resolved = self.clone();
         // the particle domains read it; the maze's is `rules.max_steps`, Gymnasium's are fixed
         if matches!(resolved.env.kind, EnvKind::SimpleNavigation | EnvKind::SimpleSpread) {
             resolved.env.max_steps = Some(resolved.env.max_steps());
         }
-        toml::to_string_pretty(&resolved).expect("a config always serialises")
+        let text = toml::to_string_pretty(&resolved).expect("a config always serialises");
+        let mut doc: toml_edit::DocumentMut = text.parse().expect("toml's own output parses");
+        let unread: Vec<String> = doc.iter().map(|(k, _)| k.to_string()).filter(|k| !self.reads(k)).collect();
+        for k in unread {
+            doc.remove(&k);
+        }
+        if let Some(env) = doc.get_mut("env").and_then(|e| e.as_table_mut()) {
+            let unread: Vec<String> =
+                env.iter().map(|(k, _)| k.to_string()).filter(|k| !self.env.kind.reads_env(k)).collect();
+            for k in unread {
+                env.remove(&k);
+            }
+        }
+        doc.to_string()
+    }
+
+    /// Whether this run reads top-level key `key` (a section such as `dqn` included): the
+    /// domain's keys ([`key_domains`]), the chosen learner's section, the recognizer's, and the
+    /// recognition and shaping keys where there are goals to recognise.
+    pub fn reads(&self, key: &str) -> bool {
+        let (kind, a) = (self.env.kind, self.algorithm);
+        if key_domains(key).is_some_and(|d| !d.contains(&kind)) {
+            return false;
+        }
+        let goals = matches!(kind, EnvKind::Maze | EnvKind::SimpleNavigation);
+        match key {
+            "learner" => a.is_tabular(),
+            "recognizer_prior" | "recognizer_decay" => !a.is_joint(),
+            "observer_model_temperature" => !a.is_joint() && self.pi == PiMode::ObserverModel,
+            "action_inference_temperature" => !a.is_joint() && self.pi == PiMode::ActionInference,
+            "policy_input" => a.is_neural(),
+            "recognizer" | "recognition_in_policy" | "pi" => goals && !a.is_joint(),
+            "undecided_threshold" | "observer_weights" => goals,
+            "beta" => !kind.is_control(),
+            "dqn" => a == Algorithm::Dqn,
+            "ddpg" => a == Algorithm::Ddpg,
+            "td3" => a == Algorithm::Td3,
+            "lstm" => self.recognizer == RecognizerKind::Lstm,
+            "marl" => matches!(
+                a,
+                Algorithm::Iql
+                    | Algorithm::Vdn
+                    | Algorithm::Qmix
+                    | Algorithm::QtranBase
+                    | Algorithm::QtranAlt
+                    | Algorithm::Maven
+            ),
+            "central_v" => a == Algorithm::CentralV,
+            "maddpg" => matches!(a, Algorithm::Maddpg | Algorithm::Matd3),
+            _ => true,
+        }
+    }
+
+    /// Refuse a key of another domain that the file sets to something other than its default
+    /// (at the default it changes nothing: run directories written before config.toml was
+    /// trimmed hold every key). The error names the key, its line, and where it belongs.
+    fn refuse_foreign_keys(&self, table: &toml::Table, text: &str, path: &Path) -> Result<(), ConfigError> {
+        let kind = self.env.kind;
+        let defaults = toml::Table::try_from(TrainConfig::default()).expect("a config always serialises");
+        let default_env = defaults.get("env").and_then(|e| e.as_table()).cloned().unwrap_or_default();
+        let mut foreign: Vec<(String, &'static [EnvKind])> = Vec::new();
+        for (k, v) in table {
+            if let Some(d) = key_domains(k).filter(|d| !d.contains(&kind) && defaults.get(k) != Some(v)) {
+                foreign.push((k.clone(), d));
+            }
+        }
+        if let Some(env) = table.get("env").and_then(|e| e.as_table()) {
+            for (k, v) in env {
+                if let Some(d) = env_key_domains(k).filter(|d| !d.contains(&kind) && default_env.get(k) != Some(v)) {
+                    foreign.push((format!("env.{k}"), d));
+                }
+            }
+        }
+        let Some((key, domains)) = foreign.into_iter().min_by_key(|(k, _)| key_line(text, k)) else { return Ok(()) };
+        let names: Vec<&str> = domains.iter().map(|d| d.name()).collect();
+        Err(ConfigError::FieldAt {
+            path: path.into(),
+            line: key_line(text, &key).unwrap_or(1),
+            message: format!(
+                "configures the {} only; this run's domain is the {} (env.kind), which does not read it: remove it",
+                names.join(" and "),
+                kind.name()
+            ),
+            key,
+        })
     }
 
     /// Check value ranges; the message names the offending key.
@@ -1305,6 +1424,127 @@ mod tests {
         assert_eq!(back.env.max_steps(), c.env.max_steps());
         c.env.kind = EnvKind::Cartpole;
         assert!(!c.to_toml().contains("max_steps = 25"));
+    }
+
+    /// Issue 32: a run's config.toml has only what the run reads, and reads back the same.
+    #[test]
+    fn the_written_config_holds_only_what_the_run_reads() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.toml");
+        let on = |kind: EnvKind, m: Method| {
+            let mut c = TrainConfig { env: EnvConfig { kind, ..Default::default() }, ..Default::default() };
+            c.apply_method(m);
+            if !m.is_maal() {
+                c.beta = 0.0;
+            }
+            c
+        };
+        let nav = |m: Method| on(EnvKind::SimpleNavigation, m);
+        let cases: Vec<(TrainConfig, &[&str], &[&str])> = vec![
+            (
+                // the maze's own: no particle keys, no neural sections (issue 32's example)
+                TrainConfig { dqn: DqnConfig { hidden: vec![7], ..Default::default() }, ..Default::default() },
+                &["[rules]", "[learner]", "recognizer_prior", "observer_model_temperature"],
+                &[
+                    "agents =",
+                    "landmarks",
+                    "agent_radius",
+                    "max_steps = 25",
+                    "[dqn]",
+                    "[td3]",
+                    "[marl]",
+                    "policy_input",
+                    "action_inference_temperature",
+                ],
+            ),
+            (
+                TrainConfig::for_method(Method::DqnMaal),
+                &["[rules]", "[dqn]"],
+                &["[learner]", "agents =", "[td3]", "policy_input"],
+            ),
+            (
+                TrainConfig { pi: PiMode::ActionInference, ..Default::default() },
+                &["action_inference_temperature"],
+                &["observer_model_temperature"],
+            ),
+            (
+                TrainConfig::for_method(Method::Vdn),
+                &["[rules]", "[marl]"],
+                &["[learner]", "recognizer", "pi =", "recognizer_prior", "[central_v]"],
+            ),
+            (
+                nav(Method::Td3Maal),
+                &["[td3]", "landmarks = 6", "max_steps = 40", "policy_input", "continuous = true"],
+                &["[rules]", "[learner]", "[dqn]", "[ddpg]", "[lstm]", "recognizer_prior", "followers"],
+            ),
+            (
+                TrainConfig { method: None, recognizer: RecognizerKind::Lstm, ..nav(Method::DdpgMaal) },
+                &["[ddpg]", "[lstm]"],
+                &["[td3]", "[rules]"],
+            ),
+            (
+                on(EnvKind::SimpleSpread, Method::Qmix),
+                &["agents = 3", "max_steps = 25", "[marl]"],
+                &["landmarks", "kappa", "[rules]", "recognizer", "undecided_threshold"],
+            ),
+            (
+                on(EnvKind::Cartpole, Method::Dqn),
+                &["[dqn]", "kind = \"cartpole\""],
+                &["agents", "beta", "pi =", "recognizer", "[rules]", "undecided_threshold"],
+            ),
+        ];
+        for (c, has, lacks) in cases {
+            let text = c.to_toml();
+            for k in has {
+                assert!(text.contains(k), "{}: has {k}:\n{text}", c.method_name());
+            }
+            for k in lacks {
+                assert!(!text.contains(k), "{}: lacks {k}:\n{text}", c.method_name());
+            }
+            std::fs::write(&p, &text).unwrap();
+            let back = TrainConfig::from_toml_file(&p).unwrap();
+            // what was left out reads back as its default, which the run does not read
+            let mut expected =
+                TrainConfig { dqn: if c.reads("dqn") { c.dqn.clone() } else { DqnConfig::default() }, ..c.clone() };
+            if matches!(c.env.kind, EnvKind::SimpleNavigation | EnvKind::SimpleSpread) {
+                expected.env.max_steps = Some(c.env.max_steps());
+            }
+            assert_eq!(back, expected, "{}", c.method_name());
+            assert_eq!(back.to_toml(), text, "{}: written again the same", c.method_name());
+        }
+    }
+
+    /// A key of another domain is refused by name, its line and the domain it belongs to,
+    /// unless it holds its default (what config.toml files written before issue 32 hold).
+    #[test]
+    fn a_key_of_another_domain_is_refused_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.toml");
+        let read = |text: &str| {
+            std::fs::write(&p, text).unwrap();
+            TrainConfig::from_toml_file(&p).map_err(|e| e.to_string())
+        };
+        let e = read("beta = 0.1\n[env]\nagents = 4\n").unwrap_err();
+        assert!(e.contains("c.toml:3: env.agents: configures the simple-navigation and simple-spread only; this run's domain is the maze"), "{e}");
+        let e = read("[env]\nkind = \"maze\"\nmax_steps = 25\n").unwrap_err();
+        assert!(e.contains(":3: env.max_steps") && e.contains("the maze"), "{e}");
+        let e = read("followers = 2\n[env]\nkind = \"simple-navigation\"\n").unwrap_err();
+        assert!(
+            e.contains(":1: followers: configures the maze only; this run's domain is the simple-navigation"),
+            "{e}"
+        );
+        let e = read("[rules]\nmax_steps = 9\n[env]\nkind = \"cartpole\"\n").unwrap_err();
+        assert!(e.contains(":1: rules: configures the maze only") && e.contains("cartpole"), "{e}");
+        let e = read("method = \"dqn-maal\"\npolicy_input = \"one-hot\"\n").unwrap_err();
+        assert!(e.contains(":2: policy_input: configures the simple-navigation only"), "{e}");
+        let e = read("[env]\nkind = \"simple-spread\"\nkappa = 3.0\n").unwrap_err();
+        assert!(e.contains(":3: env.kappa: configures the simple-navigation only"), "{e}");
+        // an old run directory's config.toml: every key, the foreign ones at their defaults
+        let old = toml::to_string_pretty(&TrainConfig { beta: 0.1, ..Default::default() }).unwrap();
+        assert!(old.contains("landmarks = 6") && old.contains("[td3]"));
+        assert_eq!(read(&old).unwrap(), TrainConfig { beta: 0.1, ..Default::default() });
+        // the domain's own keys are fine
+        assert!(read("[env]\nkind = \"simple-spread\"\nagents = 4\n").is_ok());
     }
 
     #[test]

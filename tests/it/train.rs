@@ -179,6 +179,11 @@ fn run_directory_holds_config_summary_and_named_columns() {
     train_in_process(&c, dir.path(), &quiet()).unwrap();
     let back = TrainConfig::from_toml_file(&dir.path().join("config.toml")).unwrap();
     assert_eq!(back, c);
+    // the maze's own keys only: no particle constants, no neural sections (issue 32)
+    let written = std::fs::read_to_string(dir.path().join("config.toml")).unwrap();
+    for foreign in ["agents =", "landmarks", "agent_radius", "max_steps = 25", "[dqn]", "[td3]", "[marl]", "[lstm]"] {
+        assert!(!written.contains(foreign), "{foreign} in a maze run's config.toml:\n{written}");
+    }
     let csv = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
     let header = csv.lines().next().unwrap();
     for col in [
@@ -237,6 +242,19 @@ fn cli_reports_bad_input_clearly() {
     assert!(!ok && msg.contains("ragged row"), "{msg}");
     let (ok, msg) = maal(&["train", "--eval-every", "100", "--eval-episodes", "0"]);
     assert!(!ok && msg.contains("eval_episodes"), "{msg}");
+    // a key of another domain names its line and where it belongs (issue 32)
+    let foreign = dir.path().join("foreign.toml");
+    std::fs::write(&foreign, "beta = 0.1\n[env]\nkind = \"maze\"\nlandmarks = 4\n").unwrap();
+    let (ok, msg) = maal(&["train", "--config", foreign.to_str().unwrap(), "--episodes", "10"]);
+    assert!(!ok && msg.contains("foreign.toml:4: env.landmarks: configures the simple-navigation only"), "{msg}");
+    // `maal config` prints what a run would write: the domain's and the method's keys only
+    let (ok, text) = maal(&["config", "--env", "simple-navigation", "--method", "dqn-maal", "--beta", "0.1"]);
+    assert!(ok && text.contains("[dqn]") && text.contains("landmarks = 6"), "{text}");
+    assert!(!text.contains("[rules]") && !text.contains("[td3]") && !text.contains("followers"), "{text}");
+    let printed = dir.path().join("printed.toml");
+    std::fs::write(&printed, &text).unwrap();
+    let (ok, msg) = maal(&["config", "--config", printed.to_str().unwrap()]);
+    assert!(ok && msg == text, "the printed config reads back and prints the same: {msg}");
 }
 
 #[test]
