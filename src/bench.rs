@@ -78,6 +78,9 @@ pub fn run(episodes: u64) -> Result<String> {
     for (name, secs, eps, sps) in &rows {
         out.push_str(&format!("{name:<34} {secs:>10.3} {eps:>12.0} {sps:>14.0} {:>8.2}x\n", secs / ql));
     }
+    out.push_str(
+        "seconds: each run end to end in this process (building the agents, every episode, metrics.csv and one checkpoint); the environment row: its step loop alone\n",
+    );
     if let Some(m) = maal_seconds {
         let per_250k = m * 250_000.0 / episodes as f64;
         out.push_str(&format!(
@@ -282,6 +285,7 @@ pub fn run_ipc(episodes: u64, rows: Option<&str>, repeat: usize, raw_work_ns: u6
         }
     }
     out.push_str("raw: a bare iceoryx2 lockstep of the same processes, services, payloads and wait; maal: the env-server's round trip of a real step (observations out, every action and report back); x: maal / raw\n");
+    out.push_str("med, p99: microseconds per step; seconds: the launch end to end (processes started and stopped, files written); vs in-p: that over the same run in one process, end to end\n");
     if raw_work_ns > 0 {
         out.push_str(&format!(
             "raw agents spun {raw_work_ns} ns on every observation before answering (--raw-work-ns)\n"

@@ -231,6 +231,10 @@ pub fn bench(episodes: u64) -> Result<String> {
     }
     writeln!(
         out,
+        "seconds: the step loop alone, one core (PettingZoo: its loop timed inside Python, the interpreter's start and imports excluded)"
+    )?;
+    writeln!(
+        out,
         "reproduce: maal bench particle --episodes {episodes}   (MAAL_PYTHON=path/to/python with pettingzoo 1.24.3)"
     )?;
     Ok(out)

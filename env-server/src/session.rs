@@ -116,7 +116,9 @@ pub struct RunSummary {
     pub last_window: WindowSummary,
     /// Metrics over all episodes.
     pub all_episodes: WindowSummary,
-    /// Wall time of this invocation (a resumed run counts only the resumed part).
+    /// Wall time of this invocation's episode loop (every episode, its metrics row, the
+    /// checkpoints and evaluation blocks; not the start-up: building the domain and agents,
+    /// loading a checkpoint, starting processes). A resumed run counts only the resumed part.
     pub wall_time_s: f64,
     pub episodes_this_invocation: u64,
     pub episodes_per_s: f64,
@@ -239,7 +241,7 @@ impl RunSummary {
             return format!(
                 "method {}, seed {}, {} episodes\n\
                  last {} episodes: success {:.3}  score {:.4}  oracle gap {}  steps {:.2}\n{}\
-                 wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s{}",
+                 wall time {:.2} s for the loop of {} episodes (start-up excluded): {:.0} episodes/s, {:.0} env steps/s{}",
                 self.method,
                 self.seed,
                 self.episodes,
@@ -259,7 +261,7 @@ impl RunSummary {
         format!(
             "method {} (beta {}, P^i {}), seed {}, {} episodes\n\
              last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n{}\
-             wall time {:.2} s for {} episodes: {:.0} episodes/s, {:.0} env steps/s{}",
+             wall time {:.2} s for the loop of {} episodes (start-up excluded): {:.0} episodes/s, {:.0} env steps/s{}",
             self.method, self.beta, self.pi, self.seed, self.episodes,
             w.episodes, w.success_rate, w.score, w.pcr, w.ptr, gap, w.estimator_error, w.mean_steps,
             self.eval.as_ref().map_or(String::new(), |e| e.to_text(true)),
