@@ -10,6 +10,7 @@ pub mod bench_heap;
 pub mod bench_nn;
 pub mod bench_raw;
 pub mod cli;
+pub mod eval;
 pub mod joint;
 pub mod launch;
 pub mod particle;

@@ -53,6 +53,20 @@ enum Command {
         #[arg(long)]
         count_states: bool,
     },
+    /// Greedy episodes of a run's trained agents from its latest checkpoint (no exploration, no
+    /// learning; the run is not changed): success, score, PCR and PTR
+    Eval {
+        /// Run directory
+        #[arg(long)]
+        run: PathBuf,
+        /// Episodes to play (default: the run's eval_episodes, 20 unless set); the maze's exits
+        /// and Simple Navigation's landmarks take turns as the goal
+        #[arg(long)]
+        episodes: Option<u64>,
+        /// Also write the episodes to this CSV (eval.csv's columns)
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
     /// Print the config.toml that `maal train` with the same flags would write: every value
     /// resolved, only the keys and sections that the domain and method read
     Config {
@@ -280,6 +294,14 @@ fn run() -> Result<()> {
             println!("run directory: {}", out.display());
             let train = format!("{} train", maal_command());
             println!("{}", maal::cli::next_steps(&config, &out, &maal_command(), &train, &given_flags()));
+        }
+        Command::Eval { run, episodes, csv } => {
+            let e = maal::eval::evaluate_run(&run, episodes)?;
+            print!("{}", e.to_text());
+            if let Some(path) = csv {
+                e.write_csv(&path)?;
+                println!("episodes: {}", path.display());
+            }
         }
         Command::Config { args } => {
             print!("{}", args.resolve()?.to_toml());

@@ -87,7 +87,6 @@ impl<A: Agent> AgentLink for InProcessLink<A> {
 pub fn train_in_process(config: &TrainConfig, out: &Path, opts: &SessionOptions) -> Result<RunSummary> {
     config.validate()?;
     let mut env = maal_env_server::domains::build(config)?;
-    let spec = env.spec().clone();
     let dir = RunDir::create(out)?;
     let from = if opts.resume {
         let done = dir
@@ -97,19 +96,29 @@ pub fn train_in_process(config: &TrainConfig, out: &Path, opts: &SessionOptions)
     } else {
         None
     };
+    let mut link = build_link(config, env.as_mut(), from)?;
+    Ok(run_session(config, env.as_mut(), link.as_mut(), &dir, opts)?)
+}
+
+/// The run's agents in this process, fresh or as the checkpoint `from` left them: one agent
+/// value per agent, or a centralized baseline's one trainer.
+pub fn build_link(
+    config: &TrainConfig,
+    env: &mut dyn maal_env_server::env::Environment,
+    from: Option<(&RunDir, u64)>,
+) -> Result<Box<dyn AgentLink>> {
+    let spec = env.spec().clone();
     if config.algorithm.is_joint() {
         let mut state = Vec::new();
         env.state(&mut state);
         let checkpoint = from.map(|(d, done)| d.agent_checkpoint(done, 0));
         let trainer = maal_agents::marl::build(&spec, config, state.len(), checkpoint.as_deref())?;
-        let mut link = crate::joint::JointLink::new(trainer);
-        return Ok(run_session(config, env.as_mut(), &mut link, &dir, opts)?);
+        return Ok(Box::new(crate::joint::JointLink::new(trainer)));
     }
     let agents = (0..spec.n_agents())
         .map(|i| maal_agents::actor::build(i, &spec, config, from))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut link = InProcessLink { agents };
-    Ok(run_session(config, env.as_mut(), &mut link, &dir, opts)?)
+    Ok(Box::new(InProcessLink { agents }))
 }
 
 #[cfg(test)]

@@ -39,6 +39,7 @@ SKIP = [
     ("maal show --run DIR", "a synopsis; `show --run runs/tiny` runs below"),
     ("maal launch [train flags]", "a synopsis"),
     ("maal config [train flags]", "a synopsis; `maal config --method ...` runs above"),
+    ("maal eval --run DIR", "a synopsis; `maal eval --run runs/eval-nav ...` runs above"),
     ("maal sweep FILE.toml", "a synopsis"),
     ("maal report DIR", "a synopsis"),
     ("maal render --run DIR", "a synopsis"),

@@ -396,6 +396,26 @@ impl Player {
         }
     }
 
+    /// A block of `episodes` greedy episodes after `done` training episodes, from the block's
+    /// own generator (`eval_rng(seed, done)`), each handed to `each`.
+    fn eval_block(
+        &mut self,
+        seed: u64,
+        done: u64,
+        episodes: u64,
+        env: &mut dyn Environment,
+        link: &mut dyn AgentLink,
+        mut each: impl FnMut(&EpisodeMetrics) -> Result<(), SessionError>,
+    ) -> Result<(), SessionError> {
+        let mut eval_rng = maal_shared::seeding::eval_rng(seed, done, None);
+        for k in 0..episodes {
+            env.reset_eval(k, &mut eval_rng, &mut self.env_obs);
+            let (m, _) = self.episode(env, link, done, true)?;
+            each(&m)?;
+        }
+        Ok(())
+    }
+
     /// Play the episode `env` was just reset to, numbered `e`; `eval` marks every observation
     /// as part of a greedy evaluation episode. Returns its metrics and length.
     fn episode(
@@ -444,6 +464,27 @@ impl Player {
         }
         Ok((m, t))
     }
+}
+
+/// `maal eval`: `episodes` greedy episodes of the agents behind `link`, which hold the state
+/// of the checkpoint after `done` training episodes. They are the episodes of the evaluation
+/// block a run with `eval_every` plays after `done` (the same generators), so for a block of
+/// the same size the rows equal that block's in `eval.csv`. Nothing is written or learned.
+pub fn evaluate(
+    config: &TrainConfig,
+    env: &mut dyn Environment,
+    link: &mut dyn AgentLink,
+    done: u64,
+    episodes: u64,
+) -> Result<Vec<EpisodeMetrics>, SessionError> {
+    let spec = env.spec().clone();
+    let mut play = Player::new(&spec, config, link.wants_state(), false);
+    let mut rows = Vec::with_capacity(episodes as usize);
+    play.eval_block(config.seed, done, episodes, env, link, |m| {
+        rows.push(m.clone());
+        Ok(())
+    })?;
+    Ok(rows)
 }
 
 /// Run (or resume) training to `config.episodes` episodes, writing the run directory.
@@ -565,16 +606,13 @@ pub fn run_session(
             p.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         }
         if config.is_eval(done) {
-            // greedy episodes from their own generators, numbered by the training episodes done
-            let mut eval_rng = maal_shared::seeding::eval_rng(config.seed, done, None);
             let mut block = WindowAccumulator::new();
             let evals = eval_writer.as_mut().expect("opened when eval_every > 0");
-            for k in 0..config.eval_episodes {
-                env.reset_eval(k, &mut eval_rng, &mut play.env_obs);
-                let (m, _) = play.episode(env, link, done, true)?;
-                evals.append(&m)?;
-                block.add(&m);
-            }
+            play.eval_block(config.seed, done, config.eval_episodes, env, link, |m| {
+                evals.append(m)?;
+                block.add(m);
+                Ok(())
+            })?;
             evals.flush()?;
             last_eval = Some(EvalSummary { after_episodes: done, window: block.summary() });
         }

@@ -145,6 +145,43 @@ fn navigation_evaluation_changes_no_training_episode() {
     assert_eq!(read(&mp.join("eval.csv")).lines().count(), 1 + 3 * 6);
 }
 
+/// `maal eval --run DIR` (issue 30 item 1) plays the evaluation block of the run's latest
+/// checkpoint again: for the same number of episodes its rows are the run's last eval.csv block,
+/// for a maze MAAL run, a centralized baseline and a Simple Navigation learner; the run is left
+/// as it was; bad input names the directory.
+#[test]
+fn eval_replays_the_last_block_from_the_checkpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let maze = tiny();
+    let nav = config_file(tmp.path(), "td3", NAV_TD3);
+    let cases: [(&str, Vec<&str>); 3] = [
+        ("ql", vec!["--maze", maze.to_str().unwrap(), "--method", "ql-maal", "--episodes", "400"]),
+        ("vdn", vec!["--maze", maze.to_str().unwrap(), "--method", "vdn", "--episodes", "200"]),
+        ("td3", vec!["--config", nav.to_str().unwrap(), "--episodes", "60"]),
+    ];
+    for (tag, flags) in cases {
+        let run = tmp.path().join(tag);
+        let mut args =
+            vec!["train", "--quiet", "--eval-every", "20", "--eval-episodes", "6", "--out", run.to_str().unwrap()];
+        args.extend(flags);
+        let o = maal(&args);
+        assert!(o.status.success(), "{tag}: {}", text(&o));
+        let metrics = read(&run.join("metrics.csv"));
+        let csv = tmp.path().join(format!("{tag}-again.csv"));
+        let o = maal(&["eval", "--run", run.to_str().unwrap(), "--episodes", "6", "--csv", csv.to_str().unwrap()]);
+        assert!(o.status.success(), "{tag}: {}", text(&o));
+        let out = String::from_utf8_lossy(&o.stdout).to_string();
+        assert!(out.contains("greedy evaluation after ") && out.contains("(6 episodes): success"), "{tag}: {out}");
+        let block: Vec<String> = read(&run.join("eval.csv")).lines().map(String::from).collect();
+        let again: Vec<String> = read(&csv).lines().map(String::from).collect();
+        assert_eq!(again[0], block[0], "{tag}: the header");
+        assert_eq!(again[1..], block[block.len() - 6..], "{tag}: the last block, played again");
+        assert_eq!(read(&run.join("metrics.csv")), metrics, "{tag}: the run is unchanged");
+    }
+    let o = maal(&["eval", "--run", tmp.path().join("nope").to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("is not a run directory"), "{}", text(&o));
+}
+
 fn window_mean(csv: &str, column: &str, rows: std::ops::Range<usize>) -> f64 {
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
