@@ -2,7 +2,7 @@
 # Start a multi-process MAAL run: the env-server plus one process per agent, over iceoryx2.
 # Builds the workspace if needed (cargo shows its progress; the first build takes 3-10
 # minutes on 2 cores); takes the flags of `maal train` plus --followers, --wait and --run-id (see
-# README.md). With no arguments: ql-maal on the default maze, decentralized P^i.
+# docs/processes.md). With no arguments: ql-maal on the default maze, decentralized P^i.
 set -euo pipefail
 here="$(cd "$(dirname "$(readlink -f "${BASH_SOURCE[0]}")")" && pwd)"
 if [ ! -x "$here/target/release/maal" ]; then

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The README check: run every command of README.md's fenced `sh` blocks in a smoke form.
+"""The README check: run every command of the fenced `sh` blocks of README.md and docs/*.md in a smoke form.
 
 Run from anywhere after `cargo build --release --workspace` (`.ci/run` runs it after the tests):
 
@@ -12,7 +12,9 @@ The smoke form:
 - commands run in a fresh temporary directory that links the repository's `experiments/`,
   `tests/` and `launch.sh`, so every output path (`runs/...`) lands there; `maal` is the
   release binary, and `cargo run --release -- ...` runs against the repository's manifest;
-- commands run in README order, so a later one may use an earlier one's run directory.
+- commands run in README order, then each file of docs/ in the order of DOCS (then any other
+  docs/*.md alphabetically), all in the same directory, so a later one may use an earlier
+  one's run directory.
 
 A command that fails is reported with the README line it came from, and the check fails.
 Commands that cannot run in smoke form are listed below with the reason, and printed as
@@ -33,6 +35,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # (start of the command, reason): commands that cannot run in smoke form
 SKIP = [
     ("cargo test --release --workspace", "the test command itself: .ci/run runs it just before this check"),
+    ("cargo build --release --workspace", "the build: .ci/run runs it just before this check"),
     ("maal train [--env", "a synopsis with placeholders, not a command"),
     ("maal train --resume DIR", "a synopsis (DIR); `train --resume runs/iql` runs below"),
     ("maal show [--maze FILE]", "a synopsis; `maal show` and `maal show --maze ...` run elsewhere"),
@@ -75,6 +78,28 @@ def commands(readme):
     return out
 
 
+# docs/ files whose commands use an earlier file's outputs come after it
+DOCS = [
+    "model.md",
+    "maze.md",
+    "navigation-usage.md",
+    "processes.md",
+    "baselines-usage.md",
+    "experiments.md",
+    "cli.md",
+    "run-directory.md",
+    "benchmarks.md",
+]
+
+
+def all_commands():
+    """(file, line, command) of README.md, then of docs/ in DOCS order, then the rest."""
+    docs = os.path.join(ROOT, "docs")
+    rest = sorted(f for f in os.listdir(docs) if f.endswith(".md") and f not in DOCS)
+    files = ["README.md"] + [os.path.join("docs", f) for f in DOCS + rest]
+    return [(f, no, cmd) for f in files for no, cmd in commands(os.path.join(ROOT, f))]
+
+
 def smoke(cmd, cap):
     cmd = re.sub(r"--episode (\d+)", lambda m: f"--episode {min(int(m.group(1)), cap - 1)}", cmd)
     manifest = os.path.join(ROOT, "Cargo.toml")
@@ -90,17 +115,17 @@ def main():
     if not os.path.exists(binary):
         sys.exit(f"{binary} is missing: run cargo build --release --workspace first")
     work = tempfile.mkdtemp(prefix="maal-readme-")
-    for name in ["experiments", "tests", "launch.sh"]:
+    for name in ["experiments", "tests", "launch.sh", "target"]:
         os.symlink(os.path.join(ROOT, name), os.path.join(work, name))
     env = dict(os.environ)
     env["PATH"] = os.path.join(ROOT, "target", "release") + os.pathsep + env.get("PATH", "")
     env["MAAL_SMOKE_EPISODES"] = str(args.cap)
     t0 = time.time()
     failed, ran, skipped = [], 0, 0
-    for no, cmd in commands(os.path.join(ROOT, "README.md")):
+    for name, no, cmd in all_commands():
         why = next((r for s, r in SKIP if cmd.startswith(s)), None)
         if why:
-            print(f"README.md:{no}: skipped: {cmd}\n    ({why})")
+            print(f"{name}:{no}: skipped: {cmd}\n    ({why})")
             skipped += 1
             continue
         run = smoke(cmd, args.cap)
@@ -108,14 +133,14 @@ def main():
         p = subprocess.run(["bash", "-c", run], cwd=work, env=env, capture_output=True, text=True, timeout=300)
         ran += 1
         status = "ok" if p.returncode == 0 else f"FAILED (exit {p.returncode})"
-        print(f"README.md:{no}: {status} in {time.time() - t:.1f} s: {cmd}")
+        print(f"{name}:{no}: {status} in {time.time() - t:.1f} s: {cmd}")
         if p.returncode != 0:
             tail = (p.stdout + p.stderr).strip().splitlines()[-12:]
             print("    " + "\n    ".join(tail))
-            failed.append((no, cmd))
+            failed.append((name, no, cmd))
     print(f"{ran} commands ran, {skipped} skipped, {len(failed)} failed, in {time.time() - t0:.0f} s (cap {args.cap} episodes)")
-    for no, cmd in failed:
-        print(f"  README.md:{no}: {cmd}")
+    for name, no, cmd in failed:
+        print(f"  {name}:{no}: {cmd}")
     if args.keep:
         print(f"outputs kept in {work}")
     else:
