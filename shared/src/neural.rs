@@ -15,7 +15,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DqnConfig {
-    /// CleanRL: 2.5e-4; here 1e-3 (with the batch of 32 below, see `buffer_size`).
+    /// CleanRL's 2.5e-4 (Adam). It was 1e-3 until Simple Navigation's greedy evaluation showed
+    /// what that costs over a long run: with 1e-3 the DQN+MAAL leader touched its target in
+    /// 0.97 of greedy episodes after 10k episodes and in 0.78 after 40k, and the team succeeded
+    /// in 0.153; with 2.5e-4 the leader held 0.93-0.96 and the team reached 0.297 (seed 0,
+    /// experiments/RESULTS.md). On `tests/fixtures/tiny.maze` (`dqn-maal`, 1,500 episodes,
+    /// seeds 0-2) 2.5e-4 did as well: success 0.97, 0.92, 0.77 against 0.89, 0.79, 0.75.
     pub learning_rate: f64,
     /// CleanRL: 10,000 transitions; here 100,000. Measured on `tests/fixtures/tiny.maze`, `dqn`,
     /// 3,000 episodes: with 10,000 (the last ~250 episodes) the buffer lost the successes once
@@ -76,7 +81,7 @@ pub enum TdLoss {
 impl Default for DqnConfig {
     fn default() -> Self {
         DqnConfig {
-            learning_rate: 1e-3,
+            learning_rate: 2.5e-4,
             buffer_size: 100_000,
             gamma: 0.99,
             tau: 1.0,
