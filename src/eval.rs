@@ -3,7 +3,9 @@
 //! exploration and learn nothing, recognition and `P^i` run as in training, and the episodes
 //! are those of the evaluation block a run with `eval_every` would play at that checkpoint
 //! (the same generators: `eval_rng(seed, episodes done)`), so for the same number of
-//! episodes the rows equal that block's in the run's `eval.csv`.
+//! episodes the rows equal that block's in the run's `eval.csv`. On Simple Navigation `--gif`
+//! draws one of the episodes as an animation (agents, landmarks with the target marked,
+//! obstacles, and when each observer's prediction became right for good).
 
 use std::path::{Path, PathBuf};
 
@@ -32,6 +34,19 @@ impl Evaluation {
     pub fn to_text(&self) -> String {
         let block = EvalSummary { after_episodes: self.after_episodes, window: WindowSummary::of(&self.rows) };
         format!("run {} ({})\n{}", self.run.display(), self.method, block.to_text(self.recognition))
+    }
+
+    /// Greedy episode `k` as an animated GIF at `path` (Simple Navigation runs): played again
+    /// from the checkpoint and checked against the row `maal eval` computed for it.
+    pub fn write_gif(&self, k: u64, path: &Path) -> Result<()> {
+        let Some(row) = self.rows.get(k as usize) else {
+            bail!(
+                "--gif-episode {k}: the evaluation played {} episodes (0 to {})",
+                self.rows.len(),
+                self.rows.len() - 1
+            );
+        };
+        crate::render_navigation::eval_gif(&self.run, self.after_episodes, k, row, path)
     }
 
     /// The episodes as rows of `eval.csv`'s columns, written atomically to `path`.

@@ -66,6 +66,12 @@ enum Command {
         /// Also write the episodes to this CSV (eval.csv's columns)
         #[arg(long)]
         csv: Option<PathBuf>,
+        /// Simple Navigation runs: also draw one greedy episode as an animated GIF at this path
+        #[arg(long)]
+        gif: Option<PathBuf>,
+        /// With --gif: which of the episodes (0-based; default 0)
+        #[arg(long, requires = "gif", default_value_t = 0)]
+        gif_episode: u64,
     },
     /// Print the config.toml that `maal train` with the same flags would write: every value
     /// resolved, only the keys and sections that the domain and method read
@@ -295,12 +301,16 @@ fn run() -> Result<()> {
             let train = format!("{} train", maal_command());
             println!("{}", maal::cli::next_steps(&config, &out, &maal_command(), &train, &given_flags()));
         }
-        Command::Eval { run, episodes, csv } => {
+        Command::Eval { run, episodes, csv, gif, gif_episode } => {
             let e = maal::eval::evaluate_run(&run, episodes)?;
             print!("{}", e.to_text());
             if let Some(path) = csv {
                 e.write_csv(&path)?;
                 println!("episodes: {}", path.display());
+            }
+            if let Some(path) = gif {
+                e.write_gif(gif_episode, &path)?;
+                println!("greedy episode {gif_episode}: {}", path.display());
             }
         }
         Command::Config { args } => {

@@ -21,9 +21,7 @@ use maal_shared::belief::Prediction;
 use maal_shared::config::{EnvKind, TrainConfig};
 use maal_shared::rundir::read_metrics_prefix;
 use maal_shared::seeding::env_rng;
-use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
-
-use crate::runner::InProcessLink;
+use maal_shared::wire::{ActionData, Observation, StepReport, FLAG_EVAL, MAX_AGENTS};
 
 /// One recorded episode.
 #[derive(Debug, Clone)]
@@ -55,29 +53,98 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
         bail!("--episode {n}: {} has {} episodes", dir.join("metrics.csv").display(), rows.len());
     };
     let mut env = SimpleNavigation::new(&config.env);
-    let spec = env.spec().clone();
-    let k = spec.n_agents();
-    let mut state = Vec::new();
-    env.state(&mut state);
-    // a MARL baseline's trainer acts for the whole team, fed the state at every step
-    let mut link: Box<dyn AgentLink> = if config.algorithm.is_joint() {
-        Box::new(crate::joint::JointLink::new(maal_agents::marl::build(&spec, &config, state.len(), None)?))
-    } else {
-        let agents =
-            (0..k).map(|i| maal_agents::actor::build(i, &spec, &config, None)).collect::<Result<Vec<_>, _>>()?;
-        Box::new(InProcessLink { agents })
-    };
+    let mut link = crate::runner::build_link(&config, &mut env, None)?;
     let mut rng = env_rng(config.seed);
-    let mut env_obs = Observations::for_spec(&spec);
-    let mut obs = [Observation::empty(0, k); MAX_AGENTS];
-    let mut actions = [ActionData::NONE; MAX_AGENTS];
-    let mut reports = [StepReport::empty(0); MAX_AGENTS];
-    let mut out;
+    let mut player = Recorder::new(&env);
     let mut rec = None;
     for e in 0..=n {
-        env.reset(&mut rng, &mut env_obs);
-        out = Outcome::default();
-        let record = e == n;
+        player.env_obs_reset(|obs| env.reset(&mut rng, obs));
+        rec = player.play(&config, &mut env, link.as_mut(), e, false, e == n)?;
+    }
+    let ep = rec.expect("episode n was played");
+    if ep.returns != row.returns || ep.success != row.success {
+        bail!(
+            "episode {n} of {} could not be reproduced (returns {:?}, metrics.csv {:?})",
+            dir.display(),
+            ep.returns,
+            row.returns
+        );
+    }
+    Ok(ep)
+}
+
+/// Greedy episode `k` of the evaluation block that `maal eval` plays from the latest
+/// checkpoint of the run in `dir` (after `done` training episodes), recorded. `expected` is
+/// that episode's row as `maal eval` computed it: a recording that differs is an error.
+pub fn reproduce_eval(
+    dir: &Path,
+    done: u64,
+    k: u64,
+    expected: &maal_shared::metrics::EpisodeMetrics,
+) -> Result<NavEpisode> {
+    let config: TrainConfig = crate::cli::config_of_run(dir)?;
+    if config.env.kind != EnvKind::SimpleNavigation {
+        bail!("{}: --gif draws a Simple Navigation run; for a maze run `maal render --run DIR --goal X` draws the greedy trajectories", dir.display());
+    }
+    let rd = maal_shared::rundir::RunDir { root: dir.to_path_buf() };
+    let mut env = SimpleNavigation::new(&config.env);
+    let mut link = crate::runner::build_link(&config, &mut env, Some((&rd, done)))?;
+    let mut rng = maal_shared::seeding::eval_rng(config.seed, done, None);
+    let mut player = Recorder::new(&env);
+    let mut rec = None;
+    for j in 0..=k {
+        player.env_obs_reset(|obs| env.reset_eval(j, &mut rng, obs));
+        rec = player.play(&config, &mut env, link.as_mut(), done, true, j == k)?;
+    }
+    let ep = rec.expect("episode k was played");
+    if ep.returns != expected.returns || ep.success != expected.success {
+        bail!("greedy episode {k} of {} could not be recorded as it was evaluated", dir.display());
+    }
+    Ok(ep)
+}
+
+/// The wire buffers of one recorded playthrough.
+struct Recorder {
+    k: usize,
+    env_obs: Observations,
+    obs: [Observation; MAX_AGENTS],
+    actions: [ActionData; MAX_AGENTS],
+    reports: [StepReport; MAX_AGENTS],
+    state: Vec<f32>,
+}
+
+impl Recorder {
+    fn new(env: &SimpleNavigation) -> Self {
+        let spec = env.spec();
+        let k = spec.n_agents();
+        Recorder {
+            k,
+            env_obs: Observations::for_spec(spec),
+            obs: [Observation::empty(0, k); MAX_AGENTS],
+            actions: [ActionData::NONE; MAX_AGENTS],
+            reports: [StepReport::empty(0); MAX_AGENTS],
+            state: Vec::new(),
+        }
+    }
+
+    fn env_obs_reset(&mut self, reset: impl FnOnce(&mut Observations)) {
+        reset(&mut self.env_obs);
+    }
+
+    /// Play the episode `env` was just reset to, numbered `e` (flagged as evaluation with
+    /// `eval`), and record it when `record`.
+    fn play(
+        &mut self,
+        config: &TrainConfig,
+        env: &mut SimpleNavigation,
+        link: &mut dyn AgentLink,
+        e: u64,
+        eval: bool,
+        record: bool,
+    ) -> Result<Option<NavEpisode>> {
+        let (k, spec) = (self.k, env.spec().clone());
+        let flag = if eval { FLAG_EVAL } else { 0 };
+        let mut out = Outcome::default();
         let mut ep = NavEpisode {
             episode: e,
             target: env.target(),
@@ -91,20 +158,21 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
             returns: vec![0.0; k],
         };
         let mut t = 0u32;
-        write_wire_observations(&env, e, 0, &env_obs, &out, &actions, &mut obs[..k]);
+        write_wire_observations(env, e, 0, &self.env_obs, &out, &self.actions, &mut self.obs[..k]);
+        self.obs[..k].iter_mut().for_each(|o| o.flags |= flag);
         loop {
             if link.wants_state() {
-                env.state(&mut state);
-                link.observe_state(&state);
+                env.state(&mut self.state);
+                link.observe_state(&self.state);
             }
-            link.exchange(&obs[..k], &mut actions[..k], &mut reports[..k])?;
+            link.exchange(&self.obs[..k], &mut self.actions[..k], &mut self.reports[..k])?;
             if record {
                 ep.positions.push(env.world.agents().iter().map(|b| b.pos).collect());
                 for (i, r) in ep.returns.iter_mut().enumerate() {
-                    *r += obs[i].reward;
+                    *r += self.obs[i].reward;
                 }
                 for (o, tgt, from) in &mut ep.recognised_from {
-                    let b = reports[*o].beliefs[*tgt].decode()?;
+                    let b = self.reports[*o].beliefs[*tgt].decode()?;
                     let correct = b
                         .map(|b| b.predict(config.undecided_threshold))
                         .is_some_and(|p| p == Prediction::Goal(env.true_goal(*tgt).unwrap_or(usize::MAX)));
@@ -115,28 +183,17 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
                     }
                 }
             }
-            if obs[0].done() {
+            if self.obs[0].done() {
                 break;
             }
-            env.step(&actions[..k], &mut env_obs, &mut out)?;
+            env.step(&self.actions[..k], &mut self.env_obs, &mut out)?;
             t += 1;
-            write_wire_observations(&env, e, t, &env_obs, &out, &actions, &mut obs[..k]);
+            write_wire_observations(env, e, t, &self.env_obs, &out, &self.actions, &mut self.obs[..k]);
+            self.obs[..k].iter_mut().for_each(|o| o.flags |= flag);
         }
-        if record {
-            ep.success = out.success;
-            rec = Some(ep);
-        }
+        ep.success = out.success;
+        Ok(record.then_some(ep))
     }
-    let ep = rec.expect("episode n was played");
-    if ep.returns != row.returns || ep.success != row.success {
-        bail!(
-            "episode {n} of {} could not be reproduced (returns {:?}, metrics.csv {:?})",
-            dir.display(),
-            ep.returns,
-            row.returns
-        );
-    }
-    Ok(ep)
 }
 
 const COLORS: [RGBColor; 5] =
@@ -264,16 +321,37 @@ pub fn render(dir: &Path, n: u64, out: &Path, gif: bool) -> Result<Vec<PathBuf>>
     written.extend([svg, png]);
     if gif {
         let path = crate::render::with_suffix(out, "gif");
-        let tmp = crate::render::with_suffix(out, "tmp.gif");
-        {
-            let root = BitMapBackend::gif(&tmp, size, 150).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
-            for t in 0..ep.positions.len() {
-                panel(&root, &ep, &format!("{title} (t={t})"), Some(t))?;
-                root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            }
-        }
-        std::fs::rename(&tmp, &path).with_context(|| path.display().to_string())?;
+        write_gif(&ep, &title, &path)?;
         written.push(path);
     }
     Ok(written)
+}
+
+/// An animated GIF of `ep`, one frame a step, written to a temporary file and renamed.
+pub fn write_gif(ep: &NavEpisode, title: &str, path: &Path) -> Result<()> {
+    crate::report::ensure_font()?;
+    let size = (PX, PX + 30);
+    let tmp = crate::render::with_suffix(path, "tmp.gif");
+    {
+        let root = BitMapBackend::gif(&tmp, size, 150).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
+        for t in 0..ep.positions.len() {
+            panel(&root, ep, &format!("{title} (t={t})"), Some(t))?;
+            root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        }
+    }
+    std::fs::rename(&tmp, path).with_context(|| path.display().to_string())?;
+    Ok(())
+}
+
+/// `maal eval --gif`: greedy episode `k` of the evaluation, drawn as an animation.
+pub fn eval_gif(
+    dir: &Path,
+    done: u64,
+    k: u64,
+    expected: &maal_shared::metrics::EpisodeMetrics,
+    path: &Path,
+) -> Result<()> {
+    let ep = reproduce_eval(dir, done, k, expected)?;
+    let title = title_of(dir, &ep)?.replacen(" episode ", &format!(" greedy episode {k} after "), 1);
+    write_gif(&ep, &title, path)
 }

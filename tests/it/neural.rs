@@ -177,6 +177,28 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
         assert_eq!(again[0], block[0], "{tag}: the header");
         assert_eq!(again[1..], block[block.len() - 6..], "{tag}: the last block, played again");
         assert_eq!(read(&run.join("metrics.csv")), metrics, "{tag}: the run is unchanged");
+        // one greedy episode as an animation: Simple Navigation draws it (played again and
+        // checked against its row inside `maal eval`), the maze refuses by name
+        let gif = tmp.path().join(format!("{tag}.gif"));
+        let o = maal(&[
+            "eval",
+            "--run",
+            run.to_str().unwrap(),
+            "--episodes",
+            "6",
+            "--gif",
+            gif.to_str().unwrap(),
+            "--gif-episode",
+            "5",
+        ]);
+        if tag == "td3" {
+            assert!(o.status.success(), "{}", text(&o));
+            let bytes = std::fs::read(&gif).unwrap();
+            assert!(bytes.starts_with(b"GIF89a") && bytes.len() > 10_000, "{} bytes", bytes.len());
+        } else {
+            assert!(!o.status.success() && text(&o).contains("--gif draws a Simple Navigation run"), "{}", text(&o));
+            assert!(!gif.exists());
+        }
     }
     let o = maal(&["eval", "--run", tmp.path().join("nope").to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("is not a run directory"), "{}", text(&o));
