@@ -257,7 +257,7 @@ pub fn config_of_run(dir: &Path) -> Result<TrainConfig> {
 }
 
 /// A word for a shell: as it is when it is plain, else in single quotes.
-fn shell_word(w: &str) -> String {
+pub fn shell_word(w: &str) -> String {
     if !w.is_empty() && w.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c)) {
         w.to_string()
     } else {

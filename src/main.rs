@@ -112,6 +112,14 @@ enum Command {
         /// rate, not started) and the sweep's totals; safe while the sweep runs
         #[arg(long, conflicts_with_all = ["jobs", "processes", "quiet"])]
         status: bool,
+        /// Run only the run with this index (0-based, in the order --status lists them): what one
+        /// task of a cluster job array runs
+        #[arg(long, conflicts_with_all = ["status", "emit"])]
+        index: Option<usize>,
+        /// Run nothing: print a job script for a cluster scheduler (slurm: one array task per
+        /// run, each `maal sweep FILE --index $SLURM_ARRAY_TASK_ID`, resumable, into --out)
+        #[arg(long, value_parser = ["slurm"], conflicts_with_all = ["status", "jobs"])]
+        emit: Option<String>,
     },
     /// Draw a run: the maze with the greedy trajectories for one goal (--goal, one panel per
     /// --run), or one Simple Navigation episode (--episode, with --gif for an animation)
@@ -316,10 +324,26 @@ fn run() -> Result<()> {
         Command::Config { args } => {
             print!("{}", args.resolve()?.to_toml());
         }
-        Command::Sweep { file, out, jobs, processes, quiet, status } => {
-            let runs = maal::sweep::expand(&file)?;
+        Command::Sweep { file, out, jobs, processes, quiet, status, index, emit } => {
+            let mut runs = maal::sweep::expand(&file)?;
             let stem = file.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().to_string());
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("sweep-{stem}")));
+            if emit.is_some() {
+                let me = std::env::current_exe().map_err(|e| anyhow::anyhow!("this binary's path: {e}"))?;
+                print!("{}", maal::sweep::slurm_script(&file, &stem, &out, &runs, processes, &me)?);
+                return Ok(());
+            }
+            if let Some(k) = index {
+                if k >= runs.len() {
+                    bail!(
+                        "--index {k}: {} has {} runs (0 to {})",
+                        file.display(),
+                        runs.len(),
+                        runs.len().saturating_sub(1)
+                    );
+                }
+                runs = vec![runs.swap_remove(k)];
+            }
             if status {
                 if !out.is_dir() {
                     bail!("--status: no sweep folder {} (give the sweep's --out)", out.display());

@@ -564,3 +564,61 @@ pub fn status_lines(out: &Path, progress: &[RunProgress]) -> String {
     ));
     s
 }
+
+/// `maal sweep FILE --emit slurm`: a Slurm job-array script with one array task per run of
+/// `runs` (task `k` runs `maal sweep FILE --index k`), every path absolute, the results in
+/// `out` as a local sweep writes them (so `maal report OUT` reads them). A task that is
+/// resubmitted resumes its run from its last checkpoint, and a finished run is skipped.
+pub fn slurm_script(
+    file: &Path,
+    stem: &str,
+    out: &Path,
+    runs: &[SweepRun],
+    processes: bool,
+    maal: &Path,
+) -> Result<String> {
+    let abs = |p: &Path| -> Result<std::path::PathBuf> {
+        Ok(if p.is_absolute() { p.to_path_buf() } else { std::env::current_dir()?.join(p) })
+    };
+    let (file, out) = (abs(file)?, abs(out)?);
+    let cwd = std::env::current_dir()?;
+    if runs.is_empty() {
+        anyhow::bail!("{} has no runs to schedule", file.display());
+    }
+    // across processes a run has the env-server and one process per agent
+    let processes_of = |c: &TrainConfig| match c.env.kind {
+        maal_shared::config::EnvKind::Maze => c.followers.unwrap_or(1) + 2,
+        _ => c.env.agents + 1,
+    };
+    let cpus = if processes { runs.iter().map(|r| processes_of(&r.config)).max().unwrap_or(3) } else { 1 };
+    let q = |p: &Path| crate::cli::shell_word(&p.display().to_string());
+    let flags = if processes { " --processes" } else { "" };
+    Ok(format!(
+        "#!/bin/bash
+# {n} runs of {file}: one array task per run; written by `maal sweep {file} --emit slurm`.
+# Submit: mkdir -p {out} && sbatch THIS_FILE (Slurm opens the log below before the script runs).
+# Resubmitting resumes every unfinished run from its checkpoint; a finished one is skipped.
+# Then: {maal} report {out}
+#SBATCH --job-name=maal-{stem}
+#SBATCH --array=0-{last}
+#SBATCH --cpus-per-task={cpus}
+#SBATCH --output={out_log}/slurm-%A_%a.out
+set -euo pipefail
+mkdir -p {out_q}
+cd {cwd}
+exec {maal} sweep {file_q} --out {out_q} --index \"$SLURM_ARRAY_TASK_ID\" --jobs 1 --quiet{flags}
+",
+        n = runs.len(),
+        file = file.display(),
+        maal = q(maal),
+        out = q(&out),
+        stem = stem,
+        last = runs.len() - 1,
+        cpus = cpus,
+        out_log = out.display(),
+        out_q = q(&out),
+        cwd = q(&cwd),
+        file_q = q(&file),
+        flags = flags,
+    ))
+}

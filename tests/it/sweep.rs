@@ -279,3 +279,47 @@ fn the_status_tells_finished_partial_and_not_started_runs_apart() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere"), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// `maal sweep FILE --emit slurm` (issue 30 item 4): a job-array script with one task per
+/// run, and each task, run here with the index Slurm would give it, runs exactly that run into
+/// the sweep's folder (so `maal report` reads it); a second run of the same task finds it done.
+#[test]
+fn a_slurm_array_task_runs_exactly_its_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("s.toml");
+    std::fs::write(&file, "methods = [\"ql\", \"iql\"]\nseeds = [0, 1]\nepisodes = 200\n").unwrap();
+    let runs = expand(&file).unwrap();
+    assert_eq!(runs.len(), 4);
+    let out = tmp.path().join("out");
+    let maal = env!("CARGO_BIN_EXE_maal");
+    let o = std::process::Command::new(maal)
+        .args(["sweep", file.to_str().unwrap(), "--emit", "slurm", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let script = String::from_utf8(o.stdout).unwrap();
+    for line in ["#!/bin/bash", "#SBATCH --array=0-3", "#SBATCH --cpus-per-task=1", "--index \"$SLURM_ARRAY_TASK_ID\""]
+    {
+        assert!(script.contains(line), "{line} in:\n{script}");
+    }
+    assert!(script.contains(&format!("#SBATCH --output={}/slurm-%A_%a.out", out.display())), "{script}");
+    assert!(!out.exists(), "emitting runs nothing");
+    let path = tmp.path().join("job.sh");
+    std::fs::write(&path, &script).unwrap();
+    for _ in 0..2 {
+        let o = std::process::Command::new("bash").arg(&path).env("SLURM_ARRAY_TASK_ID", "2").output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let made: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    assert_eq!(made, vec![runs[2].name.clone()], "task 2 ran run 2 only");
+    let summary = std::fs::read_to_string(out.join(&runs[2].name).join("summary.json")).unwrap();
+    assert!(summary.contains("\"episodes\": 200"), "{summary}");
+    let o = std::process::Command::new(maal).args(["sweep", file.to_str().unwrap(), "--index", "4"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--index 4") && err.contains("has 4 runs (0 to 3)"), "{err}");
+}
