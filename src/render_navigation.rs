@@ -52,16 +52,7 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
     let Some(row) = rows.get(n as usize) else {
         bail!("--episode {n}: {} has {} episodes", dir.join("metrics.csv").display(), rows.len());
     };
-    let mut env = SimpleNavigation::new(&config.env);
-    let mut link = crate::runner::build_link(&config, &mut env, None)?;
-    let mut rng = env_rng(config.seed);
-    let mut player = Recorder::new(&env);
-    let mut rec = None;
-    for e in 0..=n {
-        player.env_obs_reset(|obs| env.reset(&mut rng, obs));
-        rec = player.play(&config, &mut env, link.as_mut(), e, false, e == n)?;
-    }
-    let ep = rec.expect("episode n was played");
+    let ep = record(&config, dir, None, n)?;
     if ep.returns != row.returns || ep.success != row.success {
         bail!(
             "episode {n} of {} could not be reproduced (returns {:?}, metrics.csv {:?})",
@@ -86,21 +77,35 @@ pub fn reproduce_eval(
     if config.env.kind != EnvKind::SimpleNavigation {
         bail!("{}: --gif draws a Simple Navigation run; for a maze run `maal render --run DIR --goal X` draws the greedy trajectories", dir.display());
     }
-    let rd = maal_shared::rundir::RunDir { root: dir.to_path_buf() };
-    let mut env = SimpleNavigation::new(&config.env);
-    let mut link = crate::runner::build_link(&config, &mut env, Some((&rd, done)))?;
-    let mut rng = maal_shared::seeding::eval_rng(config.seed, done, None);
-    let mut player = Recorder::new(&env);
-    let mut rec = None;
-    for j in 0..=k {
-        player.env_obs_reset(|obs| env.reset_eval(j, &mut rng, obs));
-        rec = player.play(&config, &mut env, link.as_mut(), done, true, j == k)?;
-    }
-    let ep = rec.expect("episode k was played");
+    let ep = record(&config, dir, Some(done), k)?;
     if ep.returns != expected.returns || ep.success != expected.success {
         bail!("greedy episode {k} of {} could not be recorded as it was evaluated", dir.display());
     }
     Ok(ep)
+}
+
+/// Play episodes `0..=n` and record the last: training's (`eval_after` `None`: fresh agents,
+/// the run's own generator) or those of the evaluation block after `eval_after` training
+/// episodes (the agents of that checkpoint, the block's generator, the landmarks in turn).
+fn record(config: &TrainConfig, dir: &Path, eval_after: Option<u64>, n: u64) -> Result<NavEpisode> {
+    let rd = maal_shared::rundir::RunDir { root: dir.to_path_buf() };
+    let mut env = SimpleNavigation::new(&config.env);
+    let mut link = crate::runner::build_link(config, &mut env, eval_after.map(|done| (&rd, done)))?;
+    let mut rng = match eval_after {
+        None => env_rng(config.seed),
+        Some(done) => maal_shared::seeding::eval_rng(config.seed, done, None),
+    };
+    let mut player = Recorder::new(&env);
+    let mut rec = None;
+    for j in 0..=n {
+        match eval_after {
+            None => env.reset(&mut rng, &mut player.env_obs),
+            Some(_) => env.reset_eval(j, &mut rng, &mut player.env_obs),
+        }
+        // an evaluation episode carries the number of training episodes done
+        rec = player.play(config, &mut env, link.as_mut(), eval_after.unwrap_or(j), eval_after.is_some(), j == n)?;
+    }
+    Ok(rec.expect("episode n was played"))
 }
 
 /// The wire buffers of one recorded playthrough.
@@ -125,10 +130,6 @@ impl Recorder {
             reports: [StepReport::empty(0); MAX_AGENTS],
             state: Vec::new(),
         }
-    }
-
-    fn env_obs_reset(&mut self, reset: impl FnOnce(&mut Observations)) {
-        reset(&mut self.env_obs);
     }
 
     /// Play the episode `env` was just reset to, numbered `e` (flagged as evaluation with

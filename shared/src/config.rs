@@ -135,6 +135,25 @@ impl Algorithm {
     }
 
     /// Whether it trains a neural network per agent (the MAAL learners).
+    /// The config section of its hyperparameters (`None`: the tabular learners', `[learner]`,
+    /// and the scripted agents, which have none).
+    pub fn section(self) -> Option<&'static str> {
+        match self {
+            Algorithm::QLearning | Algorithm::Sarsa | Algorithm::Scripted => None,
+            Algorithm::Dqn => Some("dqn"),
+            Algorithm::Ddpg => Some("ddpg"),
+            Algorithm::Td3 => Some("td3"),
+            Algorithm::Iql
+            | Algorithm::Vdn
+            | Algorithm::Qmix
+            | Algorithm::QtranBase
+            | Algorithm::QtranAlt
+            | Algorithm::Maven => Some("marl"),
+            Algorithm::CentralV => Some("central_v"),
+            Algorithm::Maddpg | Algorithm::Matd3 => Some("maddpg"),
+        }
+    }
+
     pub fn is_neural(self) -> bool {
         matches!(self, Algorithm::Dqn | Algorithm::Ddpg | Algorithm::Td3)
     }
@@ -1114,21 +1133,8 @@ impl TrainConfig {
             "recognizer" | "recognition_in_policy" | "pi" => goals && !a.is_joint(),
             "undecided_threshold" | "observer_weights" => goals,
             "beta" => !kind.is_control(),
-            "dqn" => a == Algorithm::Dqn,
-            "ddpg" => a == Algorithm::Ddpg,
-            "td3" => a == Algorithm::Td3,
             "lstm" => self.recognizer == RecognizerKind::Lstm,
-            "marl" => matches!(
-                a,
-                Algorithm::Iql
-                    | Algorithm::Vdn
-                    | Algorithm::Qmix
-                    | Algorithm::QtranBase
-                    | Algorithm::QtranAlt
-                    | Algorithm::Maven
-            ),
-            "central_v" => a == Algorithm::CentralV,
-            "maddpg" => matches!(a, Algorithm::Maddpg | Algorithm::Matd3),
+            "dqn" | "ddpg" | "td3" | "marl" | "central_v" | "maddpg" => a.section() == Some(key),
             _ => true,
         }
     }
