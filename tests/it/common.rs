@@ -110,3 +110,21 @@ pub fn decoded(h: &maal_shared::wire::ObsHeader, payload: &[f32]) -> maal_shared
     o.decode(h, payload).expect("a well-formed observation");
     o
 }
+
+/// Once the launched run `id` (writing `dir`) has a checkpoint, SIGKILL its agent `k` and check
+/// that the launcher fails naming it (`named`, as the launcher's errors name agents: "agent 1
+/// (follower)") within 5 s and leaves no process or iceoryx2 file. Returns the episodes kept in
+/// metrics.csv.
+pub fn kill_agent_and_check(launcher: &mut Child, id: &str, dir: &Path, k: usize, named: &str) -> usize {
+    wait_for_checkpoint(dir);
+    let pid = agent_pid(id, k).unwrap_or_else(|| panic!("agent {k}'s process"));
+    // SAFETY: a process of the calling test's own run.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let (status, took, err) = wait_exit(launcher, Duration::from_secs(30));
+    assert!(!status.success(), "{err}");
+    assert!(err.contains(&format!("{named} died")), "{err}");
+    assert!(took < Duration::from_secs(5), "noticed after {took:?}");
+    assert_eq!(processes_of(id), 0, "every process of the run stopped");
+    assert!(run_files(id).is_empty(), "left behind: {:?}", run_files(id));
+    read(&dir.join("metrics.csv")).lines().count() - 1
+}

@@ -448,17 +448,7 @@ fn a_killed_agent_is_noticed_named_cleaned_up_and_the_run_resumes_equal() {
     let id = run_id("kill");
     let dir = tmp.path().join("run");
     let mut launcher = launch_child(&id, &dir);
-    wait_for_checkpoint(&dir);
-    let pid = agent_pid(&id, 1).expect("agent 1's process");
-    // SAFETY: a process of this test's own run.
-    unsafe { libc::kill(pid, libc::SIGKILL) };
-    let (status, took, err) = wait_exit(&mut launcher, Duration::from_secs(30));
-    assert!(!status.success(), "{err}");
-    assert!(err.contains("agent 1 (follower) died"), "{err}");
-    assert!(took < Duration::from_secs(5), "noticed after {took:?}");
-    assert_eq!(processes_of(&id), 0, "every process of the run stopped");
-    assert!(run_files(&id).is_empty(), "left behind: {:?}", run_files(&id));
-    let rows = read(&dir.join("metrics.csv")).lines().count() - 1;
+    let rows = kill_agent_and_check(&mut launcher, &id, &dir, 1, "agent 1 (follower)");
     assert!(rows >= 500, "completed episodes are kept: {rows}");
 
     let o = maal(&["launch", "--quiet", "--run-id", &format!("{id}-r"), "--resume", dir.to_str().unwrap()]);

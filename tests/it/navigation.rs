@@ -7,7 +7,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::common::*;
-use maal_shared::transport::{remove_run_files, run_files, RunTransport};
+use maal_shared::transport::{remove_run_files, RunTransport};
 use maal_shared::wire::{ActionData, FLAG_SHUTDOWN, NO_GOAL};
 
 fn summary(dir: &Path) -> serde_json::Value {
@@ -148,17 +148,7 @@ fn a_killed_navigation_agent_is_named_and_the_run_resumes_equal() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    wait_for_checkpoint(&dir);
-    let pid = agent_pid(&id, 2).expect("agent 2's process");
-    // SAFETY: a process of this test's own run.
-    unsafe { libc::kill(pid, libc::SIGKILL) };
-    let (status, took, err) = wait_exit(&mut launcher, Duration::from_secs(30));
-    assert!(!status.success(), "{err}");
-    assert!(err.contains("agent 2 (agent3) died"), "{err}");
-    assert!(took < Duration::from_secs(5), "noticed after {took:?}");
-    assert_eq!(processes_of(&id), 0, "every process of the run stopped");
-    assert!(run_files(&id).is_empty(), "left behind: {:?}", run_files(&id));
-    let rows = read(&dir.join("metrics.csv")).lines().count() - 1;
+    let rows = kill_agent_and_check(&mut launcher, &id, &dir, 2, "agent 2 (agent3)");
     assert!((200..20000).contains(&rows), "completed episodes are kept, the run was cut: {rows}");
 
     let o = maal(&["launch", "--quiet", "--run-id", &format!("{id}-r"), "--resume", dir.to_str().unwrap()]);
