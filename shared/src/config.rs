@@ -978,6 +978,13 @@ impl TrainConfig {
     /// Read a TOML file; unknown keys and bad values are errors naming the file and line.
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
+        Self::from_toml_text(&text, path)
+    }
+
+    /// [`Self::from_toml_file`] on text already read; `path` names it in errors (a file, or
+    /// what the text came from, such as the Python binding's keyword arguments).
+    pub fn from_toml_text(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let text = text.to_string();
         let mut cfg: TrainConfig =
             toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
         let table: toml::Table = toml::from_str(&text).unwrap_or_default();
