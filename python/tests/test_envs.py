@@ -88,13 +88,14 @@ def test_episodes_of_a_maal_run():
             )
             with open(out / "metrics.csv") as f:
                 goals = [row["goal"] for row in csv.DictReader(f)]
-        env = parallel_env(kind)
-        leader = env.possible_agents[0]
-        ours = []
-        for k in range(len(goals)):
-            _, infos = env.reset(seed=3) if k == 0 else env.reset()
-            ours.append(env.goal_names[infos[leader]["goal"]])
-        assert ours == goals, f"{kind}: binding {ours} against maal train {goals}"
+            # from keyword arguments, and from the run's own config.toml
+            for env in [parallel_env(kind), parallel_env(config=out / "config.toml")]:
+                leader = env.possible_agents[0]
+                ours = []
+                for k in range(len(goals)):
+                    _, infos = env.reset(seed=3) if k == 0 else env.reset()
+                    ours.append(env.goal_names[infos[leader]["goal"]])
+                assert ours == goals, f"{kind}: binding {ours} against maal train {goals}"
 
 
 def test_against_pettingzoo_simple_spread():
