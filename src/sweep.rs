@@ -156,6 +156,14 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
         let what = variant.as_ref().map_or("[base]".to_string(), |v| format!("[variants.{v}] over [base]"));
         let base: TrainConfig =
             table.clone().try_into().map_err(|e| anyhow::anyhow!("sweep file {}: {what}: {e}", path.display()))?;
+        // a key of another domain is refused as in a config file, named where the file sets it
+        let prefixes = match variant {
+            Some(v) => vec![format!("variants.{v}."), "base.".to_string()],
+            None => vec!["base.".to_string()],
+        };
+        let prefixes: Vec<&str> = prefixes.iter().map(String::as_str).collect();
+        base.refuse_foreign_keys_in(table, &text, path, &prefixes)
+            .map_err(|e| anyhow::anyhow!("{}", e.to_string().replacen("config file", "sweep file", 1)))?;
         let base = TrainConfig { tag: variant.clone(), ..base };
         let base_recognizer = table.contains_key("recognizer").then_some(base.recognizer);
         expand_variant(

@@ -79,6 +79,19 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
+    /// Transition `i` in the order stored (before the ring wraps): `(obs, action, reward,
+    /// next_obs, terminated)`.
+    pub fn get(&self, i: usize) -> (&[F], usize, F, &[F], bool) {
+        let d = self.dim;
+        (
+            &self.obs[i * d..(i + 1) * d],
+            self.actions[i] as usize,
+            self.rewards[i],
+            &self.next_obs[i * d..(i + 1) * d],
+            self.terminated[i],
+        )
+    }
+
     /// `n` transitions drawn uniformly with replacement: `(obs, actions, rewards, next_obs,
     /// terminated)`.
     #[allow(clippy::type_complexity)]
@@ -170,6 +183,30 @@ impl Dqn {
             soft_update(&mut self.target, &self.q, self.config.tau as F);
         }
         Ok(out)
+    }
+
+    /// The replay buffer.
+    pub fn buffer(&self) -> &ReplayBuffer {
+        &self.buffer
+    }
+
+    /// Store a transition without counting a step (no update, no target copy): the extra
+    /// transitions of hindsight relabelling, which leave the update schedule as it was.
+    pub fn remember(
+        &mut self,
+        obs: &[F],
+        action: usize,
+        reward: f64,
+        next_obs: &[F],
+        terminated: bool,
+    ) -> Result<(), DqnError> {
+        for o in [obs, next_obs] {
+            if o.len() != self.q.inputs() {
+                return Err(DqnError::Shape { got: o.len(), expected: self.q.inputs() });
+            }
+        }
+        self.buffer.push(obs, action, reward as F, next_obs, terminated);
+        Ok(())
     }
 
     /// One gradient step on a sampled batch: Huber loss between `Q(o, a)` and

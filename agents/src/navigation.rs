@@ -236,6 +236,28 @@ enum Taken {
     Continuous([F; 2]),
 }
 
+/// One transition of a training episode, kept for hindsight relabelling: the action, the
+/// environment reward, `terminated`, and the two estimates of `P^i` its legibility term
+/// compares (the inputs are [`Hindsight::inputs`]).
+#[derive(Debug, Clone)]
+struct HindStep {
+    taken: Taken,
+    reward: f64,
+    terminated: bool,
+    prev_estimate: Option<Belief>,
+    estimate: Option<Belief>,
+}
+
+/// A follower's training episode for hindsight relabelling (`[dqn]`/`[ddpg]`/`[td3]`
+/// `hindsight`): the policy inputs of steps `0..=T`, one after another, and the `T` transitions
+/// between them. Cleared at every episode's start; the buffers keep their capacity.
+#[derive(Debug, Clone, Default)]
+struct Hindsight {
+    on: bool,
+    inputs: Vec<F>,
+    steps: Vec<HindStep>,
+}
+
 pub struct NavAgent {
     state: NavState,
     spec: EnvSpec,
@@ -275,6 +297,7 @@ pub struct NavAgent {
     /// The LSTM recognizers' running states this episode (by target; and the own copy's).
     tracks: Vec<Option<Track>>,
     self_track: Option<Track>,
+    hindsight: Hindsight,
 }
 
 impl NavAgent {
@@ -321,6 +344,16 @@ impl NavAgent {
             Algorithm::Scripted => None,
             a => return Err(unsupported(&format!("{} is a tabular learner (the maze's)", a.name()))),
         };
+        // relabelling needs a recognised goal in the policy's input and no goal of its own
+        let hindsight = !spec.has_private_goal(id)
+            && config.recognition_in_policy
+            && !spec.targets_of(id).is_empty()
+            && match config.algorithm {
+                Algorithm::Dqn => config.dqn.hindsight,
+                Algorithm::Ddpg => config.ddpg.hindsight,
+                Algorithm::Td3 => config.td3.hindsight,
+                _ => false,
+            };
         let lstm_dim = LSTM_FEATURES;
         let lstm_of = |rng: &mut Rng| LstmRecognizer::new(lstm_dim, n_goals, config.lstm.clone(), rng);
         let use_lstm = config.recognizer == RecognizerKind::Lstm;
@@ -358,6 +391,7 @@ impl NavAgent {
             input: Vec::with_capacity(input_dim),
             tracks: vec![None; spec.n_agents()],
             self_track: None,
+            hindsight: Hindsight { on: hindsight, ..Default::default() },
         })
     }
 
@@ -513,7 +547,12 @@ impl NavAgent {
     }
 
     /// A neural agent's step: record the transition ending at `t`, then act (unless done).
-    fn learn_and_act(&mut self, goal: Option<usize>, r_tilde: f64) -> Result<Option<ActionData>, AgentError> {
+    fn learn_and_act(
+        &mut self,
+        goal: Option<usize>,
+        r_tilde: f64,
+        estimates: (Option<Belief>, Option<Belief>),
+    ) -> Result<Option<ActionData>, AgentError> {
         let id = self.state.id;
         let h = self.obs.header;
         let (done, terminated, eval) = (self.obs.done(), self.obs.terminated(), self.obs.is_eval());
@@ -524,6 +563,21 @@ impl NavAgent {
         // the previous input's buffer is reused for this step's, so a step allocates nothing
         let mut spare = Vec::new();
         if let Some((x0, a0)) = self.prev.take().filter(|_| !eval) {
+            if self.hindsight.on {
+                let hs = &mut self.hindsight;
+                if hs.steps.is_empty() {
+                    hs.inputs.clear();
+                    hs.inputs.extend_from_slice(&x0);
+                }
+                hs.inputs.extend_from_slice(&self.input);
+                hs.steps.push(HindStep {
+                    taken: a0.clone(),
+                    reward: self.obs.reward,
+                    terminated,
+                    prev_estimate: estimates.0,
+                    estimate: estimates.1,
+                });
+            }
             match (&mut *learner, a0) {
                 (NavLearner::Dqn(d), Taken::Discrete(a)) => {
                     d.record(&x0, a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
@@ -536,6 +590,9 @@ impl NavAgent {
             spare = x0;
         }
         if done {
+            if !eval {
+                self.relabel_episode()?;
+            }
             return Ok(None);
         }
         let (taken, action) = match learner {
@@ -561,6 +618,50 @@ impl NavAgent {
             self.prev = Some((spare, taken));
         }
         Ok(Some(action))
+    }
+
+    /// The episode is over: store its transitions once more, relabelled with the revealed
+    /// goal of the agent this one recognises as its recognised goal (see [`Hindsight`]).
+    fn relabel_episode(&mut self) -> Result<(), AgentError> {
+        let id = self.state.id;
+        let episode = self.obs.header.episode;
+        let mut hs = std::mem::take(&mut self.hindsight);
+        let revealed = self.targets.first().map(|&(t, _)| self.obs.revealed_goals[t]).filter(|&g| g != NO_GOAL);
+        if let (true, Some(g), false) = (hs.on, revealed, hs.steps.is_empty()) {
+            let g = g as usize;
+            let n = self.input.len();
+            let start = self.obs.values().len();
+            let (ng, aim) = (self.n_landmarks, self.config.policy_input == PolicyInput::Aim);
+            // the goal part of every input: onehot(g) and, with the aim, landmark g's position
+            // relative to the agent (observation values 4 + 2g, 5 + 2g)
+            for x in hs.inputs.chunks_exact_mut(n) {
+                x[start..start + ng].fill(0.0);
+                x[start + g] = 1.0;
+                if aim {
+                    (x[start + ng], x[start + ng + 1]) = (x[4 + 2 * g], x[5 + 2 * g]);
+                }
+            }
+            let learner = self.state.learner.as_mut().expect("a neural agent");
+            let failed = |message: String| AgentError::Learner { agent: id, episode, message };
+            for (t, step) in hs.steps.iter().enumerate() {
+                let (x0, x1) = (&hs.inputs[t * n..(t + 1) * n], &hs.inputs[(t + 1) * n..(t + 2) * n]);
+                let klg = step.estimate.map_or(0.0, |b| legibility_gain(step.prev_estimate.as_ref(), &b, g));
+                let r = shaped_reward(step.reward, self.config.beta, klg);
+                match (&mut *learner, &step.taken) {
+                    (NavLearner::Dqn(d), Taken::Discrete(a)) => {
+                        d.remember(x0, *a, r, x1, step.terminated).map_err(|e| failed(e.to_string()))?
+                    }
+                    (NavLearner::Td3(d), Taken::Continuous(a)) => {
+                        d.remember(x0, a, r, x1, step.terminated).map_err(|e| failed(e.to_string()))?
+                    }
+                    _ => unreachable!("an agent keeps its learner"),
+                }
+            }
+        }
+        hs.steps.clear();
+        hs.inputs.clear();
+        self.hindsight = hs;
+        Ok(())
     }
 
     /// Obstacle `k` relative to this agent in observation `o`.
@@ -772,8 +873,13 @@ impl Agent for NavAgent {
         let done = self.obs.done();
         if h.step == 0 {
             self.prev = None;
+            self.hindsight.steps.clear();
         }
-        let neural = if self.state.learner.is_some() { Some(self.learn_and_act(goal, r_tilde)?) } else { None };
+        let neural = if self.state.learner.is_some() {
+            Some(self.learn_and_act(goal, r_tilde, (self.prev_estimate, estimate))?)
+        } else {
+            None
+        };
         let action = (!done && neural.is_none()).then(|| self.choose(goal, estimate.as_ref()));
         self.prev_estimate = estimate;
         self.acted = true;

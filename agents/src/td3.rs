@@ -194,6 +194,28 @@ impl Td3 {
         self.update(rng).map(Some)
     }
 
+    /// Transitions in the replay buffer.
+    pub fn replay_len(&self) -> usize {
+        self.replay.len
+    }
+
+    /// Store a transition without counting a step (no update): the extra transitions of
+    /// hindsight relabelling, which leave the update schedule as it was.
+    pub fn remember(
+        &mut self,
+        obs: &[F],
+        action: &[F],
+        reward: f64,
+        next_obs: &[F],
+        terminated: bool,
+    ) -> Result<(), Td3Error> {
+        self.check("observation", obs.len(), self.actor.inputs())?;
+        self.check("next observation", next_obs.len(), self.actor.inputs())?;
+        self.check("action", action.len(), self.actor.outputs())?;
+        self.replay.push(obs, action, reward as F, next_obs, terminated);
+        Ok(())
+    }
+
     fn q(critic: &Mlp, obs: &Array2<F>, actions: &Array2<F>) -> Array2<F> {
         critic.forward(&hcat(obs, actions))
     }

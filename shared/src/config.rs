@@ -1150,6 +1150,19 @@ impl TrainConfig {
     /// (at the default it changes nothing: run directories written before config.toml was
     /// trimmed hold every key). The error names the key, its line, and where it belongs.
     fn refuse_foreign_keys(&self, table: &toml::Table, text: &str, path: &Path) -> Result<(), ConfigError> {
+        self.refuse_foreign_keys_in(table, text, path, &[""])
+    }
+
+    /// [`Self::refuse_foreign_keys`] for a table that sits inside a larger file (a sweep's
+    /// `[base]`, or a variant laid over it): each key is looked for, and named, under the
+    /// first of `prefixes` (`"variants.NAME."`, `"base."`) where `text` sets it.
+    pub fn refuse_foreign_keys_in(
+        &self,
+        table: &toml::Table,
+        text: &str,
+        path: &Path,
+        prefixes: &[&str],
+    ) -> Result<(), ConfigError> {
         let kind = self.env.kind;
         let defaults = toml::Table::try_from(TrainConfig::default()).expect("a config always serialises");
         let default_env = defaults.get("env").and_then(|e| e.as_table()).cloned().unwrap_or_default();
@@ -1166,11 +1179,19 @@ impl TrainConfig {
                 }
             }
         }
-        let Some((key, domains)) = foreign.into_iter().min_by_key(|(k, _)| key_line(text, k)) else { return Ok(()) };
+        // each key under the first prefix the text sets it with
+        let located = |k: &str| {
+            prefixes
+                .iter()
+                .find_map(|p| key_line(text, &format!("{p}{k}")).map(|line| (line, format!("{p}{k}"))))
+                .unwrap_or((1, format!("{}{k}", prefixes.first().copied().unwrap_or(""))))
+        };
+        let Some((key, domains)) = foreign.into_iter().min_by_key(|(k, _)| located(k).0) else { return Ok(()) };
         let names: Vec<&str> = domains.iter().map(|d| d.name()).collect();
+        let (line, key) = located(&key);
         Err(ConfigError::FieldAt {
             path: path.into(),
-            line: key_line(text, &key).unwrap_or(1),
+            line,
             message: format!(
                 "configures the {} only; this run's domain is the {} (env.kind), which does not read it: remove it",
                 names.join(" and "),

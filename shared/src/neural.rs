@@ -68,6 +68,15 @@ pub struct DqnConfig {
     /// caps every TD error's gradient at one, so the few transitions that end an episode, whose
     /// errors are the largest and say which action fails, weigh no more than any other.
     pub loss: TdLoss,
+    /// Hindsight relabelling for a follower whose policy sees the goal it recognises (Simple
+    /// Navigation): at the end of a training episode its transitions go into the replay buffer
+    /// once more, relabelled as if it had recognised the revealed target from the first step
+    /// (the goal part of the input `onehot(g)` and `aim` recomputed for the revealed target, the
+    /// legibility term for it), as the tabular learners' `[learner] hindsight` does on the maze
+    /// (Andrychowicz et al. 2017's idea on the recognised goal). The relabelled transitions
+    /// count no step: the update schedule is the same. Nothing to relabel for an agent that is
+    /// told its goal or sees no recognised goal.
+    pub hindsight: bool,
 }
 
 /// The TD error's loss.
@@ -97,6 +106,7 @@ impl Default for DqnConfig {
             max_grad_norm: 10.0,
             exploration_steps: 0,
             loss: TdLoss::Mse,
+            hindsight: false,
         }
     }
 }
@@ -177,6 +187,15 @@ pub struct Td3Config {
     /// CleanRL: 256-256, ReLU; here 64-64, the MPE baselines' width (openai/maddpg
     /// `num_units` 64), for speed on observations of 40 numbers.
     pub hidden: Vec<usize>,
+    /// Hindsight relabelling for a follower whose policy sees the goal it recognises (Simple
+    /// Navigation): at the end of a training episode its transitions go into the replay buffer
+    /// once more, relabelled as if it had recognised the revealed target from the first step
+    /// (the goal part of the input `onehot(g)` and `aim` recomputed for the revealed target, the
+    /// legibility term for it), as the tabular learners' `[learner] hindsight` does on the maze
+    /// (Andrychowicz et al. 2017's idea on the recognised goal). The relabelled transitions
+    /// count no step: the update schedule is the same. Nothing to relabel for an agent that is
+    /// told its goal or sees no recognised goal.
+    pub hindsight: bool,
 }
 
 impl Default for Td3Config {
@@ -195,6 +214,7 @@ impl Default for Td3Config {
             noise_clip: 0.5,
             twin_critics: true,
             hidden: vec![64, 64],
+            hindsight: false,
         }
     }
 }

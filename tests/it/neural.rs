@@ -372,3 +372,69 @@ fn a_non_finite_loss_names_the_agent_and_the_episode() {
     let e = agent.act().unwrap_err().to_string();
     assert!(e.contains("agent 0, episode 0") && e.contains("not finite"), "{e}");
 }
+
+/// `[dqn]`/`[td3]` `hindsight` (docs/simple-navigation.md): at the end of a training episode
+/// each follower stores its transitions once more, with the revealed target as its recognised
+/// goal (the one-hot and the aim recomputed), and the leader, told its target, stores nothing
+/// more. Before `learning_starts` nothing learns, so the episodes are the same with it on or
+/// off and only the buffers differ; a resumed run equals the uninterrupted one.
+#[test]
+fn hindsight_stores_each_follower_transition_again_with_the_revealed_target() {
+    use maal_agents::navigation::{NavLearner, NavState};
+    let tmp = tempfile::tempdir().unwrap();
+    let quiet = SessionOptions { quiet: true, ..Default::default() };
+    for (method, section) in [("dqn-maal", "dqn"), ("td3-maal", "td3")] {
+        let run = |hindsight: bool| {
+            let body = format!(
+                "method = \"{method}\"\nbeta = 0.1\n[env]\nkind = \"simple-navigation\"\n\
+                 [{section}]\nhidden = [16]\nlearning_starts = 100000\nhindsight = {hindsight}\n"
+            );
+            let p = config_file(tmp.path(), &format!("{method}-{hindsight}"), &body);
+            let mut c = TrainConfig::from_toml_file(&p).unwrap();
+            (c.episodes, c.checkpoint_every, c.seed) = (4, 2, 9);
+            let out = tmp.path().join(format!("{method}-{hindsight}"));
+            train_in_process(&c, &out, &quiet).unwrap();
+            (c, out)
+        };
+        let ((_, off), (on_config, on)) = (run(false), run(true));
+        assert_eq!(read(&off.join("metrics.csv")), read(&on.join("metrics.csv")), "{method}");
+        let state = |dir: &Path, k: usize| -> NavState {
+            let p = dir.join("checkpoints").join("ep-0000000004").join(format!("agent-{k}.bin"));
+            maal_shared::rundir::load_checkpoint(&p).unwrap()
+        };
+        let len = |s: &NavState| match s.learner.as_ref().unwrap() {
+            NavLearner::Dqn(d) => d.buffer().len(),
+            NavLearner::Td3(t) => t.replay_len(),
+        };
+        let steps = 4 * 40;
+        assert_eq!((len(&state(&off, 0)), len(&state(&on, 0))), (steps, steps), "{method}: the leader");
+        for k in [1, 2] {
+            assert_eq!((len(&state(&off, k)), len(&state(&on, k))), (steps, 2 * steps), "{method}: follower {k}");
+        }
+        if let NavLearner::Dqn(d) = state(&on, 1).learner.unwrap() {
+            // episode 0's 40 transitions, then the same 40 relabelled with its target
+            let goal: usize = read(&on.join("metrics.csv")).lines().nth(1).unwrap().split(',').nth(1).unwrap()[1..]
+                .parse::<usize>()
+                .unwrap()
+                - 1;
+            let b = d.buffer();
+            let start = b.get(0).0.len() - 6 - 2;
+            for t in 0..40 {
+                let ((x, a, _, x1, term), (y, ha, _, y1, hterm)) = (b.get(t), b.get(40 + t));
+                assert_eq!((a, term), (ha, hterm), "step {t}: the same action");
+                for (real, relabelled) in [(x, y), (x1, y1)] {
+                    assert_eq!(real[..start], relabelled[..start], "step {t}: the observation is kept");
+                    let onehot: Vec<f32> = (0..6).map(|g| if g == goal { 1.0 } else { 0.0 }).collect();
+                    assert_eq!(relabelled[start..start + 6], onehot[..], "step {t}: onehot of the target");
+                    let aim = [real[4 + 2 * goal], real[5 + 2 * goal]];
+                    assert_eq!(relabelled[start + 6..], aim[..], "step {t}: the aim is the target");
+                }
+            }
+        }
+        // stopped after 2 episodes and resumed: the same buffers
+        let cut = tmp.path().join(format!("{method}-cut"));
+        train_in_process(&on_config, &cut, &SessionOptions { stop_after: Some(2), ..quiet.clone() }).unwrap();
+        train_in_process(&on_config, &cut, &SessionOptions { resume: true, ..quiet.clone() }).unwrap();
+        assert_eq!(checkpoint_bytes(&on, 4, 3), checkpoint_bytes(&cut, 4, 3), "{method}: resumed");
+    }
+}

@@ -182,6 +182,24 @@ fn bad_sweep_files_name_the_line() {
     std::fs::write(&file, "methods = [\"ql-maal\"]\nbetaz = [1.0]\n").unwrap();
     let e = format!("{:#}", expand(&file).unwrap_err());
     assert!(e.contains("betaz") && e.contains("line 2"), "{e}");
+    // a key of another domain under [base], or under a variant, as a config file refuses it
+    std::fs::write(
+        &file,
+        "methods = [\"ql-maal\"]\n[base]\nepisodes = 10\n[base.env]\nkind = \"maze\"\nlandmarks = 4\n",
+    )
+    .unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("bad.toml:6: base.env.landmarks: configures the simple-navigation only"), "{e}");
+    std::fs::write(
+        &file,
+        "methods = [\"td3-maal\"]\n[base.env]\nkind = \"simple-navigation\"\n[variants.a]\nfollowers = 2\n",
+    )
+    .unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("bad.toml:5: variants.a.followers: configures the maze only"), "{e}");
+    // at its default value a foreign key changes nothing and is let through, as in a config file
+    std::fs::write(&file, "methods = [\"ql-maal\"]\n[base.env]\nkind = \"maze\"\nlandmarks = 6\n").unwrap();
+    assert!(expand(&file).is_ok());
 }
 
 #[test]
