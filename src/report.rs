@@ -459,6 +459,73 @@ pub fn navigation_table(runs: &[RunData]) -> Option<String> {
     Some(md)
 }
 
+/// Simple Navigation's third table: whether each follower steers by what it recognises. Over
+/// the last window of each seed, how often a follower touched the target when its prediction
+/// about the agent it watches was the true target after half the episode's moves, how often
+/// when it was not (wrong or undecided), and the difference. A follower that heads for its
+/// prediction touches far more often when it is right; one that only trails the agent it
+/// watches touches as often either way (issue 26: the learned followers did, before
+/// hindsight relabelling). Per seed, then mean ± std over the seeds that had both cases.
+/// `None` when no run has the columns.
+pub fn following_table(runs: &[RunData]) -> Option<String> {
+    let with: Vec<&RunData> = runs
+        .iter()
+        .filter(|r| r.rows.first().is_some_and(|m| !m.arrivals.is_empty() && !m.prefix_correct.is_empty()))
+        .collect();
+    let first = with.first()?;
+    let steps = maal_shared::metrics::MetricsLayout::prefixes(first.config.env.max_steps());
+    // the middle prefix (half the episode), and every recognition pair's observer
+    let mid = steps.len() / 2;
+    // the spec's recognition pairs, in its order (the order of the prefix columns)
+    let graph = first.config.env.observation_graph().ok()?;
+    let pairs: Vec<(usize, usize)> = (1..graph.len()).flat_map(|o| graph[o].iter().map(move |&t| (o, t))).collect();
+    let mut md = String::from("\n| method | seeds |");
+    for &(o, t) in &pairs {
+        md.push_str(&format!(
+            " agent{} touched, right about agent{} after {} moves | when not | difference |",
+            o + 1,
+            t + 1,
+            steps[mid]
+        ));
+    }
+    md.push_str("\n|---|---|");
+    md.push_str(&"---|---|---|".repeat(pairs.len()));
+    md.push('\n');
+    let mut g: BTreeMap<String, Vec<&RunData>> = BTreeMap::new();
+    for r in with {
+        g.entry(group_label(&r.config)).or_default().push(r);
+    }
+    for (label, rs) in g {
+        md.push_str(&format!("| {label} | {} |", rs.len()));
+        for (p, &(o, _)) in pairs.iter().enumerate() {
+            let (mut right, mut not, mut diff) = (Vec::new(), Vec::new(), Vec::new());
+            for r in &rs {
+                let k = maal_shared::metrics::tail_len(r.rows.len(), r.config.summary_window);
+                let (mut n, mut hit) = ([0.0f64; 2], [0.0f64; 2]);
+                for m in &r.rows[r.rows.len() - k..] {
+                    let (Some(&c), Some(a)) = (m.prefix_correct.get(p * steps.len() + mid), m.arrivals.get(o)) else {
+                        continue;
+                    };
+                    let i = usize::from(!c);
+                    n[i] += 1.0;
+                    hit[i] += a.reached as u8 as f64;
+                }
+                if n[0] > 0.0 && n[1] > 0.0 {
+                    let (a, b) = (hit[0] / n[0], hit[1] / n[1]);
+                    right.push(a);
+                    not.push(b);
+                    diff.push(a - b);
+                }
+            }
+            for v in [&right, &not, &diff] {
+                md.push_str(&format!(" {} |", if v.is_empty() { "-".to_string() } else { pm(mean_std(v)) }));
+            }
+        }
+        md.push('\n');
+    }
+    Some(md)
+}
+
 /// Each MAAL method against the same learner without it (same algorithm, recognizer, domain,
 /// tag and maze, beta 0), seed by seed: the per-seed differences of success and score over the
 /// last window, their mean, and the paired t statistic with its degrees of freedom (n - 1;
@@ -525,6 +592,9 @@ pub fn report(dir: &Path) -> Result<PathBuf> {
     let (mut md, csv) = table_text(&rows);
     if let Some(nav) = navigation_table(&runs) {
         md.push_str(&nav);
+    }
+    if let Some(f) = following_table(&runs) {
+        md.push_str(&f);
     }
     if let Some(paired) = paired_table(&runs) {
         md.push_str(&paired);

@@ -207,6 +207,58 @@ fn navigation_table_by_hand() {
     assert!(navigation_table(&[]).is_none());
 }
 
+/// Simple Navigation's third table: each follower's touches when its prediction after half
+/// the episode was right against when it was not, per seed over the last window, then over
+/// the seeds (a seed without both cases is left out).
+#[test]
+fn following_table_by_hand() {
+    use maal::report::{following_table, RunData};
+    use maal_shared::config::EnvKind;
+    use maal_shared::metrics::Arrival;
+    let mut c = TrainConfig::for_method(Method::Td3Maal);
+    c.env.kind = EnvKind::SimpleNavigation;
+    (c.beta, c.pi) = (0.1, PiMode::ObserverModel);
+    c.summary_window = 1.0;
+    // agent2 on agent1 at prefixes [10, 20, 30], then agent3 on agent2
+    let nav_row = |e: u64, mid2: bool, touched2: bool, mid3: bool, touched3: bool| EpisodeMetrics {
+        arrivals: [true, touched2, touched3].map(|t| Arrival { final_distance: 0.0, reached: t }).to_vec(),
+        prefix_correct: vec![false, mid2, false, true, mid3, true],
+        ..row(e, false, -1.0, 0.0, 1.0)
+    };
+    let run = |seed: u64, rows: Vec<EpisodeMetrics>| RunData {
+        dir: format!("s{seed}").into(),
+        config: TrainConfig { seed, ..c.clone() },
+        rows,
+        eval: Vec::new(),
+        wall_time_s: None,
+    };
+    // seed 0: agent2 right twice (touched both), wrong twice (touched one): 1.0, 0.5;
+    // agent3 right 3 times (touched 1 of 3), wrong once (touched it): 1/3, 1
+    let s0 = run(
+        0,
+        vec![
+            nav_row(0, true, true, true, false),
+            nav_row(1, true, true, true, false),
+            nav_row(2, false, true, true, true),
+            nav_row(3, false, false, false, true),
+        ],
+    );
+    // seed 1: agent2 right once (not touched), wrong once (touched): 0.0, 1.0; agent3 always
+    // right, so seed 1 has no agent3 figures
+    let s1 = run(1, vec![nav_row(0, true, false, true, true), nav_row(1, false, true, true, false)]);
+    let md = following_table(&[s0, s1]).unwrap();
+    assert!(md.contains("agent2 touched, right about agent1 after 20 moves"), "{md}");
+    assert!(md.contains("agent3 touched, right about agent2 after 20 moves"), "{md}");
+    let line = md.lines().find(|l| l.starts_with("| td3-maal")).unwrap();
+    assert_eq!(
+        line,
+        "| td3-maal beta=0.1 observer-model | 2 | 0.500 ± 0.500 | 0.750 ± 0.250 | -0.250 ± 0.750 \
+         | 0.333 ± 0.000 | 1.000 ± 0.000 | -0.667 ± 0.000 |",
+        "{md}"
+    );
+    assert!(following_table(&[]).is_none());
+}
+
 /// Each MAAL method against its learner without MAAL, seed by seed, with the paired t.
 #[test]
 fn paired_table_by_hand() {
