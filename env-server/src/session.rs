@@ -20,6 +20,7 @@ use maal_shared::metrics::{
 use maal_shared::rundir::{load_checkpoint, read_metrics_prefix, save_checkpoint, MetricsWriter, RunDir, RunDirError};
 use maal_shared::seeding::{env_rng, Rng};
 use maal_shared::spec::EnvSpec;
+use maal_shared::tensorboard::{auto_every, TensorBoardWriter};
 use maal_shared::wire::{
     ActionData, MessageHeader, Observation, StepReport, FLAG_EVAL, FLAG_SUCCESS, FLAG_TERMINATED, FLAG_TRUNCATED,
     MAX_AGENTS, MAX_FEATURES, NO_GOAL,
@@ -532,12 +533,12 @@ pub fn run_session(
     let layout = MetricsLayout::of(&spec);
     let mut writer = MetricsWriter::start(&dir.metrics(), &names, &layout, &rows)?;
     // eval.csv keeps the blocks up to the checkpoint (a killed run may have written more)
+    let kept = if config.eval_every > 0 && opts.resume && dir.eval().exists() {
+        read_metrics_prefix(&dir.eval(), (config.eval_blocks_through(start) * config.eval_episodes) as usize)?
+    } else {
+        Vec::new()
+    };
     let (mut eval_writer, eval_summary) = if config.eval_every > 0 {
-        let kept = if opts.resume && dir.eval().exists() {
-            read_metrics_prefix(&dir.eval(), (config.eval_blocks_through(start) * config.eval_episodes) as usize)?
-        } else {
-            Vec::new()
-        };
         let last = kept.last().map(|r| r.episode);
         let summary = last.map(|after| EvalSummary {
             after_episodes: after,
@@ -547,6 +548,14 @@ pub fn run_session(
     } else {
         (None, None)
     };
+    // TensorBoard's event files, rewritten from the kept rows on resume
+    let mut tensorboard = if config.tensorboard {
+        let every = if config.tensorboard_every > 0 { config.tensorboard_every } else { auto_every(config.episodes) };
+        Some(TensorBoardWriter::start(&dir.root, &names, every, &rows, &kept, config.eval_episodes)?)
+    } else {
+        None
+    };
+    drop(kept);
     let end = opts.stop_after.map_or(config.episodes, |s| s.min(config.episodes));
     // the summaries are streamed: no episode is kept past its row in metrics.csv
     let mut summaries = RunAccumulator::new(end as usize, config.summary_window);
@@ -589,6 +598,9 @@ pub fn run_session(
             recent_score = (recent_score.0 + v, recent_score.1 + 1);
         }
         writer.append(&m)?;
+        if let Some(tb) = tensorboard.as_mut() {
+            tb.add(&m)?;
+        }
         summaries.add(&m);
         let done = e + 1;
         if done % 1000 == 0 {
@@ -607,13 +619,21 @@ pub fn run_session(
         }
         if config.is_eval(done) {
             let mut block = WindowAccumulator::new();
+            let mut rows = Vec::new();
             let evals = eval_writer.as_mut().expect("opened when eval_every > 0");
+            let keep = tensorboard.is_some();
             play.eval_block(config.seed, done, config.eval_episodes, env, link, |m| {
                 evals.append(m)?;
                 block.add(m);
+                if keep {
+                    rows.push(m.clone());
+                }
                 Ok(())
             })?;
             evals.flush()?;
+            if let Some(tb) = tensorboard.as_mut() {
+                tb.add_eval(&rows)?;
+            }
             last_eval = Some(EvalSummary { after_episodes: done, window: block.summary() });
         }
         if config.is_checkpoint(done) {

@@ -841,6 +841,13 @@ pub struct TrainConfig {
     /// Navigation through its landmarks as the target, so a multiple of their count weighs
     /// every goal alike.
     pub eval_episodes: u64,
+    /// Write TensorBoard event files into the run's `tensorboard/` folder (the window means
+    /// of `metrics.csv` and each evaluation block; see `maal_shared::tensorboard`). Does not
+    /// change results.
+    pub tensorboard: bool,
+    /// Training episodes per TensorBoard point (their mean); 0 (the default) picks about 1,000
+    /// points per run.
+    pub tensorboard_every: u64,
     /// Seconds the env-server of a multi-process run waits for an agent's answer to one step
     /// before it names the agent as stopped or hung and the run stops, resumable (an agent
     /// waits half of it for an observer's belief, twice it for the env-server). Does not
@@ -893,6 +900,8 @@ impl Default for TrainConfig {
             summary_window: 0.1,
             eval_every: 0,
             eval_episodes: 20,
+            tensorboard: true,
+            tensorboard_every: 0,
             step_timeout: 30.0,
             policy_input: PolicyInput::Aim,
             dqn: DqnConfig::default(),

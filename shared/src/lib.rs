@@ -26,5 +26,6 @@ pub mod particle;
 pub mod rundir;
 pub mod seeding;
 pub mod spec;
+pub mod tensorboard;
 pub mod transport;
 pub mod wire;

@@ -75,7 +75,10 @@ pub struct DqnConfig {
     /// legibility term for it), as the tabular learners' `[learner] hindsight` does on the maze
     /// (Andrychowicz et al. 2017's idea on the recognised goal). The relabelled transitions
     /// count no step: the update schedule is the same. Nothing to relabel for an agent that is
-    /// told its goal or sees no recognised goal.
+    /// told its goal or sees no recognised goal (the leader, the maze's DQN, CartPole). On by
+    /// default since issue 26 found the learned followers ignoring what they recognised: they
+    /// touched the target as often when their prediction was wrong as when it was right, and
+    /// trailed the agent they watch (docs/simple-navigation.md, experiments/RESULTS.md).
     pub hindsight: bool,
 }
 
@@ -106,7 +109,7 @@ impl Default for DqnConfig {
             max_grad_norm: 10.0,
             exploration_steps: 0,
             loss: TdLoss::Mse,
-            hindsight: false,
+            hindsight: true,
         }
     }
 }
@@ -194,7 +197,10 @@ pub struct Td3Config {
     /// legibility term for it), as the tabular learners' `[learner] hindsight` does on the maze
     /// (Andrychowicz et al. 2017's idea on the recognised goal). The relabelled transitions
     /// count no step: the update schedule is the same. Nothing to relabel for an agent that is
-    /// told its goal or sees no recognised goal.
+    /// told its goal or sees no recognised goal (the leader, the maze's DQN, CartPole). On by
+    /// default since issue 26 found the learned followers ignoring what they recognised: they
+    /// touched the target as often when their prediction was wrong as when it was right, and
+    /// trailed the agent they watch (docs/simple-navigation.md, experiments/RESULTS.md).
     pub hindsight: bool,
 }
 
@@ -214,7 +220,7 @@ impl Default for Td3Config {
             noise_clip: 0.5,
             twin_critics: true,
             hidden: vec![64, 64],
-            hindsight: false,
+            hindsight: true,
         }
     }
 }

@@ -394,3 +394,70 @@ fn counting_states_sees_every_step_and_changes_no_episode() {
     let (ok, msg) = maal(&["train", "--count-states", "--resume", a.path().to_str().unwrap()]);
     assert!(!ok && msg.contains("does not combine with --resume"), "{msg}");
 }
+
+/// The records of a TensorBoard event file (TFRecord framing: length, its CRC, the data, its
+/// CRC), each as its bytes.
+fn tfrecords(path: &Path) -> Vec<Vec<u8>> {
+    let b = std::fs::read(path).unwrap();
+    let (mut out, mut i) = (Vec::new(), 0);
+    while i < b.len() {
+        let n = u64::from_le_bytes(b[i..i + 8].try_into().unwrap()) as usize;
+        out.push(b[i + 12..i + 12 + n].to_vec());
+        i += 12 + n + 4;
+    }
+    assert_eq!(i, b.len(), "{}: a record is cut short", path.display());
+    out
+}
+
+fn event_files(run: &Path) -> Vec<std::path::PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir(run.join("tensorboard"))
+        .map(|d| d.map(|e| e.unwrap().path()).filter(|p| p.to_string_lossy().contains(".tfevents.")).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// Training writes TensorBoard event files beside metrics.csv (issue 30 item 3): one file, a
+/// file-version record, then one record per scalar per point (every `tensorboard_every`
+/// episodes: success, score, PCR, PTR, estimator error, steps, oracle gap once a window has a
+/// success, a return per agent) and per evaluation block (4); a stopped and resumed run has one
+/// file again with the same records (the kept rows written anew, none twice); `tensorboard =
+/// false` writes none. The values are read back with the tensorboard Python package in .ci/run
+/// (python/tests/test_tensorboard.py).
+#[test]
+fn training_writes_tensorboard_events_and_a_resume_rewrites_them() {
+    let mut c = tiny(Method::QlMaal, 0.01, PiMode::ObserverModel, 600);
+    (c.checkpoint_every, c.eval_every, c.eval_episodes, c.tensorboard_every) = (200, 300, 4, 50);
+    let whole = tempfile::tempdir().unwrap();
+    train_in_process(&c, whole.path(), &quiet()).unwrap();
+    let files = event_files(whole.path());
+    assert_eq!(files.len(), 1, "{files:?}");
+    let records = tfrecords(&files[0]);
+    let has = |r: &[u8], s: &str| r.windows(s.len()).any(|w| w == s.as_bytes());
+    assert!(has(&records[0], "brain.Event:2"), "the first record is the file version");
+    let count = |tag: &str| records.iter().filter(|r| has(r, tag)).count();
+    // 600 / 50 points; two evaluation blocks (after 300 and 600)
+    for tag in
+        ["train/success", "train/score", "train/pcr", "train/ptr", "train/return/leader", "train/return/follower"]
+    {
+        assert_eq!(count(tag), 12, "{tag}");
+    }
+    for tag in ["eval/success", "eval/score", "eval/pcr", "eval/ptr"] {
+        assert_eq!(count(tag), 2, "{tag}");
+    }
+    let strip = |rs: &[Vec<u8>]| -> Vec<Vec<u8>> {
+        // an event is wall time (field 1, 8 bytes after its key byte 0x09), then the rest
+        rs.iter().map(|r| if r[0] == 0x09 { r[9..].to_vec() } else { r.clone() }).collect()
+    };
+    // stopped 50 episodes past the checkpoint at 400, then resumed
+    let part = tempfile::tempdir().unwrap();
+    train_in_process(&c, part.path(), &SessionOptions { quiet: true, stop_after: Some(450), ..Default::default() })
+        .unwrap();
+    train_in_process(&c, part.path(), &SessionOptions { quiet: true, resume: true, ..Default::default() }).unwrap();
+    let again = event_files(part.path());
+    assert_eq!(again.len(), 1, "a resume leaves one event file: {again:?}");
+    assert_eq!(strip(&tfrecords(&again[0])), strip(&records), "the resumed run's events, wall times aside");
+    let off = tempfile::tempdir().unwrap();
+    train_in_process(&TrainConfig { tensorboard: false, ..c.clone() }, off.path(), &quiet()).unwrap();
+    assert!(!off.path().join("tensorboard").exists());
+}
