@@ -3,9 +3,10 @@
 //! exploration and learn nothing, recognition and `P^i` run as in training, and the episodes
 //! are those of the evaluation block a run with `eval_every` would play at that checkpoint
 //! (the same generators: `eval_rng(seed, episodes done)`), so for the same number of
-//! episodes the rows equal that block's in the run's `eval.csv`. On Simple Navigation `--gif`
-//! draws one of the episodes as an animation (agents, landmarks with the target marked,
-//! obstacles, and when each observer's prediction became right for good).
+//! episodes the rows equal that block's in the run's `eval.csv`. `--gif` draws one of the
+//! episodes as an animation: on Simple Navigation the agents, landmarks with the target
+//! marked, obstacles, and when each observer's prediction became right for good; on the maze
+//! the agents' routes step by step with the follower's prediction of the goal at each step.
 
 use std::path::{Path, PathBuf};
 
@@ -36,8 +37,8 @@ impl Evaluation {
         format!("run {} ({})\n{}", self.run.display(), self.method, block.to_text(self.recognition))
     }
 
-    /// Greedy episode `k` as an animated GIF at `path` (Simple Navigation runs): played again
-    /// from the checkpoint and checked against the row `maal eval` computed for it.
+    /// Greedy episode `k` as an animated GIF at `path` (maze and Simple Navigation runs):
+    /// played again from the checkpoint and checked against the row `maal eval` computed for it.
     pub fn write_gif(&self, k: u64, path: &Path) -> Result<()> {
         let Some(row) = self.rows.get(k as usize) else {
             bail!(
@@ -46,6 +47,9 @@ impl Evaluation {
                 self.rows.len() - 1
             );
         };
+        if crate::cli::config_of_run(&self.run)?.env.kind == maal_shared::config::EnvKind::Maze {
+            return crate::render::maze_eval_gif(&self.run, k, row, path);
+        }
         crate::render_navigation::eval_gif(&self.run, self.after_episodes, k, row, path)
     }
 

@@ -9,12 +9,21 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use maal_env_server::maze::Maze;
+use maal_shared::belief::Prediction;
 
 use crate::show::{greedy_trajectories, Trajectory};
 
 const CELL_PX: u32 = 40;
 
-fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, maze: &Maze, t: &Trajectory, title: &str) -> Result<()>
+/// Draw the maze with `t`'s trajectories up to step `upto` (all of them for `None`; a frame
+/// of an animation also marks where each agent stands at `upto`).
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    maze: &Maze,
+    t: &Trajectory,
+    title: &str,
+    upto: Option<usize>,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -67,9 +76,15 @@ where
     for a in 0..n {
         let dx = if a == 0 { -0.12 } else { 0.12 };
         let color = colors[a.min(colors.len() - 1)];
-        let pts: Vec<(f64, f64)> = t.cells.iter().map(|c| centre(c[a], dx)).collect();
+        let last = upto.unwrap_or(t.cells.len() - 1).min(t.cells.len() - 1);
+        let pts: Vec<(f64, f64)> = t.cells[..=last].iter().map(|c| centre(c[a], dx)).collect();
         chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(3))).map_err(e)?;
         chart.draw_series(pts.first().map(|&p| Circle::new(p, 6, color.filled()))).map_err(e)?;
+        if upto.is_some() {
+            let here = pts.last().copied();
+            chart.draw_series(here.map(|p| Circle::new(p, 11, color.filled()))).map_err(e)?;
+            chart.draw_series(here.map(|p| Circle::new(p, 11, BLACK.stroke_width(2)))).map_err(e)?;
+        }
         let label = if a == 0 { "L".to_string() } else { "F".to_string() };
         chart
             .draw_series(
@@ -77,6 +92,60 @@ where
             )
             .map_err(e)?;
     }
+    Ok(())
+}
+
+/// `maal eval --gif` on a maze run: greedy evaluation episode `k` (its goal the exit
+/// `expected.goal`, as the evaluation block cycles through the exits) as an animated GIF, one
+/// frame a step, each titled with the follower's prediction of the goal at that step. The
+/// episode is played again from the latest checkpoint (`maal show`'s greedy rollout) and must
+/// agree with the row `maal eval` computed for it (steps, success), or nothing is written.
+pub fn maze_eval_gif(dir: &Path, k: u64, expected: &maal_shared::metrics::EpisodeMetrics, path: &Path) -> Result<()> {
+    let (maze, trajs) = greedy_trajectories(dir)?;
+    let Some(g) = maze.exit_letters.iter().position(|l| l.to_string() == expected.goal) else {
+        bail!("greedy episode {k}: goal {:?} is not an exit of the maze of {}", expected.goal, dir.display());
+    };
+    let t = &trajs[g];
+    let steps = t.cells.len() - 1;
+    if steps != expected.steps as usize || t.success != expected.success {
+        bail!(
+            "greedy episode {k} (goal {}) played again took {steps} steps (success {}), its row says {} (success {}): \
+             the episode cannot be drawn",
+            expected.goal,
+            t.success,
+            expected.steps,
+            expected.success
+        );
+    }
+    let config = crate::cli::config_of_run(dir)?;
+    let label = crate::report::group_label(&config);
+    let letter = |p: &Prediction| match p {
+        Prediction::Goal(x) => format!("predicts {}", maze.exit_letters[*x]),
+        Prediction::Undecided => "undecided".to_string(),
+    };
+    crate::report::ensure_font()?;
+    let size = (maze.cols as u32 * CELL_PX, maze.rows as u32 * CELL_PX + 40);
+    let tmp = with_suffix(path, "tmp.gif");
+    {
+        let root = BitMapBackend::gif(&tmp, size, 300).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
+        for s in 0..=steps {
+            let follower = t.predictions.get(s).map_or(String::new(), |p| format!(", follower {}", letter(p)));
+            let end = if s == steps {
+                if t.success {
+                    ", success"
+                } else {
+                    ", no success"
+                }
+            } else {
+                ""
+            };
+            let title =
+                format!("{label}: greedy episode {k}, goal {}, step {s} of {steps}{follower}{end}", expected.goal);
+            panel(&root, &maze, t, &title, Some(s))?;
+            root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        }
+    }
+    std::fs::rename(&tmp, path).with_context(|| path.display().to_string())?;
     Ok(())
 }
 
@@ -128,14 +197,14 @@ pub fn render(runs: &[PathBuf], goal: &str, out: &Path) -> Result<(PathBuf, Path
     {
         let root = SVGBackend::new(&tmp_svg, size).into_drawing_area();
         for (area, (maze, t, title)) in root.split_evenly((1, panels.len())).iter().zip(&panels) {
-            panel(area, maze, t, title)?;
+            panel(area, maze, t, title, None)?;
         }
         root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
     }
     {
         let root = BitMapBackend::new(&tmp_png, size).into_drawing_area();
         for (area, (maze, t, title)) in root.split_evenly((1, panels.len())).iter().zip(&panels) {
-            panel(area, maze, t, title)?;
+            panel(area, maze, t, title, None)?;
         }
         root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
     }

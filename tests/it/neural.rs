@@ -177,8 +177,8 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
         assert_eq!(again[0], block[0], "{tag}: the header");
         assert_eq!(again[1..], block[block.len() - 6..], "{tag}: the last block, played again");
         assert_eq!(read(&run.join("metrics.csv")), metrics, "{tag}: the run is unchanged");
-        // one greedy episode as an animation: Simple Navigation draws it (played again and
-        // checked against its row inside `maal eval`), the maze refuses by name
+        // one greedy episode as an animation, played again and checked against its row inside
+        // `maal eval`: Simple Navigation's, and the maze's (a MAAL run and a baseline)
         let gif = tmp.path().join(format!("{tag}.gif"));
         let o = maal(&[
             "eval",
@@ -191,14 +191,14 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
             "--gif-episode",
             "5",
         ]);
-        if tag == "td3" {
-            assert!(o.status.success(), "{}", text(&o));
-            let bytes = std::fs::read(&gif).unwrap();
-            assert!(bytes.starts_with(b"GIF89a") && bytes.len() > 10_000, "{} bytes", bytes.len());
-        } else {
-            assert!(!o.status.success() && text(&o).contains("--gif draws a Simple Navigation run"), "{}", text(&o));
-            assert!(!gif.exists());
-        }
+        assert!(o.status.success(), "{tag}: {}", text(&o));
+        let bytes = std::fs::read(&gif).unwrap();
+        let least = if tag == "td3" { 10_000 } else { 2_000 };
+        assert!(bytes.starts_with(b"GIF89a") && bytes.len() > least, "{tag}: {} bytes", bytes.len());
+        // one frame a step: the steps of episode 5's row, plus the start
+        let row = block[block.len() - 1].split(',').nth(5).unwrap().parse::<usize>().unwrap();
+        let frames = bytes.windows(2).filter(|w| w == &[0x21, 0xf9]).count();
+        assert!(frames > row, "{tag}: {frames} graphic-control blocks for {row} steps");
     }
     let o = maal(&["eval", "--run", tmp.path().join("nope").to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("is not a run directory"), "{}", text(&o));
