@@ -165,12 +165,7 @@ impl Dqn {
         terminated: bool,
         rng: &mut R,
     ) -> Result<Option<f64>, DqnError> {
-        for o in [obs, next_obs] {
-            if o.len() != self.q.inputs() {
-                return Err(DqnError::Shape { got: o.len(), expected: self.q.inputs() });
-            }
-        }
-        self.buffer.push(obs, action, reward as F, next_obs, terminated);
+        self.remember(obs, action, reward, next_obs, terminated)?;
         self.steps += 1;
         let c = &self.config;
         let mut out = None;
@@ -191,7 +186,8 @@ impl Dqn {
     }
 
     /// Store a transition without counting a step (no update, no target copy): the extra
-    /// transitions of hindsight relabelling, which leave the update schedule as it was.
+    /// transitions of hindsight relabelling, which leave the update schedule as it was;
+    /// [`Self::record`] stores through it too.
     pub fn remember(
         &mut self,
         obs: &[F],

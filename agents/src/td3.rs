@@ -183,10 +183,7 @@ impl Td3 {
         terminated: bool,
         rng: &mut R,
     ) -> Result<Option<f64>, Td3Error> {
-        self.check("observation", obs.len(), self.actor.inputs())?;
-        self.check("next observation", next_obs.len(), self.actor.inputs())?;
-        self.check("action", action.len(), self.actor.outputs())?;
-        self.replay.push(obs, action, reward as F, next_obs, terminated);
+        self.remember(obs, action, reward, next_obs, terminated)?;
         self.steps += 1;
         if self.steps <= self.config.learning_starts || !self.steps.is_multiple_of(self.config.train_frequency.max(1)) {
             return Ok(None);
@@ -200,7 +197,8 @@ impl Td3 {
     }
 
     /// Store a transition without counting a step (no update): the extra transitions of
-    /// hindsight relabelling, which leave the update schedule as it was.
+    /// hindsight relabelling, which leave the update schedule as it was; [`Self::record`]
+    /// stores through it too.
     pub fn remember(
         &mut self,
         obs: &[F],

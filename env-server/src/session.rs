@@ -619,22 +619,18 @@ pub fn run_session(
         }
         if config.is_eval(done) {
             let mut block = WindowAccumulator::new();
-            let mut rows = Vec::new();
             let evals = eval_writer.as_mut().expect("opened when eval_every > 0");
-            let keep = tensorboard.is_some();
             play.eval_block(config.seed, done, config.eval_episodes, env, link, |m| {
                 evals.append(m)?;
                 block.add(m);
-                if keep {
-                    rows.push(m.clone());
-                }
                 Ok(())
             })?;
             evals.flush()?;
+            let window = block.summary();
             if let Some(tb) = tensorboard.as_mut() {
-                tb.add_eval(&rows)?;
+                tb.add_eval(done, &window)?;
             }
-            last_eval = Some(EvalSummary { after_episodes: done, window: block.summary() });
+            last_eval = Some(EvalSummary { after_episodes: done, window });
         }
         if config.is_checkpoint(done) {
             writer.flush()?;

@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 
 use syntaxdot_summary::SummaryWriter;
 
-use crate::metrics::{EpisodeMetrics, WindowSummary};
+use crate::metrics::{EpisodeMetrics, WindowAccumulator, WindowSummary};
 use crate::rundir::RunDirError;
 
 /// The folder of a run's event files.
@@ -43,8 +43,13 @@ pub struct TensorBoardWriter {
     out: SummaryWriter<BufWriter<File>>,
     agents: Vec<String>,
     every: u64,
-    /// The training episodes of the point being gathered.
-    window: Vec<EpisodeMetrics>,
+    /// The training episodes of the point being gathered: the window's means, and per agent
+    /// the sum of returns, the episodes it reached the target in, and whether every episode
+    /// had an arrival for it (Simple Navigation's).
+    window: WindowAccumulator,
+    returns: Vec<f64>,
+    reached: Vec<usize>,
+    arrivals: Vec<bool>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunDirError + '_ {
@@ -73,17 +78,35 @@ impl TensorBoardWriter {
             }
         }
         let out = SummaryWriter::from_prefix(dir.join("events")).map_err(io(&dir))?;
-        let mut w = TensorBoardWriter { dir, out, agents: agents.to_vec(), every: every.max(1), window: Vec::new() };
-        // in the order the run wrote them: a block right after the episode it followed
+        let n = agents.len();
+        let mut w = TensorBoardWriter {
+            dir,
+            out,
+            agents: agents.to_vec(),
+            every: every.max(1),
+            window: WindowAccumulator::new(),
+            returns: vec![0.0; n],
+            reached: vec![0; n],
+            arrivals: vec![true; n],
+        };
+        // in the order the run wrote them: a block right after the episode it followed, each
+        // summed as the session sums a live block
+        let block_of = |b: &[EpisodeMetrics]| {
+            let mut acc = WindowAccumulator::new();
+            b.iter().for_each(|m| acc.add(m));
+            (b[0].episode, acc.summary())
+        };
         let mut blocks = eval_rows.chunks(eval_episodes.max(1) as usize).peekable();
         for m in rows {
             w.add(m)?;
             while let Some(b) = blocks.next_if(|b| b[0].episode <= m.episode + 1) {
-                w.add_eval(b)?;
+                let (after, summary) = block_of(b);
+                w.add_eval(after, &summary)?;
             }
         }
         for b in blocks {
-            w.add_eval(b)?;
+            let (after, summary) = block_of(b);
+            w.add_eval(after, &summary)?;
         }
         Ok(w)
     }
@@ -97,13 +120,19 @@ impl TensorBoardWriter {
 
     /// One training episode; a point is written once `every` of them are gathered.
     pub fn add(&mut self, m: &EpisodeMetrics) -> Result<(), RunDirError> {
-        self.window.push(m.clone());
+        self.window.add(m);
+        for i in 0..self.agents.len() {
+            self.returns[i] += m.returns.get(i).copied().unwrap_or(0.0);
+            match m.arrivals.get(i) {
+                Some(a) => self.reached[i] += a.reached as usize,
+                None => self.arrivals[i] = false,
+            }
+        }
         if !(m.episode + 1).is_multiple_of(self.every) {
             return Ok(());
         }
-        let rows = std::mem::take(&mut self.window);
         let step = m.episode + 1;
-        let w = WindowSummary::of(&rows);
+        let w = std::mem::replace(&mut self.window, WindowAccumulator::new()).summary();
         for (tag, v) in [
             ("train/success", w.success_rate),
             ("train/score", w.score),
@@ -117,28 +146,27 @@ impl TensorBoardWriter {
         if let Some(g) = w.oracle_gap {
             self.scalar("train/oracle_gap", step, g)?;
         }
-        let n = rows.len() as f64;
+        let n = w.episodes as f64;
         for i in 0..self.agents.len() {
-            let ret = rows.iter().map(|r| r.returns.get(i).copied().unwrap_or(0.0)).sum::<f64>() / n;
             let tag = format!("train/return/{}", self.agents[i]);
-            self.scalar(&tag, step, ret)?;
-            if rows.iter().all(|r| r.arrivals.len() > i) {
-                let reached = rows.iter().filter(|r| r.arrivals[i].reached).count() as f64 / n;
+            self.scalar(&tag, step, self.returns[i] / n)?;
+            if self.arrivals[i] {
                 let tag = format!("train/reached/{}", self.agents[i]);
-                self.scalar(&tag, step, reached)?;
+                self.scalar(&tag, step, self.reached[i] as f64 / n)?;
             }
         }
+        self.returns.fill(0.0);
+        self.reached.fill(0);
+        self.arrivals.fill(true);
         Ok(())
     }
 
-    /// One greedy evaluation block (its rows carry the training episodes done as `episode`).
-    pub fn add_eval(&mut self, block: &[EpisodeMetrics]) -> Result<(), RunDirError> {
-        let Some(first) = block.first() else { return Ok(()) };
-        let w = WindowSummary::of(block);
+    /// One greedy evaluation block's summary, played after `after` training episodes.
+    pub fn add_eval(&mut self, after: u64, w: &WindowSummary) -> Result<(), RunDirError> {
         for (tag, v) in
             [("eval/success", w.success_rate), ("eval/score", w.score), ("eval/pcr", w.pcr), ("eval/ptr", w.ptr)]
         {
-            self.scalar(tag, first.episode, v)?;
+            self.scalar(tag, after, v)?;
         }
         Ok(())
     }
