@@ -12,9 +12,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
-use maal_env_server::session::{evaluate, EvalSummary};
+use maal_env_server::env::Environment;
+use maal_env_server::session::{evaluate, evaluate_watched, EvalSummary};
 use maal_shared::metrics::{EpisodeMetrics, MetricsLayout, WindowSummary};
 use maal_shared::rundir::{MetricsWriter, RunDir};
+use maal_shared::wire::StepReport;
 
 /// The greedy episodes played from one checkpoint.
 pub struct Evaluation {
@@ -37,8 +39,9 @@ impl Evaluation {
         format!("run {} ({})\n{}", self.run.display(), self.method, block.to_text(self.recognition))
     }
 
-    /// Greedy episode `k` as an animated GIF at `path` (maze and Simple Navigation runs):
-    /// played again from the checkpoint and checked against the row `maal eval` computed for it.
+    /// Greedy episode `k` as an animated GIF at `path` (maze and particle runs): played again
+    /// from the checkpoint through the evaluation's own loop and checked against the row
+    /// `maal eval` computed for it.
     pub fn write_gif(&self, k: u64, path: &Path) -> Result<()> {
         let Some(row) = self.rows.get(k as usize) else {
             bail!(
@@ -47,10 +50,16 @@ impl Evaluation {
                 self.rows.len() - 1
             );
         };
-        if crate::cli::config_of_run(&self.run)?.env.kind == maal_shared::config::EnvKind::Maze {
-            return crate::render::maze_eval_gif(&self.run, k, row, path);
+        use maal_shared::config::EnvKind;
+        match crate::cli::config_of_run(&self.run)?.env.kind {
+            EnvKind::Maze => crate::render::maze_eval_gif(&self.run, self.after_episodes, k, row, path),
+            EnvKind::SimpleNavigation | EnvKind::SimpleSpread => {
+                crate::render_navigation::eval_gif(&self.run, self.after_episodes, k, row, path)
+            }
+            kind @ (EnvKind::Cartpole | EnvKind::Pendulum) => {
+                bail!("--gif draws the maze and the particle domains, not {}", kind.name())
+            }
         }
-        crate::render_navigation::eval_gif(&self.run, self.after_episodes, k, row, path)
     }
 
     /// The episodes as rows of `eval.csv`'s columns, written atomically to `path`.
@@ -59,6 +68,42 @@ impl Evaluation {
             .with_context(|| format!("writing {}", path.display()))?;
         Ok(())
     }
+}
+
+/// Play the evaluation block after `done` training episodes of the run in `dir` again, up to
+/// its episode `k`, through the loop `maal eval` runs, and show `each_step` every step of
+/// episode `k` (its step, the domain before the joint action, every agent's report). The
+/// episode's row must equal `expected` (what `maal eval` computed), or nothing is returned.
+pub fn replay_episode(
+    dir: &Path,
+    done: u64,
+    k: u64,
+    expected: &EpisodeMetrics,
+    mut each_step: impl FnMut(u32, &dyn Environment, &[StepReport]),
+) -> Result<()> {
+    let config = crate::cli::config_of_run(dir)?;
+    let rd = RunDir { root: dir.to_path_buf() };
+    let mut env = maal_env_server::domains::build(&config)?;
+    let mut link = crate::runner::build_link(&config, env.as_mut(), Some((&rd, done)))
+        .with_context(|| format!("loading the agents of {} at episode {done}", dir.display()))?;
+    let mut watch = |e: u64, t: u32, env: &dyn Environment, reports: &[StepReport]| {
+        if e == k {
+            each_step(t, env, reports)
+        }
+    };
+    let rows = evaluate_watched(&config, env.as_mut(), link.as_mut(), done, k + 1, &mut watch)?;
+    let row = &rows[k as usize];
+    if (row.steps, row.success, &row.returns) != (expected.steps, expected.success, &expected.returns) {
+        bail!(
+            "greedy episode {k} of {} played again took {} steps (success {}), its row says {} (success {})",
+            dir.display(),
+            row.steps,
+            row.success,
+            expected.steps,
+            expected.success
+        );
+    }
+    Ok(())
 }
 
 /// Play `episodes` greedy episodes (`None`: the run's `eval_episodes`) from the latest

@@ -9,7 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use maal_env_server::maze::Maze;
-use maal_shared::belief::Prediction;
+use maal_shared::belief::{Belief, Prediction};
 
 use crate::show::{greedy_trajectories, Trajectory};
 
@@ -95,57 +95,128 @@ where
     Ok(())
 }
 
-/// `maal eval --gif` on a maze run: greedy evaluation episode `k` (its goal the exit
-/// `expected.goal`, as the evaluation block cycles through the exits) as an animated GIF, one
-/// frame a step, each titled with the follower's prediction of the goal at that step. The
-/// episode is played again from the latest checkpoint (`maal show`'s greedy rollout) and must
-/// agree with the row `maal eval` computed for it (steps, success), or nothing is written.
-pub fn maze_eval_gif(dir: &Path, k: u64, expected: &maal_shared::metrics::EpisodeMetrics, path: &Path) -> Result<()> {
-    let (maze, trajs) = greedy_trajectories(dir)?;
+/// `maal eval --gif` on a maze run: greedy evaluation episode `k` of the block after `done`
+/// training episodes, as `maal eval` played it (the block's episodes `0..=k` through the same
+/// session loop, watched step by step; [`crate::eval::replay_episode`] checks the row), as an
+/// animated GIF: one frame a step, the agents' routes so far, and under the maze every
+/// follower's belief over the exits at that step, the true exit's bar green.
+pub fn maze_eval_gif(
+    dir: &Path,
+    done: u64,
+    k: u64,
+    expected: &maal_shared::metrics::EpisodeMetrics,
+    path: &Path,
+) -> Result<()> {
+    let config = crate::cli::config_of_run(dir)?;
+    let maze = crate::runner::load_maze(&config)?;
     let Some(g) = maze.exit_letters.iter().position(|l| l.to_string() == expected.goal) else {
         bail!("greedy episode {k}: goal {:?} is not an exit of the maze of {}", expected.goal, dir.display());
     };
-    let t = &trajs[g];
-    let steps = t.cells.len() - 1;
-    if steps != expected.steps as usize || t.success != expected.success {
-        bail!(
-            "greedy episode {k} (goal {}) played again took {steps} steps (success {}), its row says {} (success {}): \
-             the episode cannot be drawn",
-            expected.goal,
-            t.success,
-            expected.steps,
-            expected.success
+    let mut t = Trajectory { goal: g, cells: Vec::new(), predictions: Vec::new(), success: expected.success };
+    // per step, every follower's belief about the leader (empty before it has one, or for a
+    // baseline that recognises nothing)
+    let mut beliefs: Vec<Vec<Vec<f64>>> = Vec::new();
+    crate::eval::replay_episode(dir, done, k, expected, |_, env, reports| {
+        let Some(m) = env.as_any().downcast_ref::<maal_env_server::lfm::LeadFollowMaze>() else { return };
+        t.cells.push(m.cells().to_vec());
+        beliefs.push(
+            reports[1..].iter().map(|r| r.beliefs[0].probs_unchecked().map_or(Vec::new(), <[f64]>::to_vec)).collect(),
         );
+        let first = reports.get(1).and_then(|r| r.beliefs[0].probs_unchecked());
+        t.predictions
+            .push(first.map_or(Prediction::Undecided, |p| Belief::predict_slice(p, config.undecided_threshold)));
+    })?;
+    if t.cells.is_empty() {
+        bail!("{}: the evaluation's domain is not a maze", dir.display());
     }
-    let config = crate::cli::config_of_run(dir)?;
+    let steps = t.cells.len() - 1;
+    let recognises = beliefs.iter().flatten().any(|b| !b.is_empty());
     let label = crate::report::group_label(&config);
     let letter = |p: &Prediction| match p {
         Prediction::Goal(x) => format!("predicts {}", maze.exit_letters[*x]),
         Prediction::Undecided => "undecided".to_string(),
     };
+    let exits: Vec<String> = maze.exit_letters.iter().map(|l| l.to_string()).collect();
+    let followers = t.cells[0].len() - 1;
     crate::report::ensure_font()?;
-    let size = (maze.cols as u32 * CELL_PX, maze.rows as u32 * CELL_PX + 40);
+    let maze_h = maze.rows as u32 * CELL_PX + 40;
+    let strip_h = if recognises { STRIP_ROW_PX * followers as u32 } else { 0 };
+    let size = ((maze.cols as u32 * CELL_PX).max(360), maze_h + strip_h);
     let tmp = with_suffix(path, "tmp.gif");
     {
         let root = BitMapBackend::gif(&tmp, size, 300).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
-        for s in 0..=steps {
-            let follower = t.predictions.get(s).map_or(String::new(), |p| format!(", follower {}", letter(p)));
-            let end = if s == steps {
-                if t.success {
-                    ", success"
-                } else {
-                    ", no success"
-                }
-            } else {
-                ""
+        for (s, step_beliefs) in beliefs.iter().enumerate() {
+            let follower = t
+                .predictions
+                .get(s)
+                .filter(|_| recognises)
+                .map_or(String::new(), |p| format!(", follower {}", letter(p)));
+            let end = match (s == steps, t.success) {
+                (true, true) => ", success",
+                (true, false) => ", no success",
+                _ => "",
             };
             let title =
                 format!("{label}: greedy episode {k}, goal {}, step {s} of {steps}{follower}{end}", expected.goal);
-            panel(&root, &maze, t, &title, Some(s))?;
+            let (top, bottom) = root.split_vertically(maze_h);
+            panel(&top, &maze, &t, &title, Some(s))?;
+            if recognises {
+                let rows: Vec<(String, &[f64])> = step_beliefs
+                    .iter()
+                    .enumerate()
+                    .map(|(f, b)| {
+                        let name = if followers == 1 { "follower".to_string() } else { format!("follower{}", f + 1) };
+                        (format!("{name}'s belief"), b.as_slice())
+                    })
+                    .collect();
+                belief_strip(&bottom, &rows, &exits, g)?;
+            }
             root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
         }
     }
     std::fs::rename(&tmp, path).with_context(|| path.display().to_string())?;
+    Ok(())
+}
+
+/// Height of one observer's row of belief bars in an animation.
+pub const STRIP_ROW_PX: u32 = 56;
+
+/// One row of bars per observer (`(label, belief)`, an empty belief drawn as "no belief yet"):
+/// its probability of each goal (`goals` names them) at this frame, the true goal's bar green.
+pub fn belief_strip<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    rows: &[(String, &[f64])],
+    goals: &[String],
+    truth: usize,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("{x:?}");
+    area.fill(&WHITE).map_err(e)?;
+    let (w, _) = area.dim_in_pixel();
+    let row_h = STRIP_ROW_PX as i32;
+    let label_w = 110;
+    let cell_w = ((w as i32 - label_w - 8) / goals.len().max(1) as i32).max(8);
+    let bar_max = row_h - 20;
+    for (r, (name, probs)) in rows.iter().enumerate() {
+        let y0 = r as i32 * row_h + 2;
+        area.draw(&Text::new(name.clone(), (6, y0 + bar_max / 2), ("sans-serif", 13))).map_err(e)?;
+        if probs.is_empty() {
+            area.draw(&Text::new("no belief yet", (label_w, y0 + bar_max / 2), ("sans-serif", 13))).map_err(e)?;
+            continue;
+        }
+        for (g, goal) in goals.iter().enumerate() {
+            let x0 = label_w + g as i32 * cell_w;
+            let p = probs.get(g).copied().unwrap_or(0.0).clamp(0.0, 1.0);
+            let h = (p * bar_max as f64).round() as i32;
+            let color = if g == truth { RGBColor(40, 160, 60) } else { RGBColor(120, 120, 130) };
+            let (x1, x2) = (x0 + 2, x0 + cell_w - 2);
+            area.draw(&Rectangle::new([(x1, y0 + bar_max - h), (x2, y0 + bar_max)], color.filled())).map_err(e)?;
+            area.draw(&Rectangle::new([(x1, y0), (x2, y0 + bar_max)], BLACK.mix(0.3))).map_err(e)?;
+            area.draw(&Text::new(format!("{goal} {p:.2}"), (x1, y0 + bar_max + 3), ("sans-serif", 11))).map_err(e)?;
+        }
+    }
     Ok(())
 }
 

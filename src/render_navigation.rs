@@ -7,6 +7,9 @@
 //! same agents are driven through episodes `0..=N` in this process exactly as training drove
 //! them, and episode `N` is recorded. The recorded unshaped returns are checked against the
 //! run's `metrics.csv` row `N`, so a picture never shows an episode other than the one trained.
+//! `maal eval --gif` draws a greedy evaluation episode of a particle run (Simple Navigation or
+//! simple-spread) the same way, watched as the evaluation played it, with every observer's
+//! belief over the landmarks under the map.
 
 use std::path::{Path, PathBuf};
 
@@ -15,21 +18,27 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use maal_env_server::domains::navigation::SimpleNavigation;
-use maal_env_server::env::{Environment, Goals, Observations, Outcome};
+use maal_env_server::domains::particle::World;
+use maal_env_server::domains::spread::SpreadEnv;
+use maal_env_server::env::{Environment, Observations, Outcome};
 use maal_env_server::session::{write_wire_observations, AgentLink};
-use maal_shared::belief::Prediction;
+use maal_shared::belief::{Belief, Prediction};
 use maal_shared::config::{EnvKind, TrainConfig};
 use maal_shared::rundir::read_metrics_prefix;
 use maal_shared::seeding::env_rng;
-use maal_shared::wire::{ActionData, Observation, StepReport, FLAG_EVAL, MAX_AGENTS};
+use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
 
 /// One recorded episode.
 #[derive(Debug, Clone)]
 pub struct NavEpisode {
     pub episode: u64,
-    pub target: usize,
+    /// The target landmark (Simple Navigation's; simple-spread has none).
+    pub target: Option<usize>,
     /// Agent positions at `t = 0..=T`.
     pub positions: Vec<Vec<[f64; 2]>>,
+    /// At `t = 0..=T`, every recognition pair's belief (the observer's over the landmarks as
+    /// the watched agent's target), in the order of `recognised_from`; empty before it has one.
+    pub beliefs: Vec<Vec<Vec<f64>>>,
     pub landmarks: Vec<[f64; 2]>,
     /// (position, radius) of every obstacle.
     pub obstacles: Vec<([f64; 2], f64)>,
@@ -52,7 +61,7 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
     let Some(row) = rows.get(n as usize) else {
         bail!("--episode {n}: {} has {} episodes", dir.join("metrics.csv").display(), rows.len());
     };
-    let ep = record(&config, dir, None, n)?;
+    let ep = record(&config, n)?;
     if ep.returns != row.returns || ep.success != row.success {
         bail!(
             "episode {n} of {} could not be reproduced (returns {:?}, metrics.csv {:?})",
@@ -64,46 +73,16 @@ pub fn reproduce(dir: &Path, n: u64) -> Result<NavEpisode> {
     Ok(ep)
 }
 
-/// Greedy episode `k` of the evaluation block that `maal eval` plays from the latest
-/// checkpoint of the run in `dir` (after `done` training episodes), recorded. `expected` is
-/// that episode's row as `maal eval` computed it: a recording that differs is an error.
-pub fn reproduce_eval(
-    dir: &Path,
-    done: u64,
-    k: u64,
-    expected: &maal_shared::metrics::EpisodeMetrics,
-) -> Result<NavEpisode> {
-    let config: TrainConfig = crate::cli::config_of_run(dir)?;
-    if config.env.kind != EnvKind::SimpleNavigation {
-        bail!("{}: --gif draws a Simple Navigation run; for a maze run `maal render --run DIR --goal X` draws the greedy trajectories", dir.display());
-    }
-    let ep = record(&config, dir, Some(done), k)?;
-    if ep.returns != expected.returns || ep.success != expected.success {
-        bail!("greedy episode {k} of {} could not be recorded as it was evaluated", dir.display());
-    }
-    Ok(ep)
-}
-
-/// Play episodes `0..=n` and record the last: training's (`eval_after` `None`: fresh agents,
-/// the run's own generator) or those of the evaluation block after `eval_after` training
-/// episodes (the agents of that checkpoint, the block's generator, the landmarks in turn).
-fn record(config: &TrainConfig, dir: &Path, eval_after: Option<u64>, n: u64) -> Result<NavEpisode> {
-    let rd = maal_shared::rundir::RunDir { root: dir.to_path_buf() };
+/// Play training episodes `0..=n` (fresh agents, the run's own generator) and record the last.
+fn record(config: &TrainConfig, n: u64) -> Result<NavEpisode> {
     let mut env = SimpleNavigation::new(&config.env);
-    let mut link = crate::runner::build_link(config, &mut env, eval_after.map(|done| (&rd, done)))?;
-    let mut rng = match eval_after {
-        None => env_rng(config.seed),
-        Some(done) => maal_shared::seeding::eval_rng(config.seed, done, None),
-    };
+    let mut link = crate::runner::build_link(config, &mut env, None)?;
+    let mut rng = env_rng(config.seed);
     let mut player = Recorder::new(&env);
     let mut rec = None;
     for j in 0..=n {
-        match eval_after {
-            None => env.reset(&mut rng, &mut player.env_obs),
-            Some(_) => env.reset_eval(j, &mut rng, &mut player.env_obs),
-        }
-        // an evaluation episode carries the number of training episodes done
-        rec = player.play(config, &mut env, link.as_mut(), eval_after.unwrap_or(j), eval_after.is_some(), j == n)?;
+        env.reset(&mut rng, &mut player.env_obs);
+        rec = player.play(config, &mut env, link.as_mut(), j, j == n)?;
     }
     Ok(rec.expect("episode n was played"))
 }
@@ -132,35 +111,21 @@ impl Recorder {
         }
     }
 
-    /// Play the episode `env` was just reset to, numbered `e` (flagged as evaluation with
-    /// `eval`), and record it when `record`.
+    /// Play the training episode `env` was just reset to, numbered `e`, and record it when
+    /// `record`.
     fn play(
         &mut self,
         config: &TrainConfig,
         env: &mut SimpleNavigation,
         link: &mut dyn AgentLink,
         e: u64,
-        eval: bool,
         record: bool,
     ) -> Result<Option<NavEpisode>> {
-        let (k, spec) = (self.k, env.spec().clone());
-        let flag = if eval { FLAG_EVAL } else { 0 };
+        let k = self.k;
         let mut out = Outcome::default();
-        let mut ep = NavEpisode {
-            episode: e,
-            target: env.target(),
-            positions: Vec::new(),
-            landmarks: (0..config.env.landmarks).map(|l| env.landmark(l).pos).collect(),
-            obstacles: (0..config.env.obstacles).map(|o| (env.obstacle(o).pos, env.obstacle(o).size)).collect(),
-            agent_radius: config.env.agent_radius,
-            recognised_from: spec.recognition.iter().map(|&(o, t)| (o, t, None)).collect(),
-            success: false,
-            names: spec.agent_names(),
-            returns: vec![0.0; k],
-        };
+        let mut ep = NavEpisode::begin(&*env, config, e).expect("a Simple Navigation episode");
         let mut t = 0u32;
         write_wire_observations(env, e, 0, &self.env_obs, &out, &self.actions, &mut self.obs[..k]);
-        self.obs[..k].iter_mut().for_each(|o| o.flags |= flag);
         loop {
             if link.wants_state() {
                 env.state(&mut self.state);
@@ -168,21 +133,10 @@ impl Recorder {
             }
             link.exchange(&self.obs[..k], &mut self.actions[..k], &mut self.reports[..k])?;
             if record {
-                ep.positions.push(env.world.agents().iter().map(|b| b.pos).collect());
                 for (i, r) in ep.returns.iter_mut().enumerate() {
                     *r += self.obs[i].reward;
                 }
-                for (o, tgt, from) in &mut ep.recognised_from {
-                    let b = self.reports[*o].beliefs[*tgt].decode()?;
-                    let correct = b
-                        .map(|b| b.predict(config.undecided_threshold))
-                        .is_some_and(|p| p == Prediction::Goal(env.true_goal(*tgt).unwrap_or(usize::MAX)));
-                    match (correct, *from) {
-                        (true, None) => *from = Some(t as usize),
-                        (false, _) => *from = None,
-                        _ => {}
-                    }
-                }
+                ep.step(&*env, t, &self.reports[..k], config);
             }
             if self.obs[0].done() {
                 break;
@@ -190,10 +144,72 @@ impl Recorder {
             env.step(&self.actions[..k], &mut self.env_obs, &mut out)?;
             t += 1;
             write_wire_observations(env, e, t, &self.env_obs, &out, &self.actions, &mut self.obs[..k]);
-            self.obs[..k].iter_mut().for_each(|o| o.flags |= flag);
         }
         ep.success = out.success;
         Ok(record.then_some(ep))
+    }
+}
+
+/// The particle world of a particle domain (Simple Navigation, simple-spread).
+fn world_of(env: &dyn Environment) -> Option<&World> {
+    let any = env.as_any();
+    any.downcast_ref::<SimpleNavigation>()
+        .map(|n| &n.world)
+        .or_else(|| any.downcast_ref::<SpreadEnv>().map(|s| &s.scenario.world))
+}
+
+impl NavEpisode {
+    /// An empty recording of episode `e` of `env` (a particle domain: `None` otherwise), its
+    /// scenery read at the start: the landmarks, the target (Simple Navigation's), obstacles.
+    fn begin(env: &dyn Environment, config: &TrainConfig, e: u64) -> Option<NavEpisode> {
+        let spec = env.spec();
+        let (target, obstacles) = match env.as_any().downcast_ref::<SimpleNavigation>() {
+            Some(n) => {
+                (Some(n.target()), (0..config.env.obstacles).map(|o| (n.obstacle(o).pos, n.obstacle(o).size)).collect())
+            }
+            None => (None, Vec::new()),
+        };
+        let world = world_of(env)?;
+        let landmarks = match target {
+            Some(_) => (0..config.env.landmarks)
+                .map(|l| env.as_any().downcast_ref::<SimpleNavigation>().unwrap().landmark(l).pos)
+                .collect(),
+            None => world.landmarks().iter().map(|b| b.pos).collect(),
+        };
+        Some(NavEpisode {
+            episode: e,
+            target,
+            positions: Vec::new(),
+            beliefs: Vec::new(),
+            landmarks,
+            obstacles,
+            agent_radius: world.agents().first().map_or(config.env.agent_radius, |b| b.size),
+            recognised_from: spec.recognition.iter().map(|&(o, t)| (o, t, None)).collect(),
+            success: false,
+            names: spec.agent_names(),
+            returns: vec![0.0; spec.n_agents()],
+        })
+    }
+
+    /// Record step `t`: where the agents are, every observer's belief, and whether its
+    /// prediction is right.
+    fn step(&mut self, env: &dyn Environment, t: u32, reports: &[StepReport], config: &TrainConfig) {
+        let Some(world) = world_of(env) else { return };
+        self.positions.push(world.agents().iter().map(|b| b.pos).collect());
+        let mut beliefs = Vec::with_capacity(self.recognised_from.len());
+        for (o, tgt, from) in &mut self.recognised_from {
+            let b = reports[*o].beliefs[*tgt].probs_unchecked();
+            let truth = env.true_goal(*tgt).unwrap_or(usize::MAX);
+            let correct =
+                b.is_some_and(|p| Belief::predict_slice(p, config.undecided_threshold) == Prediction::Goal(truth));
+            match (correct, *from) {
+                (true, None) => *from = Some(t as usize),
+                (false, _) => *from = None,
+                _ => {}
+            }
+            beliefs.push(b.map_or(Vec::new(), <[f64]>::to_vec));
+        }
+        self.beliefs.push(beliefs);
     }
 }
 
@@ -226,7 +242,7 @@ where
         .draw_series(ep.obstacles.iter().map(|&(p, r)| Circle::new((p[0], p[1]), px(r), grey.mix(0.8).filled())))
         .map_err(e)?;
     for (l, p) in ep.landmarks.iter().enumerate() {
-        let target = l == ep.target;
+        let target = Some(l) == ep.target;
         let color = if target { RGBColor(30, 160, 60) } else { RGBColor(60, 60, 60) };
         chart
             .draw_series(std::iter::once(Circle::new((p[0], p[1]), if target { 8 } else { 5 }, color.filled())))
@@ -288,12 +304,12 @@ fn title_of(dir: &Path, ep: &NavEpisode) -> Result<String> {
             None => format!("{} never reads {}", short(&ep.names[o]), short(&ep.names[t])),
         })
         .collect();
+    let reads = if reads.is_empty() { String::new() } else { format!("; {}", reads.join(", ")) };
     Ok(format!(
-        "{} episode {}: {}; {}",
+        "{} episode {}: {}{reads}",
         crate::report::group_label(&config),
         ep.episode,
         if ep.success { "success" } else { "no success" },
-        reads.join(", ")
     ))
 }
 
@@ -328,15 +344,29 @@ pub fn render(dir: &Path, n: u64, out: &Path, gif: bool) -> Result<Vec<PathBuf>>
     Ok(written)
 }
 
-/// An animated GIF of `ep`, one frame a step, written to a temporary file and renamed.
+/// An animated GIF of `ep`, one frame a step (with every observer's belief over the landmarks
+/// under the map when it recognises anything), written to a temporary file and renamed.
 pub fn write_gif(ep: &NavEpisode, title: &str, path: &Path) -> Result<()> {
     crate::report::ensure_font()?;
-    let size = (PX, PX + 30);
+    let pairs = ep.recognised_from.len() as u32;
+    let strip = crate::render::STRIP_ROW_PX * pairs;
+    let size = (PX, PX + 30 + strip);
+    let goals: Vec<String> = (1..=ep.landmarks.len()).map(|l| format!("L{l}")).collect();
     let tmp = crate::render::with_suffix(path, "tmp.gif");
     {
         let root = BitMapBackend::gif(&tmp, size, 150).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
         for t in 0..ep.positions.len() {
-            panel(&root, ep, &format!("{title} (t={t})"), Some(t))?;
+            let (top, bottom) = root.split_vertically(PX + 30);
+            panel(&top, ep, &format!("{title} (t={t})"), Some(t))?;
+            if pairs > 0 {
+                let rows: Vec<(String, &[f64])> = ep
+                    .recognised_from
+                    .iter()
+                    .zip(&ep.beliefs[t])
+                    .map(|(&(o, w, _), b)| (format!("{} on {}", ep.names[o], ep.names[w]), b.as_slice()))
+                    .collect();
+                crate::render::belief_strip(&bottom, &rows, &goals, ep.target.unwrap_or(usize::MAX))?;
+            }
             root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
         }
     }
@@ -344,7 +374,9 @@ pub fn write_gif(ep: &NavEpisode, title: &str, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// `maal eval --gif`: greedy episode `k` of the evaluation, drawn as an animation.
+/// `maal eval --gif` on a particle run (Simple Navigation, simple-spread): greedy episode `k`
+/// of the evaluation block after `done` training episodes, as `maal eval` played it (watched
+/// through the evaluation's own loop, [`crate::eval::replay_episode`]), drawn as an animation.
 pub fn eval_gif(
     dir: &Path,
     done: u64,
@@ -352,7 +384,20 @@ pub fn eval_gif(
     expected: &maal_shared::metrics::EpisodeMetrics,
     path: &Path,
 ) -> Result<()> {
-    let ep = reproduce_eval(dir, done, k, expected)?;
+    let config: TrainConfig = crate::cli::config_of_run(dir)?;
+    let mut ep: Option<NavEpisode> = None;
+    crate::eval::replay_episode(dir, done, k, expected, |t, env, reports| {
+        if t == 0 {
+            // numbered as the evaluation numbers its episodes: by the training episodes done
+            ep = NavEpisode::begin(env, &config, done);
+        }
+        if let Some(ep) = ep.as_mut() {
+            ep.step(env, t, reports, &config);
+        }
+    })?;
+    let Some(mut ep) = ep else { bail!("{}: --gif on this run: its domain is not a particle domain", dir.display()) };
+    ep.success = expected.success;
+    ep.returns = expected.returns.clone();
     let title = title_of(dir, &ep)?.replacen(" episode ", &format!(" greedy episode {k} after "), 1);
     write_gif(&ep, &title, path)
 }

@@ -97,8 +97,21 @@ pub trait Goals {
     }
 }
 
+/// The concrete domain behind a `dyn Environment`, for code that draws it (`maal eval --gif`
+/// watches an evaluation through [`crate::session::evaluate_watched`] and reads the domain's
+/// own state, the maze's cells or the particles' positions, by downcasting).
+pub trait AsAny {
+    fn as_any(&self) -> &dyn std::any::Any;
+}
+
+impl<T: std::any::Any> AsAny for T {
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
 /// A multi-agent domain with private goals.
-pub trait Environment: Goals {
+pub trait Environment: Goals + AsAny {
     fn spec(&self) -> &EnvSpec;
 
     /// Start an episode and write observation 0 of every agent.

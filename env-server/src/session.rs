@@ -361,9 +361,14 @@ pub fn write_wire_observations(
     }
 }
 
+/// What watches one episode: its step `t`, the domain at that step, every agent's report.
+type EpisodeWatch<'a> = dyn FnMut(u32, &dyn Environment, &[StepReport]) + 'a;
+
 /// The buffers of the lockstep loop, and one episode of it.
 struct Player {
     spec: EnvSpec,
+    /// The run's seed (an evaluation block's generator is drawn from it).
+    seed: u64,
     recorder: EpisodeRecorder,
     env_obs: Observations,
     true_goals: [Option<usize>; MAX_AGENTS],
@@ -383,6 +388,7 @@ impl Player {
         let n = spec.n_agents();
         Player {
             spec: spec.clone(),
+            seed: config.seed,
             recorder: EpisodeRecorder::with_weights(spec, config.undecided_threshold, &config.observer_weights),
             env_obs: Observations::for_spec(spec),
             true_goals: [None; MAX_AGENTS],
@@ -401,30 +407,32 @@ impl Player {
     /// own generator (`eval_rng(seed, done)`), each handed to `each`.
     fn eval_block(
         &mut self,
-        seed: u64,
         done: u64,
         episodes: u64,
         env: &mut dyn Environment,
         link: &mut dyn AgentLink,
+        watch: &mut StepWatch,
         mut each: impl FnMut(&EpisodeMetrics) -> Result<(), SessionError>,
     ) -> Result<(), SessionError> {
-        let mut eval_rng = maal_shared::seeding::eval_rng(seed, done, None);
+        let mut eval_rng = maal_shared::seeding::eval_rng(self.seed, done, None);
         for k in 0..episodes {
             env.reset_eval(k, &mut eval_rng, &mut self.env_obs);
-            let (m, _) = self.episode(env, link, done, true)?;
+            let (m, _) = self.episode(env, link, done, true, &mut |t, env, reports| watch(k, t, env, reports))?;
             each(&m)?;
         }
         Ok(())
     }
 
     /// Play the episode `env` was just reset to, numbered `e`; `eval` marks every observation
-    /// as part of a greedy evaluation episode. Returns its metrics and length.
+    /// as part of a greedy evaluation episode; `watch` sees every step `t` after the agents
+    /// answered it. Returns its metrics and length.
     fn episode(
         &mut self,
         env: &mut dyn Environment,
         link: &mut dyn AgentLink,
         e: u64,
         eval: bool,
+        watch: &mut EpisodeWatch,
     ) -> Result<(EpisodeMetrics, u32), SessionError> {
         let n = self.spec.n_agents();
         let mut outcome = Outcome::default();
@@ -451,6 +459,7 @@ impl Player {
                 check_report(&self.spec, &self.obs[i], i, &self.reports[i], beliefs)?;
             }
             self.recorder.record_step(t, &self.obs[..n], &self.reports[..n]);
+            watch(t, &*env, &self.reports[..n]);
             if self.obs[0].done() {
                 break;
             }
@@ -478,10 +487,27 @@ pub fn evaluate(
     done: u64,
     episodes: u64,
 ) -> Result<Vec<EpisodeMetrics>, SessionError> {
+    evaluate_watched(config, env, link, done, episodes, &mut |_, _, _, _| {})
+}
+
+/// What watches an evaluation block: episode `k` of the block, its step `t`, the domain at that
+/// step (before the joint action is applied) and every agent's report for it.
+pub type StepWatch<'a> = dyn FnMut(u64, u32, &dyn Environment, &[StepReport]) + 'a;
+
+/// [`evaluate`], with `watch` shown every step of every episode: how `maal eval --gif` draws
+/// an evaluation episode as it was played, not a rollout that might break ties otherwise.
+pub fn evaluate_watched(
+    config: &TrainConfig,
+    env: &mut dyn Environment,
+    link: &mut dyn AgentLink,
+    done: u64,
+    episodes: u64,
+    watch: &mut StepWatch,
+) -> Result<Vec<EpisodeMetrics>, SessionError> {
     let spec = env.spec().clone();
     let mut play = Player::new(&spec, config, link.wants_state(), false);
     let mut rows = Vec::with_capacity(episodes as usize);
-    play.eval_block(config.seed, done, episodes, env, link, |m| {
+    play.eval_block(done, episodes, env, link, watch, |m| {
         rows.push(m.clone());
         Ok(())
     })?;
@@ -591,7 +617,7 @@ pub fn run_session(
     let t0 = Instant::now();
     for e in start..end {
         env.reset(&mut rng, &mut play.env_obs);
-        let (m, t) = play.episode(env, link, e, false)?;
+        let (m, t) = play.episode(env, link, e, false, &mut |_, _, _| {})?;
         steps_total += t as u64;
         recent_success += m.success as u32;
         if let Some(v) = m.score {
@@ -620,7 +646,7 @@ pub fn run_session(
         if config.is_eval(done) {
             let mut block = WindowAccumulator::new();
             let evals = eval_writer.as_mut().expect("opened when eval_every > 0");
-            play.eval_block(config.seed, done, config.eval_episodes, env, link, |m| {
+            play.eval_block(done, config.eval_episodes, env, link, &mut |_, _, _, _| {}, |m| {
                 evals.append(m)?;
                 block.add(m);
                 Ok(())

@@ -147,19 +147,26 @@ fn navigation_evaluation_changes_no_training_episode() {
 
 /// `maal eval --run DIR` (issue 30 item 1) plays the evaluation block of the run's latest
 /// checkpoint again: for the same number of episodes its rows are the run's last eval.csv block,
-/// for a maze MAAL run, a centralized baseline and a Simple Navigation learner; the run is left
-/// as it was; bad input names the directory.
+/// for a maze MAAL run, a centralized baseline, a Simple Navigation learner and a simple-spread
+/// baseline; the run is left as it was; bad input names the directory. `--gif` draws the
+/// episode the evaluation played, with a row of belief bars per observer under the map: on the
+/// default maze after 100 episodes, episode 1 is one whose Q-value ties a separate greedy
+/// rollout (`maal show`'s) breaks otherwise, so a GIF made that way was refused.
 #[test]
 fn eval_replays_the_last_block_from_the_checkpoint() {
     let tmp = tempfile::tempdir().unwrap();
     let maze = tiny();
     let nav = config_file(tmp.path(), "td3", NAV_TD3);
-    let cases: [(&str, Vec<&str>); 3] = [
-        ("ql", vec!["--maze", maze.to_str().unwrap(), "--method", "ql-maal", "--episodes", "400"]),
-        ("vdn", vec!["--maze", maze.to_str().unwrap(), "--method", "vdn", "--episodes", "200"]),
-        ("td3", vec!["--config", nav.to_str().unwrap(), "--episodes", "60"]),
+    let spread = config_file(tmp.path(), "spread", "method = \"vdn\"\n[env]\nkind = \"simple-spread\"\n");
+    let cases: [(&str, Vec<&str>, u64); 5] = [
+        ("ql", vec!["--maze", maze.to_str().unwrap(), "--method", "ql-maal", "--episodes", "400"], 5),
+        ("default", vec!["--method", "ql-maal", "--episodes", "100"], 1),
+        ("vdn", vec!["--maze", maze.to_str().unwrap(), "--method", "vdn", "--episodes", "200"], 5),
+        ("td3", vec!["--config", nav.to_str().unwrap(), "--episodes", "60"], 5),
+        ("spread", vec!["--config", spread.to_str().unwrap(), "--episodes", "40"], 5),
     ];
-    for (tag, flags) in cases {
+    let mut heights = std::collections::HashMap::new();
+    for (tag, flags, k) in cases {
         let run = tmp.path().join(tag);
         let mut args =
             vec!["train", "--quiet", "--eval-every", "20", "--eval-episodes", "6", "--out", run.to_str().unwrap()];
@@ -177,9 +184,9 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
         assert_eq!(again[0], block[0], "{tag}: the header");
         assert_eq!(again[1..], block[block.len() - 6..], "{tag}: the last block, played again");
         assert_eq!(read(&run.join("metrics.csv")), metrics, "{tag}: the run is unchanged");
-        // one greedy episode as an animation, played again and checked against its row inside
-        // `maal eval`: Simple Navigation's, and the maze's (a MAAL run and a baseline)
+        // one greedy episode as an animation, watched as `maal eval` plays it
         let gif = tmp.path().join(format!("{tag}.gif"));
+        let k_arg = k.to_string();
         let o = maal(&[
             "eval",
             "--run",
@@ -189,17 +196,22 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
             "--gif",
             gif.to_str().unwrap(),
             "--gif-episode",
-            "5",
+            &k_arg,
         ]);
         assert!(o.status.success(), "{tag}: {}", text(&o));
         let bytes = std::fs::read(&gif).unwrap();
-        let least = if tag == "td3" { 10_000 } else { 2_000 };
+        let least = if matches!(tag, "td3" | "spread") { 10_000 } else { 2_000 };
         assert!(bytes.starts_with(b"GIF89a") && bytes.len() > least, "{tag}: {} bytes", bytes.len());
-        // one frame a step: the steps of episode 5's row, plus the start
-        let row = block[block.len() - 1].split(',').nth(5).unwrap().parse::<usize>().unwrap();
+        // one frame a step: the steps of episode k's row, plus the start
+        let row = block[block.len() - 6 + k as usize].split(',').nth(5).unwrap().parse::<usize>().unwrap();
         let frames = bytes.windows(2).filter(|w| w == &[0x21, 0xf9]).count();
         assert!(frames > row, "{tag}: {frames} graphic-control blocks for {row} steps");
+        heights.insert(tag, u16::from_le_bytes([bytes[8], bytes[9]]) as u32);
     }
+    // the belief rows under the map: the maze's follower (none for a baseline, which
+    // recognises nothing), Simple Navigation's two observers, none on simple-spread
+    assert_eq!(heights["ql"], heights["vdn"] + 56, "{heights:?}");
+    assert_eq!(heights["td3"], heights["spread"] + 2 * 56, "{heights:?}");
     let o = maal(&["eval", "--run", tmp.path().join("nope").to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("is not a run directory"), "{}", text(&o));
 }
