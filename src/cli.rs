@@ -178,6 +178,13 @@ impl TrainArgs {
         if !file_fixes {
             c.fit_action_space();
         }
+        // Simple Navigation's discount for the learners whose gamma the file does not set
+        let file_table = self
+            .config
+            .as_ref()
+            .and_then(|p| std::fs::read_to_string(p).ok())
+            .and_then(|t| toml::from_str::<toml::Table>(&t).ok());
+        c.fit_discount(file_table.as_ref());
         if let Some(b) = self.beta {
             c.beta = b;
         }

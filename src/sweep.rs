@@ -170,6 +170,7 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
             path,
             &text,
             &f,
+            table,
             &base,
             base_recognizer,
             &methods,
@@ -190,6 +191,7 @@ fn expand_variant(
     path: &Path,
     text: &str,
     f: &SweepFile,
+    table: &toml::Table,
     base: &TrainConfig,
     base_recognizer: Option<RecognizerKind>,
     methods: &[Method],
@@ -251,6 +253,8 @@ fn expand_variant(
                     for &seed in seeds {
                         let mut c = base.clone();
                         c.apply_method(method);
+                        // the domain's discount for the learner, unless the file sets it
+                        c.fit_discount(Some(table));
                         c.recognizer = recognizer;
                         if recognizer != own {
                             // the shorthand names its own recognizer; this run is another

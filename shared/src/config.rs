@@ -949,6 +949,19 @@ pub enum ConfigError {
     FieldAt { path: PathBuf, line: usize, key: String, message: String },
 }
 
+/// The discount of the single-agent neural learners (DQN, DDPG, TD3) on Simple Navigation
+/// unless their table sets `gamma`: the MADDPG paper's setting for the particle domains (Lowe
+/// et al. 2017; openai/maddpg's `--gamma 0.95`, our `[maddpg]` default), in place of CleanRL's
+/// 0.99, which is tuned for Gymnasium's tasks and stays theirs everywhere else. Measured (issue
+/// 26, docs/simple-navigation.md "The discount"): seed 0, 40k episodes, beta 1.0, DQN+MAAL's
+/// team succeeded in 0.650 of the last 4,000 training episodes with 0.95 against 0.34-0.41
+/// with 0.99. An episode is 40 steps, and the reward each step is the agent's own distance to
+/// its aim; with 0.99 the return still sums most of the episode's distances, so the values of
+/// the actions at a step differ by little against their size. The EPyMARL-style baselines
+/// (`[marl]`, `[central_v]`) keep EPyMARL's 0.99, the setting of the benchmark they are checked
+/// against (issue 27).
+pub const SIMPLE_NAVIGATION_GAMMA: f64 = 0.95;
+
 /// Whether TOML `text` sets `env.continuous` itself.
 pub fn gives_continuous(text: &str) -> bool {
     toml::from_str::<toml::Table>(text)
@@ -1039,6 +1052,7 @@ impl TrainConfig {
         if !gives_continuous(&text) {
             cfg.fit_action_space();
         }
+        cfg.fit_discount(Some(&table));
         cfg.validate().map_err(|e| match e {
             ConfigError::Field { key, message } => match key_line(&text, &key) {
                 Some(line) => ConfigError::FieldAt { path: path.into(), line, key, message },
@@ -1069,6 +1083,31 @@ impl TrainConfig {
         self.recognizer = r;
         self.recognition_in_policy = p;
         self.fit_action_space();
+    }
+
+    /// On Simple Navigation, [`SIMPLE_NAVIGATION_GAMMA`] for the learner's table (`[dqn]`,
+    /// `[ddpg]` or `[td3]`, the one the run reads) unless `file` (the config file's or sweep's
+    /// table, if any) sets its `gamma`. Elsewhere nothing changes. A run directory's config.toml names every gamma, so
+    /// a resumed or evaluated run keeps the discount it trained with.
+    pub fn fit_discount(&mut self, file: Option<&toml::Table>) {
+        if self.env.kind != EnvKind::SimpleNavigation {
+            return;
+        }
+        let fit = |section: &str| {
+            let given =
+                file.and_then(|t| t.get(section)).and_then(|v| v.as_table()).is_some_and(|t| t.contains_key("gamma"));
+            self.reads(section) && !given
+        };
+        let (dqn, ddpg, td3) = (fit("dqn"), fit("ddpg"), fit("td3"));
+        if dqn {
+            self.dqn.gamma = SIMPLE_NAVIGATION_GAMMA;
+        }
+        if ddpg {
+            self.ddpg.gamma = SIMPLE_NAVIGATION_GAMMA;
+        }
+        if td3 {
+            self.td3.gamma = SIMPLE_NAVIGATION_GAMMA;
+        }
     }
 
     /// Simple Navigation's actions as the learner needs them: continuous for DDPG and TD3,
@@ -1713,6 +1752,20 @@ mod tests {
         assert_eq!((c.method, c.recognizer), (Some(Method::Scripted), RecognizerKind::Boltzmann));
         let c = read("algorithm = \"scripted\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
         assert_eq!((c.recognizer, c.method_name().as_str()), (RecognizerKind::Boltzmann, "scripted"));
+        // Simple Navigation's discount for the single-agent learners, unless their table sets
+        // it; the maze's and the baselines' stay; a written config keeps what it trained with
+        let gammas = |c: &TrainConfig| (c.dqn.gamma, c.ddpg.gamma, c.td3.gamma, c.marl.gamma);
+        let c = read("method = \"dqn-maal\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
+        assert_eq!(gammas(&c), (0.95, 0.99, 0.99, 0.99));
+        let c = read("method = \"ddpg\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
+        assert_eq!(gammas(&c), (0.99, 0.95, 0.99, 0.99));
+        let c = read("method = \"td3-maal\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
+        assert_eq!(gammas(&c), (0.99, 0.99, 0.95, 0.99));
+        let c = read("method = \"td3\"\n[env]\nkind = \"simple-navigation\"\n[td3]\ngamma = 0.99\n").unwrap();
+        assert_eq!(gammas(&c), (0.99, 0.99, 0.99, 0.99));
+        let round = TrainConfig::from_toml_text(&c.to_toml(), Path::new("c.toml")).unwrap();
+        assert_eq!(round.td3.gamma, 0.99);
+        assert_eq!(gammas(&read("method = \"dqn-maal\"\n").unwrap()), (0.99, 0.99, 0.99, 0.99));
     }
 
     #[test]

@@ -98,6 +98,29 @@ fn recognizers_are_a_sweep_axis_and_a_base_recognizer_is_kept() {
     assert!(e.contains("line 2") && e.contains("unknown recognizer \"oracle\""), "{e}");
 }
 
+/// A sweep's Simple Navigation runs get the domain's discount for their learner (0.95) unless
+/// [base] or the variant sets it; the maze's keep CleanRL's 0.99.
+#[test]
+fn a_sweep_gives_simple_navigation_its_discount_unless_it_sets_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("g.toml");
+    std::fs::write(
+        &file,
+        "methods = [\"dqn-maal\", \"td3\"]\nepisodes = 50\n[base.env]\nkind = \"simple-navigation\"\n\
+         [variants.own]\nenv = {}\n[variants.set]\ntd3 = { gamma = 0.9 }\n",
+    )
+    .unwrap();
+    let got: Vec<_> =
+        expand(&file).unwrap().iter().map(|r| (r.name.clone(), r.config.dqn.gamma, r.config.td3.gamma)).collect();
+    let find = |part: &str| got.iter().find(|g| g.0.contains(part)).unwrap_or_else(|| panic!("{part}: {got:?}"));
+    assert_eq!(find("_own_dqn-maal").1, 0.95);
+    assert_eq!(find("_own_td3_").2, 0.95);
+    assert_eq!(find("_set_dqn-maal").1, 0.95);
+    assert_eq!(find("_set_td3_").2, 0.9);
+    std::fs::write(&file, "methods = [\"dqn-maal\"]\nepisodes = 50\n").unwrap();
+    assert_eq!(expand(&file).unwrap()[0].config.dqn.gamma, 0.99);
+}
+
 #[test]
 fn an_interrupted_sweep_finishes_with_the_same_results() {
     let tmp = tempfile::tempdir().unwrap();
