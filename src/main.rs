@@ -66,7 +66,8 @@ enum Command {
         /// Also write the episodes to this CSV (eval.csv's columns)
         #[arg(long)]
         csv: Option<PathBuf>,
-        /// Simple Navigation runs: also draw one greedy episode as an animated GIF at this path
+        /// Also draw one greedy episode as an animated GIF at this path (maze and particle runs), with
+        /// the observers' beliefs and the agents' P^i estimates under the map
         #[arg(long)]
         gif: Option<PathBuf>,
         /// With --gif: which of the episodes (0-based; default 0)

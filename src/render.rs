@@ -10,6 +10,7 @@ use plotters::prelude::*;
 
 use maal_env_server::maze::Maze;
 use maal_shared::belief::{Belief, Prediction};
+use maal_shared::wire::StepReport;
 
 use crate::show::{greedy_trajectories, Trajectory};
 
@@ -99,7 +100,8 @@ where
 /// training episodes, as `maal eval` played it (the block's episodes `0..=k` through the same
 /// session loop, watched step by step; [`crate::eval::replay_episode`] checks the row), as an
 /// animated GIF: one frame a step, the agents' routes so far, and under the maze every
-/// follower's belief over the exits at that step, the true exit's bar green.
+/// follower's belief over the exits and the leader's `P^i` estimate at that step, the true
+/// exit's bar green.
 pub fn maze_eval_gif(
     dir: &Path,
     done: u64,
@@ -113,15 +115,14 @@ pub fn maze_eval_gif(
         bail!("greedy episode {k}: goal {:?} is not an exit of the maze of {}", expected.goal, dir.display());
     };
     let mut t = Trajectory { goal: g, cells: Vec::new(), predictions: Vec::new(), success: expected.success };
-    // per step, every follower's belief about the leader (empty before it has one, or for a
-    // baseline that recognises nothing)
-    let mut beliefs: Vec<Vec<Vec<f64>>> = Vec::new();
+    // per step, every follower's belief about the leader and every agent's P^i estimate
+    let mut frames: Vec<Vec<Vec<f64>>> = Vec::new();
+    let mut pairs: Vec<(usize, usize)> = Vec::new();
     crate::eval::replay_episode(dir, done, k, expected, |_, env, reports| {
         let Some(m) = env.as_any().downcast_ref::<maal_env_server::lfm::LeadFollowMaze>() else { return };
         t.cells.push(m.cells().to_vec());
-        beliefs.push(
-            reports[1..].iter().map(|r| r.beliefs[0].probs_unchecked().map_or(Vec::new(), <[f64]>::to_vec)).collect(),
-        );
+        pairs = (1..reports.len()).map(|f| (f, 0)).collect();
+        frames.push(BeliefRows::frame(&pairs, reports));
         let first = reports.get(1).and_then(|r| r.beliefs[0].probs_unchecked());
         t.predictions
             .push(first.map_or(Prediction::Undecided, |p| Belief::predict_slice(p, config.undecided_threshold)));
@@ -130,22 +131,29 @@ pub fn maze_eval_gif(
         bail!("{}: the evaluation's domain is not a maze", dir.display());
     }
     let steps = t.cells.len() - 1;
-    let recognises = beliefs.iter().flatten().any(|b| !b.is_empty());
+    let n = t.cells[0].len();
+    let names: Vec<String> = (0..n)
+        .map(|a| match (a, n) {
+            (0, _) => "leader".to_string(),
+            (_, 2) => "follower".to_string(),
+            _ => format!("follower{a}"),
+        })
+        .collect();
+    let rows = BeliefRows::new(BeliefRows::labels(&pairs, &names), frames);
+    let recognises = t.predictions.iter().any(|p| *p != Prediction::Undecided) || rows.height() > 0;
     let label = crate::report::group_label(&config);
     let letter = |p: &Prediction| match p {
         Prediction::Goal(x) => format!("predicts {}", maze.exit_letters[*x]),
         Prediction::Undecided => "undecided".to_string(),
     };
     let exits: Vec<String> = maze.exit_letters.iter().map(|l| l.to_string()).collect();
-    let followers = t.cells[0].len() - 1;
     crate::report::ensure_font()?;
     let maze_h = maze.rows as u32 * CELL_PX + 40;
-    let strip_h = if recognises { STRIP_ROW_PX * followers as u32 } else { 0 };
-    let size = ((maze.cols as u32 * CELL_PX).max(360), maze_h + strip_h);
+    let size = ((maze.cols as u32 * CELL_PX).max(360), maze_h + rows.height());
     let tmp = with_suffix(path, "tmp.gif");
     {
         let root = BitMapBackend::gif(&tmp, size, 300).map_err(|e| anyhow::anyhow!("{e:?}"))?.into_drawing_area();
-        for (s, step_beliefs) in beliefs.iter().enumerate() {
+        for s in 0..=steps {
             let follower = t
                 .predictions
                 .get(s)
@@ -160,17 +168,7 @@ pub fn maze_eval_gif(
                 format!("{label}: greedy episode {k}, goal {}, step {s} of {steps}{follower}{end}", expected.goal);
             let (top, bottom) = root.split_vertically(maze_h);
             panel(&top, &maze, &t, &title, Some(s))?;
-            if recognises {
-                let rows: Vec<(String, &[f64])> = step_beliefs
-                    .iter()
-                    .enumerate()
-                    .map(|(f, b)| {
-                        let name = if followers == 1 { "follower".to_string() } else { format!("follower{}", f + 1) };
-                        (format!("{name}'s belief"), b.as_slice())
-                    })
-                    .collect();
-                belief_strip(&bottom, &rows, &exits, g)?;
-            }
+            rows.draw(&bottom, s, &exits, g)?;
             root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
         }
     }
@@ -178,8 +176,66 @@ pub fn maze_eval_gif(
     Ok(())
 }
 
-/// Height of one observer's row of belief bars in an animation.
+/// Height of one row of belief bars in an animation.
 pub const STRIP_ROW_PX: u32 = 56;
+
+/// The rows of belief bars under an animation, one frame a step: each recognition pair's
+/// belief (the observer's over the watched agent's goal) and each agent's `P^i` estimate (how
+/// it thinks the others see its own goal). A row empty at every step (a baseline recognises
+/// nothing; an agent without a private goal has no estimate) is dropped.
+pub struct BeliefRows {
+    labels: Vec<String>,
+    frames: Vec<Vec<Vec<f64>>>,
+}
+
+impl BeliefRows {
+    /// The rows' labels for `pairs` (observer, watched) of agents `names`, then one per agent.
+    pub fn labels(pairs: &[(usize, usize)], names: &[String]) -> Vec<String> {
+        let pairs = pairs.iter().map(|&(o, w)| format!("{} on {}", names[o], names[w]));
+        pairs.chain(names.iter().map(|n| format!("{n}'s P^i"))).collect()
+    }
+
+    /// One frame of [`Self::labels`]' rows from the agents' reports of a step.
+    pub fn frame(pairs: &[(usize, usize)], reports: &[StepReport]) -> Vec<Vec<f64>> {
+        let probs = |b: &maal_shared::wire::WireBelief| b.probs_unchecked().map_or(Vec::new(), <[f64]>::to_vec);
+        let beliefs = pairs.iter().map(|&(o, w)| probs(&reports[o].beliefs[w]));
+        beliefs.chain(reports.iter().map(|r| probs(&r.estimate))).collect()
+    }
+
+    /// The rows with something to show.
+    pub fn new(labels: Vec<String>, frames: Vec<Vec<Vec<f64>>>) -> Self {
+        let keep: Vec<usize> =
+            (0..labels.len()).filter(|&r| frames.iter().any(|f| f.get(r).is_some_and(|b| !b.is_empty()))).collect();
+        BeliefRows {
+            labels: keep.iter().map(|&r| labels[r].clone()).collect(),
+            frames: frames.into_iter().map(|f| keep.iter().map(|&r| f[r].clone()).collect()).collect(),
+        }
+    }
+
+    /// The strip's height in pixels.
+    pub fn height(&self) -> u32 {
+        STRIP_ROW_PX * self.labels.len() as u32
+    }
+
+    /// Frame `t`'s bars over `goals` (the true goal `truth` green) into `area`.
+    pub fn draw<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        t: usize,
+        goals: &[String],
+        truth: usize,
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        if self.labels.is_empty() {
+            return Ok(());
+        }
+        let rows: Vec<(String, &[f64])> =
+            self.labels.iter().zip(&self.frames[t]).map(|(l, b)| (l.clone(), b.as_slice())).collect();
+        belief_strip(area, &rows, goals, truth)
+    }
+}
 
 /// One row of bars per observer (`(label, belief)`, an empty belief drawn as "no belief yet"):
 /// its probability of each goal (`goals` names them) at this frame, the true goal's bar green.
@@ -196,7 +252,7 @@ where
     area.fill(&WHITE).map_err(e)?;
     let (w, _) = area.dim_in_pixel();
     let row_h = STRIP_ROW_PX as i32;
-    let label_w = 110;
+    let label_w = 130;
     let cell_w = ((w as i32 - label_w - 8) / goals.len().max(1) as i32).max(8);
     let bar_max = row_h - 20;
     for (r, (name, probs)) in rows.iter().enumerate() {

@@ -36,8 +36,9 @@ pub struct NavEpisode {
     pub target: Option<usize>,
     /// Agent positions at `t = 0..=T`.
     pub positions: Vec<Vec<[f64; 2]>>,
-    /// At `t = 0..=T`, every recognition pair's belief (the observer's over the landmarks as
-    /// the watched agent's target), in the order of `recognised_from`; empty before it has one.
+    /// At `t = 0..=T`, the rows of [`crate::render::BeliefRows::frame`]: every recognition
+    /// pair's belief (the observer's over the landmarks as the watched agent's target), in the
+    /// order of `recognised_from`, then every agent's `P^i` estimate; empty when it has none.
     pub beliefs: Vec<Vec<Vec<f64>>>,
     pub landmarks: Vec<[f64; 2]>,
     /// (position, radius) of every obstacle.
@@ -191,12 +192,16 @@ impl NavEpisode {
         })
     }
 
-    /// Record step `t`: where the agents are, every observer's belief, and whether its
-    /// prediction is right.
+    /// The recognition pairs (observer, watched).
+    fn pairs(&self) -> Vec<(usize, usize)> {
+        self.recognised_from.iter().map(|&(o, t, _)| (o, t)).collect()
+    }
+
+    /// Record step `t`: where the agents are, every observer's belief and whether its
+    /// prediction is right, every agent's `P^i` estimate.
     fn step(&mut self, env: &dyn Environment, t: u32, reports: &[StepReport], config: &TrainConfig) {
         let Some(world) = world_of(env) else { return };
         self.positions.push(world.agents().iter().map(|b| b.pos).collect());
-        let mut beliefs = Vec::with_capacity(self.recognised_from.len());
         for (o, tgt, from) in &mut self.recognised_from {
             let b = reports[*o].beliefs[*tgt].probs_unchecked();
             let truth = env.true_goal(*tgt).unwrap_or(usize::MAX);
@@ -207,9 +212,8 @@ impl NavEpisode {
                 (false, _) => *from = None,
                 _ => {}
             }
-            beliefs.push(b.map_or(Vec::new(), <[f64]>::to_vec));
         }
-        self.beliefs.push(beliefs);
+        self.beliefs.push(crate::render::BeliefRows::frame(&self.pairs(), reports));
     }
 }
 
@@ -344,13 +348,14 @@ pub fn render(dir: &Path, n: u64, out: &Path, gif: bool) -> Result<Vec<PathBuf>>
     Ok(written)
 }
 
-/// An animated GIF of `ep`, one frame a step (with every observer's belief over the landmarks
-/// under the map when it recognises anything), written to a temporary file and renamed.
+/// An animated GIF of `ep`, one frame a step, with the rows of belief bars under the map (every
+/// observer's belief over the landmarks, every agent's `P^i` estimate, where they exist),
+/// written to a temporary file and renamed.
 pub fn write_gif(ep: &NavEpisode, title: &str, path: &Path) -> Result<()> {
     crate::report::ensure_font()?;
-    let pairs = ep.recognised_from.len() as u32;
-    let strip = crate::render::STRIP_ROW_PX * pairs;
-    let size = (PX, PX + 30 + strip);
+    let rows =
+        crate::render::BeliefRows::new(crate::render::BeliefRows::labels(&ep.pairs(), &ep.names), ep.beliefs.clone());
+    let size = (PX, PX + 30 + rows.height());
     let goals: Vec<String> = (1..=ep.landmarks.len()).map(|l| format!("L{l}")).collect();
     let tmp = crate::render::with_suffix(path, "tmp.gif");
     {
@@ -358,15 +363,7 @@ pub fn write_gif(ep: &NavEpisode, title: &str, path: &Path) -> Result<()> {
         for t in 0..ep.positions.len() {
             let (top, bottom) = root.split_vertically(PX + 30);
             panel(&top, ep, &format!("{title} (t={t})"), Some(t))?;
-            if pairs > 0 {
-                let rows: Vec<(String, &[f64])> = ep
-                    .recognised_from
-                    .iter()
-                    .zip(&ep.beliefs[t])
-                    .map(|(&(o, w, _), b)| (format!("{} on {}", ep.names[o], ep.names[w]), b.as_slice()))
-                    .collect();
-                crate::render::belief_strip(&bottom, &rows, &goals, ep.target.unwrap_or(usize::MAX))?;
-            }
+            rows.draw(&bottom, t, &goals, ep.target.unwrap_or(usize::MAX))?;
             root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
         }
     }

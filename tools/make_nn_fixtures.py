@@ -4,7 +4,7 @@
 For an MLP (ReLU hidden, identity out; and ELU hidden, tanh out), an LSTM over a sequence and a
 GRU cell, the file holds the weights, the inputs, the outputs, the gradients of a loss with
 respect to every parameter and every input, and the parameters after one and two Adam steps
-(and one RMSprop step for the first MLP). agents/tests/nn_torch.rs compares our layers with
+(and one RMSprop step for the first MLP). agents/tests/integration/nn_torch.rs compares our layers with
 these to 1e-5 relative. Needs only `torch` (CPU) from pip; never run by the build or the tests:
 
     python3 -m venv /tmp/torchvenv

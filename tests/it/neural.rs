@@ -149,7 +149,8 @@ fn navigation_evaluation_changes_no_training_episode() {
 /// checkpoint again: for the same number of episodes its rows are the run's last eval.csv block,
 /// for a maze MAAL run, a centralized baseline, a Simple Navigation learner and a simple-spread
 /// baseline; the run is left as it was; bad input names the directory. `--gif` draws the
-/// episode the evaluation played, with a row of belief bars per observer under the map: on the
+/// episode the evaluation played, with rows of belief bars under the map (each observer's
+/// belief, each agent's P^i estimate): on the
 /// default maze after 100 episodes, episode 1 is one whose Q-value ties a separate greedy
 /// rollout (`maal show`'s) breaks otherwise, so a GIF made that way was refused.
 #[test]
@@ -208,10 +209,11 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
         assert!(frames > row, "{tag}: {frames} graphic-control blocks for {row} steps");
         heights.insert(tag, u16::from_le_bytes([bytes[8], bytes[9]]) as u32);
     }
-    // the belief rows under the map: the maze's follower (none for a baseline, which
-    // recognises nothing), Simple Navigation's two observers, none on simple-spread
-    assert_eq!(heights["ql"], heights["vdn"] + 56, "{heights:?}");
-    assert_eq!(heights["td3"], heights["spread"] + 2 * 56, "{heights:?}");
+    // the belief rows under the map: the maze's follower and the leader's P^i estimate (none
+    // for a baseline, which recognises nothing), Simple Navigation's two observers and the
+    // estimates of the two agents they watch, none on simple-spread
+    assert_eq!(heights["ql"], heights["vdn"] + 2 * 56, "{heights:?}");
+    assert_eq!(heights["td3"], heights["spread"] + 4 * 56, "{heights:?}");
     let o = maal(&["eval", "--run", tmp.path().join("nope").to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("is not a run directory"), "{}", text(&o));
 }

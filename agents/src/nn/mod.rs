@@ -13,7 +13,7 @@
 //! [`Parameters::zero_grad`]) and returns the gradient of the layer's input. Matrix products
 //! run on one thread (ndarray's default `matrixmultiply`), so a run stays a function of its
 //! seed. Each backward is checked by finite differences in the tests below and against
-//! PyTorch in `agents/tests/nn_torch.rs` (fixtures from `tools/make_nn_fixtures.py`).
+//! PyTorch in `agents/tests/integration/nn_torch.rs` (fixtures from `tools/make_nn_fixtures.py`).
 
 mod activation;
 mod linear;
