@@ -99,13 +99,20 @@ pub trait Goals {
 
 /// The concrete domain behind a `dyn Environment`, for code that draws it (`maal eval --gif`
 /// watches an evaluation through [`crate::session::evaluate_watched`] and reads the domain's
-/// own state, the maze's cells or the particles' positions, by downcasting).
+/// own state, the maze's cells or the particles' positions, by downcasting) or starts it in a
+/// given state (the Python binding's simple-spread from a PettingZoo trace's placements). Call
+/// it on the `dyn Environment` itself (`env.as_ref()`), not on a `Box` of one.
 pub trait AsAny {
     fn as_any(&self) -> &dyn std::any::Any;
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
 }
 
 impl<T: std::any::Any> AsAny for T {
     fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
         self
     }
 }

@@ -114,7 +114,20 @@ class MaalParallelEnv(ParallelEnv):
         return infos
 
     def reset(self, seed=None, options=None):
-        rows = self._raw.reset(seed)
+        """Start an episode (seeded as a `maal` run of that seed). On simple-spread,
+        ``options={"agent_positions": [[x, y], ...], "landmark_positions": [[x, y], ...]}``
+        starts it from those placements, at rest, instead of drawing them (other options are
+        ignored)."""
+        # other options are ignored, as PettingZoo's parallel_api_test expects of an environment
+        options = {k: v for k, v in (options or {}).items() if k in ("agent_positions", "landmark_positions")}
+        if options:
+            if len(options) != 2:
+                raise ValueError("reset options: give both agent_positions and landmark_positions")
+            agents = [[float(x) for x in p] for p in options["agent_positions"]]
+            landmarks = [[float(x) for x in p] for p in options["landmark_positions"]]
+            rows = self._raw.reset_at(agents, landmarks, seed)
+        else:
+            rows = self._raw.reset(seed)
         self.agents = self.possible_agents[:]
         return self._obs(rows), self._infos(False)
 

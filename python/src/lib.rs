@@ -15,6 +15,7 @@ use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 use maal_env_server::domains;
+use maal_env_server::domains::spread::SpreadEnv;
 use maal_env_server::env::{Environment, Observations, Outcome};
 use maal_shared::config::TrainConfig;
 use maal_shared::seeding::{env_rng, Rng};
@@ -123,6 +124,28 @@ impl RawEnv {
         self.out = Outcome::default();
         self.running = true;
         self.observations()
+    }
+
+    /// simple-spread only: start an episode with the agents and the landmarks at these
+    /// positions, at rest, instead of drawing them (a PettingZoo trace's start); with a seed,
+    /// the generator of later `reset`s is seeded first. Every agent's observation.
+    #[pyo3(signature = (agents, landmarks, seed = None))]
+    fn reset_at(
+        &mut self,
+        agents: Vec<[f64; 2]>,
+        landmarks: Vec<[f64; 2]>,
+        seed: Option<u64>,
+    ) -> PyResult<Vec<Vec<f32>>> {
+        let Some(spread) = self.env.as_mut().as_any_mut().downcast_mut::<SpreadEnv>() else {
+            return Err(PyValueError::new_err("reset with positions: only simple-spread starts from given positions"));
+        };
+        spread.reset_at(&agents, &landmarks, &mut self.obs).map_err(PyValueError::new_err)?;
+        if let Some(s) = seed {
+            self.rng = env_rng(s);
+        }
+        self.out = Outcome::default();
+        self.running = true;
+        Ok(self.observations())
     }
 
     /// Apply one action per agent (in spec order: an int for a discrete space, a sequence of

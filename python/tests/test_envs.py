@@ -3,13 +3,16 @@
     python python/tests/test_envs.py
 
 PettingZoo's own parallel_api_test on every domain (warnings are failures), a simple_spread
-trajectory stepped beside PettingZoo's simple_spread_v3 from the same state, seeding, and the
+trajectory stepped beside PettingZoo's simple_spread_v3 from the same state, simple_spread
+started at PettingZoo traces' placements against the traces `maal particle replay` checks,
+seeding, and the
 exceptions bad input raises, and the Python examples of README.md and docs/python.md. Exits non-zero on the first failure.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -128,6 +131,45 @@ def test_against_pettingzoo_simple_spread():
     assert not ours.agents, "simple-spread did not end after 25 steps"
 
 
+def test_replays_pettingzoo_traces():
+    """simple-spread started at a PettingZoo trace's placements (reset's options) and driven by
+    its actions follows the trace that `maal particle replay` checks (tests/fixtures/particle,
+    recorded from PettingZoo 1.24.3 by tools/make_particle_traces.py): every agent's position,
+    every reward, agent 0's observation, at every step, to the replay's tolerances (f64
+    rewards 1e-9; f32 observations 1e-6; positions read through state()'s f32s, 1e-6)."""
+    root = Path(__file__).resolve().parents[2]
+    for name in ["random_discrete", "random_continuous", "crowded_discrete"]:
+        with open(root / "tests" / "fixtures" / "particle" / f"{name}.json") as f:
+            trace = json.load(f)
+        n = len(trace["agents0"])
+        steps = trace["steps"]
+        env = parallel_env("simple-spread", agents=n, continuous=trace["continuous"], max_steps=len(steps))
+        env.reset(seed=0, options={"agent_positions": trace["agents0"], "landmark_positions": trace["landmarks"]})
+        worst = {"pos": 0.0, "rew": 0.0, "obs": 0.0}
+        for t, step in enumerate(steps):
+            acts = {f"agent{i + 1}": step["acts"][f"agent_{i}"] for i in range(n)}
+            obs, rew, _, trunc, _ = env.step(acts)
+            state = env.state()
+            for i in range(n):
+                for d in range(2):
+                    worst["pos"] = max(worst["pos"], abs(float(state[4 * i + d]) - step["pos"][i][d]))
+                worst["rew"] = max(worst["rew"], abs(rew[f"agent{i + 1}"] - step["rew"][f"agent_{i}"]))
+            worst["obs"] = max(worst["obs"], float(np.max(np.abs(obs["agent1"] - np.asarray(step["obs_agent_0"])))))
+            assert trunc["agent1"] == (t + 1 == len(steps)), f"{name}: truncation at step {t + 1}"
+        assert worst["pos"] < 1e-6 and worst["rew"] < 1e-9 and worst["obs"] < 1e-6, f"{name}: largest errors {worst}"
+    # bad placements are Python exceptions naming what is wrong
+    env = parallel_env("simple-spread", agents=3)
+    one = {"agent_positions": [[0, 0]], "landmark_positions": [[0, 0]] * 3}
+    raises(ValueError, env.reset, options=one, match="3 agent and 3 landmark positions")
+    raises(ValueError, env.reset, options={"agent_positions": [[0, 0]] * 3}, match="both")
+    env.reset(seed=0, options={"shuffle": True})  # an option it does not know is ignored
+    nan = {"agent_positions": [[float("nan"), 0]] * 3, "landmark_positions": [[0, 0]] * 3}
+    raises(ValueError, env.reset, options=nan, match="finite")
+    nav = parallel_env("simple-navigation")
+    placed = {"agent_positions": [[0, 0]] * 3, "landmark_positions": [[0, 0]] * 6}
+    raises(ValueError, nav.reset, options=placed, match="only simple-spread")
+
+
 def raises(exc, f, *args, match=None, **kwargs):
     try:
         f(*args, **kwargs)
@@ -192,6 +234,7 @@ def main():
         test_seeding,
         test_episodes_of_a_maal_run,
         test_against_pettingzoo_simple_spread,
+        test_replays_pettingzoo_traces,
         test_bad_input,
         test_documented_examples,
     ]

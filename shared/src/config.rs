@@ -1040,7 +1040,14 @@ impl TrainConfig {
             // their learner)
             (false, false) => {
                 if let Some(m) = cfg.env.kind.default_method(cfg.algorithm) {
+                    // a file that asks for continuous actions on simple-spread gets the baseline
+                    // that acts in them, MADDPG, not iql; and keeps the action space it asked for
+                    let fixed = gives_continuous(&text).then_some(cfg.env.continuous);
+                    let m = if m == Method::Iql && fixed == Some(true) { Method::Maddpg } else { m };
                     cfg.apply_method(m);
+                    if let Some(c) = fixed {
+                        cfg.env.continuous = c;
+                    }
                 }
             }
         }
@@ -1752,6 +1759,11 @@ mod tests {
         assert_eq!((c.method, c.recognizer), (Some(Method::Scripted), RecognizerKind::Boltzmann));
         let c = read("algorithm = \"scripted\"\n[env]\nkind = \"simple-navigation\"\n").unwrap();
         assert_eq!((c.recognizer, c.method_name().as_str()), (RecognizerKind::Boltzmann, "scripted"));
+        // simple-spread with continuous actions and no method: MADDPG, in continuous actions
+        let c = read("[env]\nkind = \"simple-spread\"\ncontinuous = true\n").unwrap();
+        assert_eq!((c.method, c.env.continuous), (Some(Method::Maddpg), true));
+        let c = read("[env]\nkind = \"simple-spread\"\ncontinuous = false\n").unwrap();
+        assert_eq!((c.method, c.env.continuous), (Some(Method::Iql), false));
         // Simple Navigation's discount for the single-agent learners, unless their table sets
         // it; the maze's and the baselines' stay; a written config keeps what it trained with
         let gammas = |c: &TrainConfig| (c.dqn.gamma, c.ddpg.gamma, c.td3.gamma, c.marl.gamma);

@@ -63,6 +63,34 @@ impl SpreadEnv {
         }
     }
 
+    /// Start an episode with the agents at `agents` and the landmarks at `landmarks`, at rest,
+    /// instead of drawing them (so a PettingZoo trace can be stepped from its own start).
+    /// `Err` names what is wrong: a count other than the run's agents, or a position that is
+    /// not finite.
+    pub fn reset_at(
+        &mut self,
+        agents: &[[f64; 2]],
+        landmarks: &[[f64; 2]],
+        obs: &mut Observations,
+    ) -> Result<(), String> {
+        let n = self.config.agents;
+        if agents.len() != n || landmarks.len() != n {
+            return Err(format!(
+                "simple-spread with {n} agents starts from {n} agent and {n} landmark positions, got {} and {}",
+                agents.len(),
+                landmarks.len()
+            ));
+        }
+        if let Some(p) = agents.iter().chain(landmarks).find(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(format!("positions must be finite, got {p:?}"));
+        }
+        self.scenario = SimpleSpread::at(agents, landmarks);
+        self.t = 0;
+        self.done = false;
+        self.write_obs(obs);
+        Ok(())
+    }
+
     fn write_obs(&self, obs: &mut Observations) {
         let len = self.scenario.obs_len();
         for i in 0..self.config.agents {

@@ -36,6 +36,14 @@ impl SimpleSpread {
         SimpleSpread { world: World::new(Physics::default(), agents, landmarks), local_ratio: LOCAL_RATIO }
     }
 
+    /// Agents at `agents` and landmarks at `landmarks`, all at rest: the placements
+    /// `reset_world` would have drawn given instead (a PettingZoo trace's, say).
+    pub fn at(agents: &[[f64; 2]], landmarks: &[[f64; 2]]) -> Self {
+        let agents = agents.iter().map(|&p| Body::agent(p, 0.15)).collect();
+        let landmarks = landmarks.iter().map(|&p| Body::landmark(p, 0.05, false)).collect();
+        SimpleSpread { world: World::new(Physics::default(), agents, landmarks), local_ratio: LOCAL_RATIO }
+    }
+
     pub fn from_world(world: World) -> Self {
         SimpleSpread { world, local_ratio: LOCAL_RATIO }
     }
