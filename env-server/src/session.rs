@@ -667,6 +667,9 @@ pub fn run_session(
         }
     }
     writer.flush()?;
+    if let Some(tb) = tensorboard.as_mut() {
+        tb.finish()?;
+    }
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
     let ran = end - start;

@@ -5,8 +5,8 @@ tools/test_python.sh in .ci/run):
 
 For a maze run and a Simple Navigation run with greedy evaluation, every train/ scalar is the
 mean of its window of metrics.csv and every eval/ scalar the mean of its eval.csv block, at
-the step of the training episodes done; resuming a finished run leaves one event file with
-the same points. Exits non-zero on the first failure.
+the step of the training episodes done (a last point for the episodes after the last full
+window); resuming a finished run leaves one event file with the same points. Exits non-zero on the first failure.
 """
 
 from __future__ import annotations
@@ -57,7 +57,9 @@ def check(run: Path, every: int, eval_episodes: int, agents):
     for a in agents:
         want[f"train/return/{a}"] = lambda r, a=a: float(r[f"return_{a}"])
     for tag, f in want.items():
-        points = [(k + every, sum(map(f, m[k : k + every])) / every) for k in range(0, len(m) - every + 1, every)]
+        # a point every `every` episodes, and one for the episodes after the last full window
+        windows = [m[k : k + every] for k in range(0, len(m), every)]
+        points = [(min(k * every + every, len(m)), sum(map(f, w)) / len(w)) for k, w in enumerate(windows)]
         assert [s for s, _ in got[tag]] == [s for s, _ in points], f"{run.name} {tag}: steps"
         for (s, v), (_, w) in zip(got[tag], points):
             assert close(v, w), f"{run.name} {tag} at {s}: {v} against the mean of metrics.csv {w}"
@@ -81,12 +83,13 @@ def main():
         assert "train/oracle_gap" in got and "train/score" in got
         print("ok maze: every train/ and eval/ point is its window's mean")
         cfg = d / "nav.toml"
-        cfg.write_text('method = "td3-maal"\nbeta = 0.1\ntensorboard_every = 5\n[env]\nkind = "simple-navigation"\n')
+        cfg.write_text('method = "td3-maal"\nbeta = 0.1\ntensorboard_every = 7\n[env]\nkind = "simple-navigation"\n')
         nav = d / "nav"
         maal("train", "--config", str(cfg), "--episodes", "40", "--eval-every", "20", "--eval-episodes", "6", "--out", str(nav), "--quiet")
-        got = check(nav, 5, 6, ["agent1", "agent2", "agent3"])
+        got = check(nav, 7, 6, ["agent1", "agent2", "agent3"])
         assert all(f"train/reached/agent{i}" in got for i in (1, 2, 3)), sorted(got)
-        print("ok simple-navigation: the same, and train/reached per agent")
+        assert got["train/success"][-1][0] == 40, "the last 5 episodes (40 is no multiple of 7) make a last point"
+        print("ok simple-navigation: the same, a last point for a partial window, and train/reached per agent")
         before = scalars(maze)
         maal("train", "--resume", str(maze), "--quiet")
         assert scalars(maze) == before, "a resume changed the points"

@@ -50,6 +50,8 @@ pub struct TensorBoardWriter {
     returns: Vec<f64>,
     reached: Vec<usize>,
     arrivals: Vec<bool>,
+    /// Training episodes added so far (the step of the next point's last episode + 1).
+    next_episode: u64,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunDirError + '_ {
@@ -88,6 +90,7 @@ impl TensorBoardWriter {
             returns: vec![0.0; n],
             reached: vec![0; n],
             arrivals: vec![true; n],
+            next_episode: 0,
         };
         // in the order the run wrote them: a block right after the episode it followed, each
         // summed as the session sums a live block
@@ -128,10 +131,24 @@ impl TensorBoardWriter {
                 None => self.arrivals[i] = false,
             }
         }
-        if !(m.episode + 1).is_multiple_of(self.every) {
+        self.next_episode = m.episode + 1;
+        if !self.next_episode.is_multiple_of(self.every) {
             return Ok(());
         }
-        let step = m.episode + 1;
+        self.point(self.next_episode)
+    }
+
+    /// The end of the training episodes: the episodes gathered since the last point (fewer
+    /// than `every`, when the run's length is not a multiple of it) become a last point.
+    pub fn finish(&mut self) -> Result<(), RunDirError> {
+        if self.window.episodes() > 0 {
+            self.point(self.next_episode)?;
+        }
+        Ok(())
+    }
+
+    /// Write the gathered window as the point at `step`, and start the next.
+    fn point(&mut self, step: u64) -> Result<(), RunDirError> {
         let w = std::mem::replace(&mut self.window, WindowAccumulator::new()).summary();
         for (tag, v) in [
             ("train/success", w.success_rate),

@@ -323,7 +323,8 @@ fn the_status_tells_finished_partial_and_not_started_runs_apart() {
 
 /// `maal sweep FILE --emit slurm` (issue 30 item 4): a job-array script with one task per
 /// run, and each task, run here with the index Slurm would give it, runs exactly that run into
-/// the sweep's folder (so `maal report` reads it); a second run of the same task finds it done.
+/// the sweep's folder, every index in turn (and `maal report` reads the folder); a second run
+/// of the same task finds it done and leaves it as it was.
 #[test]
 fn a_slurm_array_task_runs_exactly_its_run() {
     let tmp = tempfile::tempdir().unwrap();
@@ -347,19 +348,45 @@ fn a_slurm_array_task_runs_exactly_its_run() {
     assert!(!out.exists(), "emitting runs nothing");
     let path = tmp.path().join("job.sh");
     std::fs::write(&path, &script).unwrap();
-    for _ in 0..2 {
-        let o = std::process::Command::new("bash").arg(&path).env("SLURM_ARRAY_TASK_ID", "2").output().unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    }
-    let made: Vec<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .flatten()
-        .filter(|e| e.path().is_dir())
-        .map(|e| e.file_name().to_string_lossy().to_string())
-        .collect();
-    assert_eq!(made, vec![runs[2].name.clone()], "task 2 ran run 2 only");
+    let task = |k: usize| {
+        let o =
+            std::process::Command::new("bash").arg(&path).env("SLURM_ARRAY_TASK_ID", k.to_string()).output().unwrap();
+        assert!(o.status.success(), "task {k}: {}", String::from_utf8_lossy(&o.stderr));
+    };
+    let made = || {
+        let mut v: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.path().is_dir())
+            .map(|e| e.file_name().to_string_lossy().to_string())
+            .collect();
+        v.sort();
+        v
+    };
+    task(2);
+    assert_eq!(made(), vec![runs[2].name.clone()], "task 2 ran run 2 only");
+    let metrics = out.join(&runs[2].name).join("metrics.csv");
+    let first = (std::fs::read(&metrics).unwrap(), std::fs::metadata(&metrics).unwrap().modified().unwrap());
+    task(2);
+    let again = (std::fs::read(&metrics).unwrap(), std::fs::metadata(&metrics).unwrap().modified().unwrap());
+    assert_eq!(first, again, "task 2 again finds its run done and leaves it");
     let summary = std::fs::read_to_string(out.join(&runs[2].name).join("summary.json")).unwrap();
     assert!(summary.contains("\"episodes\": 200"), "{summary}");
+    // every other index adds exactly its own run
+    for k in [0, 3, 1] {
+        let before = made();
+        task(k);
+        let mut want = before.clone();
+        want.push(runs[k].name.clone());
+        want.sort();
+        assert_eq!(made(), want, "task {k} ran run {k} only");
+    }
+    // the layout maal report reads: one row per method over its two seeds
+    let o = std::process::Command::new(maal).args(["report", out.to_str().unwrap()]).output().unwrap();
+    let table = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(table.lines().any(|l| l.starts_with("| ql ") && l.contains("| 2 |")), "{table}");
+    assert!(table.lines().any(|l| l.starts_with("| iql ") && l.contains("| 2 |")), "{table}");
     let o = std::process::Command::new(maal).args(["sweep", file.to_str().unwrap(), "--index", "4"]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("--index 4") && err.contains("has 4 runs (0 to 3)"), "{err}");
