@@ -159,10 +159,15 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
     let maze = tiny();
     let nav = config_file(tmp.path(), "td3", NAV_TD3);
     let spread = config_file(tmp.path(), "spread", "method = \"vdn\"\n[env]\nkind = \"simple-spread\"\n");
-    let cases: [(&str, Vec<&str>, u64); 5] = [
+    let cases: [(&str, Vec<&str>, u64); 6] = [
         ("ql", vec!["--maze", maze.to_str().unwrap(), "--method", "ql-maal", "--episodes", "400"], 5),
         ("default", vec!["--method", "ql-maal", "--episodes", "100"], 1),
         ("vdn", vec!["--maze", maze.to_str().unwrap(), "--method", "vdn", "--episodes", "200"], 5),
+        (
+            "two",
+            vec!["--maze", maze.to_str().unwrap(), "--method", "ql-maal", "--followers", "2", "--episodes", "400"],
+            5,
+        ),
         ("td3", vec!["--config", nav.to_str().unwrap(), "--episodes", "60"], 5),
         ("spread", vec!["--config", spread.to_str().unwrap(), "--episodes", "40"], 5),
     ];
@@ -209,10 +214,11 @@ fn eval_replays_the_last_block_from_the_checkpoint() {
         assert!(frames > row, "{tag}: {frames} graphic-control blocks for {row} steps");
         heights.insert(tag, u16::from_le_bytes([bytes[8], bytes[9]]) as u32);
     }
-    // the belief rows under the map: the maze's follower and the leader's P^i estimate (none
+    // the belief rows under the map: the maze's follower (or two) and the leader's P^i estimate (none
     // for a baseline, which recognises nothing), Simple Navigation's two observers and the
     // estimates of the two agents they watch, none on simple-spread
     assert_eq!(heights["ql"], heights["vdn"] + 2 * 56, "{heights:?}");
+    assert_eq!(heights["two"], heights["vdn"] + 3 * 56, "two followers and the leader's estimate: {heights:?}");
     assert_eq!(heights["td3"], heights["spread"] + 4 * 56, "{heights:?}");
     let o = maal(&["eval", "--run", tmp.path().join("nope").to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("is not a run directory"), "{}", text(&o));

@@ -387,6 +387,14 @@ fn a_slurm_array_task_runs_exactly_its_run() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(table.lines().any(|l| l.starts_with("| ql ") && l.contains("| 2 |")), "{table}");
     assert!(table.lines().any(|l| l.starts_with("| iql ") && l.contains("| 2 |")), "{table}");
+    // across processes: a task's CPUs are the env-server and one per agent (the maze's 2)
+    let o = std::process::Command::new(maal)
+        .args(["sweep", file.to_str().unwrap(), "--emit", "slurm", "--processes", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let script = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success() && script.contains("#SBATCH --cpus-per-task=3"), "{script}");
+    assert!(script.contains("--index \"$SLURM_ARRAY_TASK_ID\"") && script.contains(" --processes"), "{script}");
     let o = std::process::Command::new(maal).args(["sweep", file.to_str().unwrap(), "--index", "4"]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("--index 4") && err.contains("has 4 runs (0 to 3)"), "{err}");
