@@ -160,30 +160,20 @@ impl TrainArgs {
                 c.method = None;
             }
         }
+        // the config file's text and table, read once for what it says itself
+        let file_text = self.config.as_ref().and_then(|p| std::fs::read_to_string(p).ok());
+        let file_table = file_text.as_deref().and_then(|t| toml::from_str::<toml::Table>(t).ok());
         // without a shorthand, the recognizer named nowhere is the domain's own for the learner
-        let file_names_recognizer = self.config.as_ref().is_some_and(|p| {
-            std::fs::read_to_string(p)
-                .ok()
-                .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
-                .is_some_and(|t| t.contains_key("recognizer"))
-        });
+        let file_names_recognizer = file_table.as_ref().is_some_and(|t| t.contains_key("recognizer"));
         if self.recognizer.is_none() && c.method.is_none() && !file_names_recognizer {
             c.recognizer = c.env.kind.default_recognizer(c.algorithm);
         }
         // the action space follows the learner, unless the config file fixed it
-        let file_fixes = self
-            .config
-            .as_ref()
-            .is_some_and(|p| std::fs::read_to_string(p).is_ok_and(|t| maal_shared::config::gives_continuous(&t)));
+        let file_fixes = file_text.as_deref().is_some_and(maal_shared::config::gives_continuous);
         if !file_fixes {
             c.fit_action_space();
         }
         // Simple Navigation's discount for the learners whose gamma the file does not set
-        let file_table = self
-            .config
-            .as_ref()
-            .and_then(|p| std::fs::read_to_string(p).ok())
-            .and_then(|t| toml::from_str::<toml::Table>(&t).ok());
         c.fit_discount(file_table.as_ref());
         if let Some(b) = self.beta {
             c.beta = b;

@@ -14,6 +14,7 @@ use anyhow::{bail, Context, Result};
 
 use maal_env_server::env::Environment;
 use maal_env_server::session::{evaluate, evaluate_watched, EvalSummary};
+use maal_shared::config::TrainConfig;
 use maal_shared::metrics::{EpisodeMetrics, MetricsLayout, WindowSummary};
 use maal_shared::rundir::{MetricsWriter, RunDir};
 use maal_shared::wire::StepReport;
@@ -70,28 +71,28 @@ impl Evaluation {
     }
 }
 
-/// Play the evaluation block after `done` training episodes of the run in `dir` again, up to
+/// Play the evaluation block after `done` training episodes of the run in `dir` (its `config`) again, up to
 /// its episode `k`, through the loop `maal eval` runs, and show `each_step` every step of
 /// episode `k` (its step, the domain before the joint action, every agent's report). The
 /// episode's row must equal `expected` (what `maal eval` computed), or nothing is returned.
 pub fn replay_episode(
     dir: &Path,
+    config: &TrainConfig,
     done: u64,
     k: u64,
     expected: &EpisodeMetrics,
     mut each_step: impl FnMut(u32, &dyn Environment, &[StepReport]),
 ) -> Result<()> {
-    let config = crate::cli::config_of_run(dir)?;
     let rd = RunDir { root: dir.to_path_buf() };
-    let mut env = maal_env_server::domains::build(&config)?;
-    let mut link = crate::runner::build_link(&config, env.as_mut(), Some((&rd, done)))
+    let mut env = maal_env_server::domains::build(config)?;
+    let mut link = crate::runner::build_link(config, env.as_mut(), Some((&rd, done)))
         .with_context(|| format!("loading the agents of {} at episode {done}", dir.display()))?;
     let mut watch = |e: u64, t: u32, env: &dyn Environment, reports: &[StepReport]| {
         if e == k {
             each_step(t, env, reports)
         }
     };
-    let rows = evaluate_watched(&config, env.as_mut(), link.as_mut(), done, k + 1, &mut watch)?;
+    let rows = evaluate_watched(config, env.as_mut(), link.as_mut(), done, k + 1, &mut watch)?;
     let row = &rows[k as usize];
     if (row.steps, row.success, &row.returns) != (expected.steps, expected.success, &expected.returns) {
         bail!(

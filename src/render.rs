@@ -118,10 +118,12 @@ pub fn maze_eval_gif(
     // per step, every follower's belief about the leader and every agent's P^i estimate
     let mut frames: Vec<Vec<Vec<f64>>> = Vec::new();
     let mut pairs: Vec<(usize, usize)> = Vec::new();
-    crate::eval::replay_episode(dir, done, k, expected, |_, env, reports| {
+    crate::eval::replay_episode(dir, &config, done, k, expected, |_, env, reports| {
         let Some(m) = env.as_any().downcast_ref::<maal_env_server::lfm::LeadFollowMaze>() else { return };
         t.cells.push(m.cells().to_vec());
-        pairs = (1..reports.len()).map(|f| (f, 0)).collect();
+        if pairs.is_empty() {
+            pairs = (1..reports.len()).map(|f| (f, 0)).collect();
+        }
         frames.push(BeliefRows::frame(&pairs, reports));
         let first = reports.get(1).and_then(|r| r.beliefs[0].probs_unchecked());
         t.predictions
@@ -131,15 +133,7 @@ pub fn maze_eval_gif(
         bail!("{}: the evaluation's domain is not a maze", dir.display());
     }
     let steps = t.cells.len() - 1;
-    let n = t.cells[0].len();
-    let names: Vec<String> = (0..n)
-        .map(|a| match (a, n) {
-            (0, _) => "leader".to_string(),
-            (_, 2) => "follower".to_string(),
-            _ => format!("follower{a}"),
-        })
-        .collect();
-    let rows = BeliefRows::new(BeliefRows::labels(&pairs, &names), frames);
+    let rows = BeliefRows::new(BeliefRows::labels(&pairs, &crate::show::agent_names(&t)), frames);
     let recognises = t.predictions.iter().any(|p| *p != Prediction::Undecided) || rows.height() > 0;
     let label = crate::report::group_label(&config);
     let letter = |p: &Prediction| match p {

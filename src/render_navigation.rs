@@ -164,18 +164,15 @@ impl NavEpisode {
     /// scenery read at the start: the landmarks, the target (Simple Navigation's), obstacles.
     fn begin(env: &dyn Environment, config: &TrainConfig, e: u64) -> Option<NavEpisode> {
         let spec = env.spec();
-        let (target, obstacles) = match env.as_any().downcast_ref::<SimpleNavigation>() {
-            Some(n) => {
-                (Some(n.target()), (0..config.env.obstacles).map(|o| (n.obstacle(o).pos, n.obstacle(o).size)).collect())
-            }
-            None => (None, Vec::new()),
-        };
         let world = world_of(env)?;
-        let landmarks = match target {
-            Some(_) => (0..config.env.landmarks)
-                .map(|l| env.as_any().downcast_ref::<SimpleNavigation>().unwrap().landmark(l).pos)
-                .collect(),
-            None => world.landmarks().iter().map(|b| b.pos).collect(),
+        // Simple Navigation's target, landmarks and obstacles; simple-spread's landmarks
+        let (target, landmarks, obstacles) = match env.as_any().downcast_ref::<SimpleNavigation>() {
+            Some(n) => (
+                Some(n.target()),
+                (0..config.env.landmarks).map(|l| n.landmark(l).pos).collect(),
+                (0..config.env.obstacles).map(|o| (n.obstacle(o).pos, n.obstacle(o).size)).collect(),
+            ),
+            None => (None, world.landmarks().iter().map(|b| b.pos).collect(), Vec::new()),
         };
         Some(NavEpisode {
             episode: e,
@@ -383,7 +380,7 @@ pub fn eval_gif(
 ) -> Result<()> {
     let config: TrainConfig = crate::cli::config_of_run(dir)?;
     let mut ep: Option<NavEpisode> = None;
-    crate::eval::replay_episode(dir, done, k, expected, |t, env, reports| {
+    crate::eval::replay_episode(dir, &config, done, k, expected, |t, env, reports| {
         if t == 0 {
             // numbered as the evaluation numbers its episodes: by the training episodes done
             ep = NavEpisode::begin(env, &config, done);

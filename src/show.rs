@@ -137,7 +137,7 @@ pub fn draw(maze: &Maze, t: &Trajectory) -> String {
 }
 
 /// The agents' names in a trajectory: `leader`, then `follower` or `follower1`...
-fn agent_names(t: &Trajectory) -> Vec<String> {
+pub(crate) fn agent_names(t: &Trajectory) -> Vec<String> {
     let n = t.cells.first().map_or(0, |c| c.len());
     (0..n)
         .map(|k| match (k, n) {
