@@ -581,6 +581,22 @@ pub enum SpreadReward {
     OwnLandmark,
 }
 
+/// The order of a particle step's integration (`env.integration`): the one thing in which
+/// PettingZoo's MPE and the original MPE step differently (docs/mpe-physics.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integration {
+    /// PettingZoo 1.24.3 (`mpe/_mpe_utils/core.py`, `integrate_state`): `p += v dt` with the
+    /// old velocity, then `v = (1 - damping) v + (f / m) dt`, so an action moves an agent from
+    /// the step after next. The default: the domain is trace-checked against it.
+    #[default]
+    Pettingzoo,
+    /// The original MPE (openai/multiagent-particle-envs @72b8d73 and semitable's fork @7db1746,
+    /// `multiagent/core.py`, the environment the EPyMARL benchmark's paper ran): the velocity
+    /// first, then `p += v dt` with the new velocity, so an action moves an agent at once.
+    Mpe,
+}
+
 /// Simple Navigation's recognizer for neural learners unless told otherwise.
 const NEURAL_NAV_RECOGNIZER: RecognizerKind = RecognizerKind::Boltzmann;
 const NEURAL_NAV_RECOGNIZERS: &[RecognizerKind] = &[RecognizerKind::Lstm, RecognizerKind::Boltzmann];
@@ -623,6 +639,8 @@ pub struct EnvConfig {
     pub continuous: bool,
     /// simple-spread's reward (see [`SpreadReward`]).
     pub spread_reward: SpreadReward,
+    /// The particle step's integration order (see [`Integration`]).
+    pub integration: Integration,
     /// Concentration `kappa` of the goal-directed Boltzmann recognizer:
     /// `p(a | s, g) ∝ exp(kappa * cos angle(force of a, direction to g))`.
     pub kappa: f64,
@@ -651,6 +669,7 @@ impl Default for EnvConfig {
             agent_contacts: false,
             continuous: false,
             spread_reward: SpreadReward::Pettingzoo,
+            integration: Integration::Pettingzoo,
             kappa: 2.0,
             observes: Default::default(),
         }
@@ -687,7 +706,9 @@ pub fn key_domains(key: &str) -> Option<&'static [EnvKind]> {
 pub fn env_key_domains(key: &str) -> Option<&'static [EnvKind]> {
     match key {
         "kind" => None,
-        "agents" | "continuous" | "max_steps" => Some(&[EnvKind::SimpleNavigation, EnvKind::SimpleSpread]),
+        "agents" | "continuous" | "max_steps" | "integration" => {
+            Some(&[EnvKind::SimpleNavigation, EnvKind::SimpleSpread])
+        }
         "spread_reward" => Some(&[EnvKind::SimpleSpread]),
         _ => Some(&[EnvKind::SimpleNavigation]),
     }
@@ -1692,6 +1713,17 @@ mod tests {
         assert_eq!(c.env.spread_reward, SpreadReward::OwnLandmark);
         let e = read("method = \"vdn\"\n[env]\nkind = \"simple-spread\"\nspread_reward = \"epymarl\"\n").unwrap_err();
         assert!(e.contains("spread_reward") || e.contains("line 4"), "{e}");
+        // the particle domains' integration order
+        for kind in ["simple-spread", "simple-navigation"] {
+            let c = read(&format!("method = \"vdn\"\n[env]\nkind = \"{kind}\"\nintegration = \"mpe\"\n")).unwrap();
+            assert_eq!(c.env.integration, Integration::Mpe);
+            assert!(c.to_toml().contains("integration = \"mpe\""));
+        }
+        assert_eq!(read("[env]\nkind = \"simple-spread\"\n").unwrap().env.integration, Integration::Pettingzoo);
+        let e = read("[env]\nintegration = \"mpe\"\n").unwrap_err();
+        assert!(e.contains(":2: env.integration: configures the simple-navigation and simple-spread only"), "{e}");
+        let e = read("[env]\nkind = \"simple-spread\"\nintegration = \"verlet\"\n").unwrap_err();
+        assert!(e.contains("integration") && e.contains("pettingzoo"), "{e}");
     }
 
     #[test]

@@ -94,7 +94,7 @@ impl SimpleNavigation {
         SimpleNavigation {
             config: config.clone(),
             spec,
-            world: World::new(Physics::default(), agents, landmarks),
+            world: World::new(Physics { integration: config.integration, ..Physics::default() }, agents, landmarks),
             target: 0,
             t: 0,
             done: true,

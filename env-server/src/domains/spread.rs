@@ -59,7 +59,7 @@ impl SpreadEnv {
         SpreadEnv {
             config: config.clone(),
             spec: spread_spec(config),
-            scenario: SimpleSpread::random(config.agents, &mut rng),
+            scenario: SimpleSpread::random(config.agents, &mut rng).integrated(config.integration),
             t: 0,
             done: true,
         }
@@ -86,7 +86,7 @@ impl SpreadEnv {
         if let Some(p) = agents.iter().chain(landmarks).find(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(format!("positions must be finite, got {p:?}"));
         }
-        self.scenario = SimpleSpread::at(agents, landmarks);
+        self.scenario = SimpleSpread::at(agents, landmarks).integrated(self.config.integration);
         self.t = 0;
         self.done = false;
         self.write_obs(obs);
@@ -110,7 +110,7 @@ impl Environment for SpreadEnv {
 
     fn reset(&mut self, rng: &mut Rng, obs: &mut Observations) {
         // agents first, then landmarks, uniform in [-1, 1]^2 (`reset_world`)
-        self.scenario = SimpleSpread::random(self.config.agents, rng);
+        self.scenario = SimpleSpread::random(self.config.agents, rng).integrated(self.config.integration);
         self.t = 0;
         self.done = false;
         self.write_obs(obs);
@@ -175,7 +175,7 @@ impl Environment for SpreadEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maal_shared::config::EnvKind;
+    use maal_shared::config::{EnvKind, Integration};
     use maal_shared::seeding::env_rng;
 
     #[test]
@@ -232,5 +232,29 @@ mod tests {
             assert_eq!(out.rewards[i], -distance(a[i].pos, l[i].pos));
         }
         assert!(out.rewards[0] != out.rewards[2]);
+    }
+
+    /// `env.integration = "mpe"`: the first push moves the agent in its own step (PettingZoo's
+    /// order moves it one step later), in a fresh episode and in one started from given places.
+    #[test]
+    fn the_original_mpe_order_moves_an_agent_at_once() {
+        for integration in [Integration::Pettingzoo, Integration::Mpe] {
+            let config = EnvConfig { kind: EnvKind::SimpleSpread, agents: 2, integration, ..Default::default() };
+            let mut env = SpreadEnv::new(&config);
+            let mut obs = Observations::for_spec(env.spec());
+            let mut out = Outcome::default();
+            for from_given in [false, true] {
+                if from_given {
+                    env.reset_at(&[[0.0, 0.0], [0.9, 0.9]], &[[0.5, 0.0], [-0.5, 0.0]], &mut obs).unwrap();
+                } else {
+                    env.reset(&mut env_rng(1), &mut obs);
+                }
+                let x0 = env.scenario.world.agents()[0].pos[0];
+                env.step(&[ActionData::discrete(2), ActionData::discrete(0)], &mut obs, &mut out).unwrap();
+                let moved = env.scenario.world.agents()[0].pos[0] - x0;
+                let want = if integration == Integration::Mpe { 0.05 } else { 0.0 };
+                assert!((moved - want).abs() < 1e-12, "{integration:?}: moved {moved}");
+            }
+        }
     }
 }

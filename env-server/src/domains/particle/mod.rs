@@ -12,6 +12,9 @@
 //!    penetration`; `+f` is added to `a`'s force and `-f` to `b`'s, each only if movable;
 //! 3. every movable entity: `p += v * dt`, then `v = v * (1 - damping) + (f / m) * dt`
 //!    (position before velocity, so an action moves an agent from the step after next).
+//!    With `Physics::integration` = [`Integration::Mpe`] the original MPE's order instead
+//!    (openai/multiagent-particle-envs, `multiagent/core.py`): the velocity first, then
+//!    `p += v * dt` with the new velocity.
 //!
 //! State is `f64`, as numpy's; observations are cast to `f32` where PettingZoo casts them.
 //! Submodules: [`spread`] (`simple_spread_v3`), [`trace`] (the replay of PettingZoo traces).
@@ -20,6 +23,8 @@ pub mod spread;
 pub mod trace;
 
 use serde::{Deserialize, Serialize};
+
+pub use maal_shared::config::Integration;
 
 /// The constants of MPE's `World` and `SimpleEnv._set_action`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -35,6 +40,8 @@ pub struct Physics {
     pub contact_margin: f64,
     /// Action sensitivity: a unit action is this force (5, MPE's default when `accel` is unset).
     pub sensitivity: f64,
+    /// The integration order: PettingZoo's (position first) or the original MPE's.
+    pub integration: Integration,
 }
 
 impl Default for Physics {
@@ -46,6 +53,7 @@ impl Default for Physics {
             contact_force: mpe::CONTACT_FORCE,
             contact_margin: mpe::CONTACT_MARGIN,
             sensitivity: mpe::SENSITIVITY,
+            integration: Integration::Pettingzoo,
         }
     }
 }
@@ -179,14 +187,20 @@ impl World {
             }
         }
         let (dt, keep) = (self.physics.dt, 1.0 - self.physics.damping);
+        let position_first = self.physics.integration == Integration::Pettingzoo;
         for (body, force) in self.bodies.iter_mut().zip(&self.force) {
             if !body.movable {
                 continue;
             }
-            body.pos = [body.pos[0] + body.vel[0] * dt, body.pos[1] + body.vel[1] * dt];
+            if position_first {
+                body.pos = [body.pos[0] + body.vel[0] * dt, body.pos[1] + body.vel[1] * dt];
+            }
             body.vel = [body.vel[0] * keep, body.vel[1] * keep];
             if let Some(f) = force {
                 body.vel = [body.vel[0] + (f[0] / body.mass) * dt, body.vel[1] + (f[1] / body.mass) * dt];
+            }
+            if !position_first {
+                body.pos = [body.pos[0] + body.vel[0] * dt, body.pos[1] + body.vel[1] * dt];
             }
         }
     }
@@ -214,6 +228,19 @@ mod tests {
         w.step(&[[1.0, 0.0]]);
         assert!((w.bodies[0].pos[0] - 0.05).abs() < 1e-15);
         assert!((w.bodies[0].vel[0] - (0.5 * 0.75 + 0.5)).abs() < 1e-15);
+    }
+
+    /// The original MPE's order: the pushed velocity moves the agent in the same step.
+    #[test]
+    fn free_agent_by_hand_in_the_original_order() {
+        let physics = Physics { integration: Integration::Mpe, ..Physics::default() };
+        let mut w = World::new(physics, vec![Body::agent([0.0, 0.0], 0.15)], vec![]);
+        w.step(&[[1.0, 0.0]]);
+        assert!((w.bodies[0].vel[0] - 0.5).abs() < 1e-15);
+        assert!((w.bodies[0].pos[0] - 0.05).abs() < 1e-15);
+        w.step(&[[0.0, 1.0]]);
+        assert!((w.bodies[0].vel[0] - 0.375).abs() < 1e-15 && (w.bodies[0].vel[1] - 0.5).abs() < 1e-15);
+        assert!((w.bodies[0].pos[0] - 0.0875).abs() < 1e-15 && (w.bodies[0].pos[1] - 0.05).abs() < 1e-15);
     }
 
     /// Two overlapping agents push each other apart, equally and oppositely; an obstacle does

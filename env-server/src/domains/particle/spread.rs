@@ -44,6 +44,12 @@ impl SimpleSpread {
         SimpleSpread { world: World::new(Physics::default(), agents, landmarks), local_ratio: LOCAL_RATIO }
     }
 
+    /// The same scenario stepped in `integration`'s order.
+    pub fn integrated(mut self, integration: super::Integration) -> Self {
+        self.world.physics.integration = integration;
+        self
+    }
+
     pub fn from_world(world: World) -> Self {
         SimpleSpread { world, local_ratio: LOCAL_RATIO }
     }
