@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 
 use maal::cli::{check_fresh_out, config_of_run, default_out, TrainArgs};
@@ -153,6 +153,11 @@ enum Command {
         #[command(subcommand)]
         command: ControlCommand,
     },
+    /// Mazes: `maal maze generate ...` writes a random maze in the maze format (docs/maze.md)
+    Maze {
+        #[command(subcommand)]
+        command: MazeCommand,
+    },
     /// Tables and pictures from the run directories under DIR (writes DIR/report/)
     Report { dir: PathBuf },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
@@ -218,6 +223,32 @@ enum ControlCommand {
     Replay {
         #[arg(required = true)]
         traces: Vec<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum MazeCommand {
+    /// A random maze: corridors with some loops, exits on the border, the leader's and the
+    /// follower's starts inside, every exit reachable; the same flags give the same maze
+    Generate {
+        /// Columns, border walls included (7 to 99)
+        #[arg(long, default_value_t = 11)]
+        width: usize,
+        /// Rows, border walls included (7 to 99)
+        #[arg(long, default_value_t = 11)]
+        height: usize,
+        /// Number of exits (2 to 7)
+        #[arg(long, default_value_t = 4)]
+        exits: usize,
+        /// Share of the inner walls between two corridors that are opened (0: a tree, 1: every
+        /// such wall)
+        #[arg(long, default_value_t = 0.15, allow_negative_numbers = true)]
+        loops: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write the maze to this file (written whole or not at all) instead of printing it
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -382,6 +413,31 @@ fn run() -> Result<()> {
         }
         Command::Control { command: ControlCommand::Replay { traces } } => {
             print!("{}", maal::particle::replay_control_traces(&traces)?)
+        }
+        Command::Maze { command: MazeCommand::Generate { width, height, exits, loops, seed, out } } => {
+            use maal_env_server::maze_gen::{generate, MazeParams};
+            let params = MazeParams { width, height, exits, loops, seed };
+            let (text, maze) = generate(&params)?;
+            match out {
+                Some(path) => {
+                    maal_shared::rundir::atomic_write(&path, text.as_bytes())
+                        .with_context(|| format!("writing the maze to {}", path.display()))?;
+                    let slowest = (0..maze.n_exits()).map(|g| maze.oracle_steps(g)).max().unwrap_or(0);
+                    eprintln!(
+                        "wrote {} ({} x {}, {} exits, {} open squares; the oracle team needs up to {slowest} steps)",
+                        path.display(),
+                        maze.cols,
+                        maze.rows,
+                        maze.n_exits(),
+                        maze.n_cells()
+                    );
+                    let limit = maal_shared::config::MazeRules::default().max_steps;
+                    if slowest > limit {
+                        eprintln!("note: more than the default episode limit ({limit} steps): raise [rules] max_steps to train on it");
+                    }
+                }
+                None => print!("{text}"),
+            }
         }
         Command::Particle { command: ParticleCommand::Replay { traces } } => {
             print!("{}", maal::particle::replay_traces(&traces)?)

@@ -10,4 +10,4 @@ pub mod env;
 pub mod ipc_link;
 pub mod session;
 
-pub use domains::{lfm, maze};
+pub use domains::{lfm, maze, maze_gen};

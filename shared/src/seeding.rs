@@ -20,6 +20,9 @@ const TRAINER_STREAM: u64 = (1 << 63) | 0x6a6f696e74;
 /// Stream id of the evaluation environment's generator ("eval"), top bit set like the env's.
 const EVAL_STREAM: u64 = (1 << 63) | 0x6576616c;
 
+/// Stream id of the maze generator's generator ("maze"), top bit set like the env's.
+const MAZE_STREAM: u64 = (1 << 63) | 0x6d617a65;
+
 fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -44,6 +47,11 @@ pub fn env_rng(run_seed: u64) -> Rng {
 /// The generator of a centralized-training baseline (one trainer for every agent).
 pub fn trainer_rng(run_seed: u64) -> Rng {
     stream_rng(run_seed, TRAINER_STREAM)
+}
+
+/// The generator of `maal maze generate --seed S`.
+pub fn maze_rng(seed: u64) -> Rng {
+    stream_rng(seed, MAZE_STREAM)
 }
 
 /// The generator of the greedy evaluation block run after `after` training episodes: the

@@ -461,3 +461,47 @@ fn training_writes_tensorboard_events_and_a_resume_rewrites_them() {
     train_in_process(&TrainConfig { tensorboard: false, ..c.clone() }, off.path(), &quiet()).unwrap();
     assert!(!off.path().join("tensorboard").exists());
 }
+
+/// `maal maze generate`: the file it writes is the maze it prints, a run trains on that file,
+/// the same flags give the same maze, and a bad flag is refused by name with nothing written.
+#[test]
+fn a_generated_maze_is_written_whole_and_trains() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("g.maze");
+    let flags = ["maze", "generate", "--width", "9", "--height", "8", "--exits", "3", "--seed", "5"];
+    let (ok, printed) = maal(&flags);
+    assert!(ok && printed.starts_with("; maal maze generate --width 9 --height 8 --exits 3"), "{printed}");
+    let mut to_file = flags.to_vec();
+    to_file.extend(["--out", file.to_str().unwrap()]);
+    let (ok, msg) = maal(&to_file);
+    assert!(ok && msg.contains("3 exits"), "{msg}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), printed);
+    let run = dir.path().join("run");
+    let (ok, msg) = maal(&[
+        "train",
+        "--maze",
+        file.to_str().unwrap(),
+        "--method",
+        "ql-maal",
+        "--episodes",
+        "3000",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(ok, "{msg}");
+    let (ok, msg) = maal(&["show", "--run", run.to_str().unwrap()]);
+    assert!(ok && msg.contains("goal A:") && msg.contains("goal C:"), "{msg}");
+    let (ok, other) = maal(&["maze", "generate", "--width", "9", "--height", "8", "--exits", "3", "--seed", "6"]);
+    assert!(ok && other != printed, "seeds 5 and 6 gave one maze");
+    let bad = dir.path().join("bad.maze");
+    for (flag, value, says) in [
+        ("--width", "6", "--width: must be between 7 and 99"),
+        ("--exits", "9", "--exits: must be between 2 and 7"),
+        ("--loops", "-0.5", "--loops: must be a share between 0 and 1"),
+    ] {
+        let (ok, msg) = maal(&["maze", "generate", flag, value, "--out", bad.to_str().unwrap()]);
+        assert!(!ok && msg.contains(says), "{flag} {value}: {msg}");
+        assert!(!bad.exists(), "{flag} {value} wrote a file");
+    }
+}

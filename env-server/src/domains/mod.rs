@@ -1,5 +1,6 @@
 //! Every domain the env-server can run, one module each:
-//! - [`maze`] and [`lfm`]: the maze format and the paper's Lead-Follow Maze;
+//! - [`maze`] and [`lfm`]: the maze format and the paper's Lead-Follow Maze; [`maze_gen`]:
+//!   generated mazes (`maal maze generate`);
 //! - [`particle`]: the particle world of PettingZoo's MPE (its physics, `simple_spread`, and
 //!   the replay of PettingZoo traces that checks them);
 //! - [`navigation`]: Simple Navigation, the paper's particle domain;
@@ -12,6 +13,7 @@
 pub mod control;
 pub mod lfm;
 pub mod maze;
+pub mod maze_gen;
 pub mod navigation;
 pub mod particle;
 pub mod spread;
