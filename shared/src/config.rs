@@ -581,6 +581,21 @@ pub enum SpreadReward {
     OwnLandmark,
 }
 
+/// What simple-spread's episode limit is to the learners (`env.time_limit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimeLimit {
+    /// The last step is truncated: learners bootstrap from the state it reaches (PettingZoo's
+    /// `truncations`).
+    #[default]
+    Truncation,
+    /// The last step terminates the episode: no bootstrap. EPyMARL's `gymma` wrapper as the
+    /// benchmark's paper ran it (uoe-agents/epymarl @4bcbb1c, `src/envs/__init__.py`: `step`
+    /// returns `all(done)` with an empty info, so the episode runner never sees
+    /// `episode_limit`).
+    Termination,
+}
+
 /// The order of a particle step's integration (`env.integration`): the one thing in which
 /// PettingZoo's MPE and the original MPE step differently (docs/mpe-physics.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -641,6 +656,8 @@ pub struct EnvConfig {
     pub spread_reward: SpreadReward,
     /// The particle step's integration order (see [`Integration`]).
     pub integration: Integration,
+    /// simple-spread's episode limit as a truncation or a termination (see [`TimeLimit`]).
+    pub time_limit: TimeLimit,
     /// Concentration `kappa` of the goal-directed Boltzmann recognizer:
     /// `p(a | s, g) ∝ exp(kappa * cos angle(force of a, direction to g))`.
     pub kappa: f64,
@@ -670,6 +687,7 @@ impl Default for EnvConfig {
             continuous: false,
             spread_reward: SpreadReward::Pettingzoo,
             integration: Integration::Pettingzoo,
+            time_limit: TimeLimit::Truncation,
             kappa: 2.0,
             observes: Default::default(),
         }
@@ -709,7 +727,7 @@ pub fn env_key_domains(key: &str) -> Option<&'static [EnvKind]> {
         "agents" | "continuous" | "max_steps" | "integration" => {
             Some(&[EnvKind::SimpleNavigation, EnvKind::SimpleSpread])
         }
-        "spread_reward" => Some(&[EnvKind::SimpleSpread]),
+        "spread_reward" | "time_limit" => Some(&[EnvKind::SimpleSpread]),
         _ => Some(&[EnvKind::SimpleNavigation]),
     }
 }
@@ -1722,6 +1740,10 @@ mod tests {
         assert_eq!(read("[env]\nkind = \"simple-spread\"\n").unwrap().env.integration, Integration::Pettingzoo);
         let e = read("[env]\nintegration = \"mpe\"\n").unwrap_err();
         assert!(e.contains(":2: env.integration: configures the simple-navigation and simple-spread only"), "{e}");
+        let c = read("[env]\nkind = \"simple-spread\"\ntime_limit = \"termination\"\n").unwrap();
+        assert_eq!(c.env.time_limit, TimeLimit::Termination);
+        let e = read("[env]\nkind = \"simple-navigation\"\ntime_limit = \"termination\"\n").unwrap_err();
+        assert!(e.contains(":3: env.time_limit: configures the simple-spread only"), "{e}");
         let e = read("[env]\nkind = \"simple-spread\"\nintegration = \"verlet\"\n").unwrap_err();
         assert!(e.contains("integration") && e.contains("pettingzoo"), "{e}");
     }

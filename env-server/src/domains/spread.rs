@@ -8,7 +8,7 @@
 //! standard small cooperative check. Success is not defined by PettingZoo; it is never set.
 //! State: every agent's position and velocity, then every landmark's position.
 
-use maal_shared::config::{EnvConfig, SpreadReward};
+use maal_shared::config::{EnvConfig, SpreadReward, TimeLimit};
 use maal_shared::particle::{self as mpe, continuous_control, discrete_control};
 use maal_shared::seeding::Rng;
 use maal_shared::spec::{AgentSpec, EnvSpec, Role, Space};
@@ -155,7 +155,11 @@ impl Environment for SpreadEnv {
                 }
             }
         }
-        out.truncated = self.t >= self.config.max_steps();
+        let out_of_time = self.t >= self.config.max_steps();
+        match self.config.time_limit {
+            TimeLimit::Truncation => out.truncated = out_of_time,
+            TimeLimit::Termination => out.terminated[..n].fill(out_of_time),
+        }
         self.done = out.done(n);
         self.write_obs(obs);
         Ok(())
@@ -175,7 +179,7 @@ impl Environment for SpreadEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maal_shared::config::{EnvKind, Integration};
+    use maal_shared::config::{EnvKind, Integration, TimeLimit};
     use maal_shared::seeding::env_rng;
 
     #[test]
@@ -232,6 +236,29 @@ mod tests {
             assert_eq!(out.rewards[i], -distance(a[i].pos, l[i].pos));
         }
         assert!(out.rewards[0] != out.rewards[2]);
+    }
+
+    /// `env.time_limit = "termination"`: the 25th step terminates every agent instead of
+    /// truncating the episode, and nothing before it does.
+    #[test]
+    fn the_time_limit_can_terminate() {
+        let config = EnvConfig {
+            kind: EnvKind::SimpleSpread,
+            agents: 2,
+            time_limit: TimeLimit::Termination,
+            ..Default::default()
+        };
+        let mut env = SpreadEnv::new(&config);
+        let mut obs = Observations::for_spec(env.spec());
+        let mut out = Outcome::default();
+        env.reset(&mut env_rng(3), &mut obs);
+        for t in 1..=25 {
+            env.step(&[ActionData::discrete(1), ActionData::discrete(0)], &mut obs, &mut out).unwrap();
+            assert!(!out.truncated);
+            assert_eq!(&out.terminated[..2], &[t == 25; 2], "step {t}");
+            assert_eq!(out.done(2), t == 25);
+        }
+        assert!(env.step(&[ActionData::discrete(0); 2], &mut obs, &mut out).is_err());
     }
 
     /// `env.integration = "mpe"`: the first push moves the agent in its own step (PettingZoo's
