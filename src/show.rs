@@ -180,6 +180,16 @@ pub fn route(maze: &Maze, cells: impl Iterator<Item = u32>) -> String {
 }
 
 /// The text `maal show` prints.
+/// The run's training success per goal over its summary's last window (empty without a
+/// summary.json, or for a run from before issue 31).
+fn training_success_per_goal(dir: &Path) -> Vec<maal_shared::metrics::GoalSuccess> {
+    let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else { return Vec::new() };
+    serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| serde_json::from_value(v["last_window"]["per_goal"].clone()).ok())
+        .unwrap_or_default()
+}
+
 pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String> {
     let mut s = String::new();
     match run {
@@ -238,6 +248,7 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
         }
         Some(dir) => {
             let (maze, trajs) = greedy_trajectories(dir)?;
+            let trained = training_success_per_goal(dir);
             for t in &trajs {
                 let letter = maze.exit_letters[t.goal];
                 let steps = t.cells.len() - 1;
@@ -255,6 +266,13 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
                         format!("predicts {letter} from step {first_correct}")
                     }
                 )?;
+                if let Some(g) = trained.iter().find(|g| g.goal == letter.to_string()) {
+                    writeln!(
+                        s,
+                        "  in training's last {} episodes with goal {letter}: success {:.3}",
+                        g.episodes, g.success_rate
+                    )?;
+                }
                 s.push_str(&draw(&maze, t));
                 // every cell in words too: a route over start and exit cells leaves no mark
                 for (k, name) in agent_names(t).iter().enumerate() {

@@ -241,7 +241,7 @@ impl RunSummary {
             // a centralized baseline: no recognition, no shaping
             return format!(
                 "method {}, seed {}, {} episodes\n\
-                 last {} episodes: success {:.3}  score {:.4}  oracle gap {}  steps {:.2}\n{}\
+                 last {} episodes: success {:.3}  score {:.4}  oracle gap {}  steps {:.2}\n{}{}\
                  wall time {:.2} s for the loop of {} episodes (start-up excluded): {:.0} episodes/s, {:.0} env steps/s{}",
                 self.method,
                 self.seed,
@@ -251,6 +251,7 @@ impl RunSummary {
                 w.score,
                 gap,
                 w.mean_steps,
+                w.per_goal_text(),
                 self.eval.as_ref().map_or(String::new(), |e| e.to_text(false)),
                 self.wall_time_s,
                 self.episodes_this_invocation,
@@ -261,10 +262,11 @@ impl RunSummary {
         }
         format!(
             "method {} (beta {}, P^i {}), seed {}, {} episodes\n\
-             last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n{}\
+             last {} episodes: success {:.3}  score {:.4}  PCR {:.3}  PTR {:.3}  oracle gap {}  estimator error {:.4}  steps {:.2}\n{}{}\
              wall time {:.2} s for the loop of {} episodes (start-up excluded): {:.0} episodes/s, {:.0} env steps/s{}",
             self.method, self.beta, self.pi, self.seed, self.episodes,
             w.episodes, w.success_rate, w.score, w.pcr, w.ptr, gap, w.estimator_error, w.mean_steps,
+            w.per_goal_text(),
             self.eval.as_ref().map_or(String::new(), |e| e.to_text(true)),
             self.wall_time_s, self.episodes_this_invocation, self.episodes_per_s, self.env_steps_per_s,
             peak_text(self.peak_rss_kib, &self.peak_rss_by_process)

@@ -356,9 +356,48 @@ pub struct WindowSummary {
     pub pair_pcr: Vec<f64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub pair_ptr: Vec<f64>,
+    /// Per goal (domains with goals; by goal name): the episodes with that goal and their
+    /// success rate, so a goal the team never reaches shows without a script (issue 31).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_goal: Vec<GoalSuccess>,
+}
+
+/// One goal's episodes in a window and how often they succeeded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalSuccess {
+    pub goal: String,
+    pub episodes: usize,
+    pub success_rate: f64,
+}
+
+/// Episodes and successes per goal name, the goal-less (`-`) left out.
+fn count_goals(counts: &mut std::collections::BTreeMap<String, (usize, usize)>, goal: &str, success: bool) {
+    if goal != "-" {
+        let c = counts.entry(goal.to_string()).or_insert((0, 0));
+        c.0 += 1;
+        c.1 += success as usize;
+    }
+}
+
+fn goal_successes(counts: &std::collections::BTreeMap<String, (usize, usize)>) -> Vec<GoalSuccess> {
+    counts
+        .iter()
+        .map(|(g, &(n, k))| GoalSuccess { goal: g.clone(), episodes: n, success_rate: k as f64 / n as f64 })
+        .collect()
 }
 
 impl WindowSummary {
+    /// `success per goal: A 0.998 (512), B ...` with a leading two spaces, or nothing for a
+    /// domain without goals.
+    pub fn per_goal_text(&self) -> String {
+        if self.per_goal.is_empty() {
+            return String::new();
+        }
+        let parts: Vec<String> =
+            self.per_goal.iter().map(|g| format!("{} {:.3} ({})", g.goal, g.success_rate, g.episodes)).collect();
+        format!("  success per goal: {}\n", parts.join(", "))
+    }
+
     pub fn of(rows: &[EpisodeMetrics]) -> Self {
         let n = rows.len().max(1) as f64;
         let mean = |f: &dyn Fn(&EpisodeMetrics) -> f64| rows.iter().map(f).sum::<f64>() / n;
@@ -368,6 +407,10 @@ impl WindowSummary {
             (0..n_pairs).map(|k| mean(&|r| r.pairs.get(k).map_or(0.0, f))).collect()
         };
         let gaps: Vec<f64> = rows.iter().filter_map(|r| r.oracle_gap).collect();
+        let mut goals = std::collections::BTreeMap::new();
+        for r in rows {
+            count_goals(&mut goals, &r.goal, r.success);
+        }
         WindowSummary {
             episodes: rows.len(),
             first_episode: rows.first().map(|r| r.episode).unwrap_or(0),
@@ -381,6 +424,7 @@ impl WindowSummary {
             mean_steps: mean(&|r| r.steps as f64),
             pair_pcr: pair_mean(&|p| p.correct as u8 as f64),
             pair_ptr: pair_mean(&|p| p.ptr),
+            per_goal: goal_successes(&goals),
         }
     }
 
@@ -409,6 +453,7 @@ pub struct WindowAccumulator {
     n_pairs: Option<usize>,
     pair_correct: Vec<f64>,
     pair_ptr: Vec<f64>,
+    goals: std::collections::BTreeMap<String, (usize, usize)>,
 }
 
 impl WindowAccumulator {
@@ -422,6 +467,7 @@ impl WindowAccumulator {
         let per_agent = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
         self.first_episode.get_or_insert(r.episode);
         self.episodes += 1;
+        count_goals(&mut self.goals, &r.goal, r.success);
         let values = [
             r.success as u8 as f64,
             r.score_value(),
@@ -469,6 +515,7 @@ impl WindowAccumulator {
             mean_steps: steps,
             pair_pcr: self.pair_correct.iter().map(|s| s / n).collect(),
             pair_ptr: self.pair_ptr.iter().map(|s| s / n).collect(),
+            per_goal: goal_successes(&self.goals),
         }
     }
 }
@@ -509,6 +556,7 @@ mod tests {
                 let x = ((i * 7919) % 1000) as f64 / 997.0;
                 let mut r = row(i % 3 == 0, x);
                 r.episode = i;
+                r.goal = ["A", "B", "-", "C"][(i % 4) as usize].into();
                 r.steps = (i % 17) as u32;
                 r.estimator_error = x * x;
                 r.oracle_gap = (i % 5 == 0).then_some(1.0 + x);
@@ -526,6 +574,28 @@ mod tests {
             assert_eq!(acc.all.summary(), WindowSummary::of(&rows[..n]), "all of {n}");
             assert_eq!(acc.tail.summary(), WindowSummary::of_tail(&rows[..n], fraction), "tail of {n} at {fraction}");
         }
+    }
+
+    #[test]
+    fn success_per_goal_counts_each_goals_episodes() {
+        let mut rows: Vec<EpisodeMetrics> = Vec::new();
+        for (goal, success) in [("B", true), ("A", false), ("B", false), ("B", true), ("-", true), ("A", false)] {
+            let mut r = row(success, 0.0);
+            r.goal = goal.into();
+            rows.push(r);
+        }
+        let s = WindowSummary::of(&rows);
+        let g = |name: &str, n: usize, rate: f64| GoalSuccess { goal: name.into(), episodes: n, success_rate: rate };
+        assert_eq!(s.per_goal, vec![g("A", 2, 0.0), g("B", 3, 2.0 / 3.0)]);
+        assert_eq!(s.per_goal_text(), "  success per goal: A 0.000 (2), B 0.667 (3)\n");
+        let mut acc = WindowAccumulator::new();
+        rows.iter().for_each(|r| acc.add(r));
+        assert_eq!(acc.summary().per_goal, s.per_goal);
+        // no goals, no line, no key in summary.json
+        rows.iter_mut().for_each(|r| r.goal = "-".into());
+        let none = WindowSummary::of(&rows);
+        assert!(none.per_goal.is_empty() && none.per_goal_text().is_empty());
+        assert!(!serde_json::to_string(&none).unwrap().contains("per_goal"));
     }
 
     fn row(correct: bool, ptr: f64) -> EpisodeMetrics {

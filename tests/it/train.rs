@@ -489,9 +489,16 @@ fn a_generated_maze_is_written_whole_and_trains() {
         "--out",
         run.to_str().unwrap(),
     ]);
-    assert!(ok, "{msg}");
+    assert!(ok && msg.contains("success per goal: A ") && msg.contains(", C "), "{msg}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let per_goal = summary["last_window"]["per_goal"].as_array().unwrap();
+    assert_eq!(per_goal.len(), 3, "{per_goal:?}");
+    let episodes: u64 = per_goal.iter().map(|g| g["episodes"].as_u64().unwrap()).sum();
+    assert_eq!(episodes, summary["last_window"]["episodes"].as_u64().unwrap());
     let (ok, msg) = maal(&["show", "--run", run.to_str().unwrap()]);
     assert!(ok && msg.contains("goal A:") && msg.contains("goal C:"), "{msg}");
+    assert!(msg.contains("in training's last") && msg.contains("episodes with goal C: success"), "{msg}");
     let (ok, other) = maal(&["maze", "generate", "--width", "9", "--height", "8", "--exits", "3", "--seed", "6"]);
     assert!(ok && other != printed, "seeds 5 and 6 gave one maze");
     let bad = dir.path().join("bad.maze");
