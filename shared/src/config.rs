@@ -1530,6 +1530,15 @@ impl TrainConfig {
         ] {
             check.map_err(|(key, message)| ConfigError::Field { key, message })?;
         }
+        if !self.marl.common_reward && self.algorithm != Algorithm::Iql {
+            return field(
+                "marl.common_reward",
+                format!(
+                    "false is for iql only (each agent learns its own reward); {} learns one team value",
+                    self.algorithm.name()
+                ),
+            );
+        }
         if let Some(k) = self.followers {
             if k == 0 || k + 1 > crate::wire::MAX_AGENTS {
                 return bad(format!("followers must be between 1 and {}, got {k}", crate::wire::MAX_AGENTS - 1));
@@ -1740,6 +1749,13 @@ mod tests {
         assert_eq!(read("[env]\nkind = \"simple-spread\"\n").unwrap().env.integration, Integration::Pettingzoo);
         let e = read("[env]\nintegration = \"mpe\"\n").unwrap_err();
         assert!(e.contains(":2: env.integration: configures the simple-navigation and simple-spread only"), "{e}");
+        let c = read("method = \"iql\"\n[env]\nkind = \"simple-spread\"\n[marl]\ncommon_reward = false\n").unwrap();
+        assert!(!c.marl.common_reward);
+        let e = read("method = \"vdn\"\n[env]\nkind = \"simple-spread\"\n[marl]\ncommon_reward = false\n").unwrap_err();
+        assert!(
+            e.contains("marl.common_reward: false is for iql only") && e.contains("vdn learns one team value"),
+            "{e}"
+        );
         let c = read("[env]\nkind = \"simple-spread\"\ntime_limit = \"termination\"\n").unwrap();
         assert_eq!(c.env.time_limit, TimeLimit::Termination);
         let e = read("[env]\nkind = \"simple-navigation\"\ntime_limit = \"termination\"\n").unwrap_err();

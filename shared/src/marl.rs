@@ -66,6 +66,10 @@ pub struct MarlConfig {
     /// enter the TD target as `(r - mean) / sqrt(var)`, a running mean and variance over every
     /// batch so far. Off by default (PyMARL has none; the runs before issue 27 had none).
     pub standardise_rewards: bool,
+    /// EPyMARL's `common_reward` (true): every agent learns from the team reward, the mean of
+    /// the agents' rewards. False: IQL's agent `i` learns from its own reward alone (the other
+    /// methods learn one team value and refuse it), as in the own-landmark check of issue 27.
+    pub common_reward: bool,
 }
 
 impl Default for MarlConfig {
@@ -95,6 +99,7 @@ impl Default for MarlConfig {
             noise_embed_dim: 32,
             maven_hyper_head: false,
             standardise_rewards: false,
+            common_reward: true,
         }
     }
 }

@@ -393,6 +393,8 @@ pub struct Steps {
     pub r: Vec<F>,
     /// Per transition: 1 when it ended the task (no bootstrap).
     pub terminal: Vec<F>,
+    /// Per transition and agent: the agent's own reward, `k * n + i` (`common_reward = false`).
+    pub own: Vec<F>,
     /// Per step row: the episode's latent (MAVEN).
     pub z: Vec<usize>,
 }
@@ -412,6 +414,7 @@ impl Steps {
         let k_total: usize = which.iter().map(|&k| buffer.get(k).len).sum();
         let mut x = Array2::zeros((m * n, ad + latent));
         let mut s = Array2::zeros((m, sd));
+        let mut own = Vec::with_capacity(k_total * n);
         let (mut row, mut u, mut r, mut terminal, mut z) = (
             Vec::with_capacity(k_total),
             Vec::with_capacity(k_total * n),
@@ -441,12 +444,13 @@ impl Steps {
                     row.push(at + t);
                     u.extend(e.action_index[t * n..(t + 1) * n].iter().map(|&a| a as usize));
                     r.push(e.team_reward(t, n));
+                    own.extend_from_slice(&e.rewards[t * n..(t + 1) * n]);
                     terminal.push((e.terminated && t + 1 == e.len) as u8 as F);
                 }
             }
             at += e.len + 1;
         }
-        Steps { n, m, x: Arc::new(x), s, row, u, r, terminal, z }
+        Steps { n, m, x: Arc::new(x), s, row, u, r, terminal, own, z }
     }
 
     /// Transitions.

@@ -16,7 +16,8 @@
 //! Departures, said once: the agent is EPyMARL's non-recurrent network (`use_rnn: false`, as
 //! the EPyMARL paper's MLP runs), so a batch is a set of transitions rather than padded
 //! sequences; the team reward is the mean of the agents' rewards (the paper's score);
-//! `standardise_rewards` is off unless set ([`RunningMeanStd`]).
+//! `standardise_rewards` is off unless set ([`RunningMeanStd`]); with `common_reward = false`
+//! IQL's agent `i` learns from its own reward instead of the team's.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -135,9 +136,11 @@ impl QLearner {
     pub fn train(&mut self) -> f64 {
         let which = self.buffer.sample(self.cfg.batch_episodes, &mut self.rng);
         let mut b = Steps::gather(&self.featurizer, &self.buffer, &which);
+        let common = self.cfg.common_reward;
         if self.cfg.standardise_rewards {
-            self.reward_stats.update(&b.r);
-            self.reward_stats.standardise(&mut b.r);
+            let r = if common { &mut b.r } else { &mut b.own };
+            self.reward_stats.update(r);
+            self.reward_stats.standardise(r);
         }
         let (n, k) = (b.n, b.k());
         // one batch for both networks: its nonzeros are found once
@@ -165,7 +168,8 @@ impl QLearner {
                 let scale = 2.0 / (k * n) as F;
                 for j in 0..k {
                     for i in 0..n {
-                        let d = chosen[[j, i]] - (b.r[j] + bootstrap(j) * next[[j, i]]);
+                        let r = if common { b.r[j] } else { b.own[j * n + i] };
+                        let d = chosen[[j, i]] - (r + bootstrap(j) * next[[j, i]]);
                         sum += (d * d) as f64;
                         g_chosen[[j, i]] = scale * d;
                     }
@@ -316,6 +320,42 @@ mod tests {
         assert!((total - want).abs() < 0.5, "Q_1(1) + Q_2(1) = {total}, least squares {want}");
         let best = (q[[0, 0]] + q[[1, 0]]) as f64;
         assert!(best < total, "the optimum's decomposed value {best} is not below {total}");
+    }
+
+    /// `common_reward = false`: IQL's agent `i` fits its own reward. In a one-step game where
+    /// agent 0 is paid 1 for action 0 and agent 1 is paid 4 for action 2 (nothing else pays),
+    /// uniform play over 3 actions makes agent 0's values 1 and 0 on its own reward; on the
+    /// team's (the mean) they are 0.5 and 0, each plus half agent 1's expected 4/3.
+    #[test]
+    fn iql_on_own_rewards_fits_each_agents_own_payoff() {
+        use maal_shared::wire::{MessageHeader, FLAG_TERMINATED};
+        let obs = |episode: u64, t: u32, i: usize, reward: f64, done: bool| {
+            let mut o = Observation::empty(i, 2);
+            o.header = MessageHeader { episode, step: t, agent: i as u32 };
+            o.n_features = 1;
+            o.features[0] = 1.0;
+            o.reward = reward;
+            o.flags = if done { FLAG_TERMINATED } else { 0 };
+            o
+        };
+        for common in [false, true] {
+            let mut c = matrix_config(Algorithm::Iql, 0);
+            c.marl.common_reward = common;
+            c.marl.buffer_episodes = 2000;
+            let mut l = QLearner::new(&matrix_spec(), &c, 1).unwrap();
+            let mut actions = [ActionData::NONE; 2];
+            for e in 0..4000 {
+                l.step(&[obs(e, 0, 0, 0.0, false), obs(e, 0, 1, 0.0, false)], &[1.0], &mut actions).unwrap();
+                let r0 = if actions[0].discrete == 0 { 1.0 } else { 0.0 };
+                let r1 = if actions[1].discrete == 2 { 4.0 } else { 0.0 };
+                l.step(&[obs(e, 1, 0, r0, true), obs(e, 1, 1, r1, true)], &[1.0], &mut actions).unwrap();
+            }
+            let q = l.agent.q(&matrix_inputs(&l.featurizer));
+            let (want0, want1, other) =
+                if common { (0.5 + 2.0 / 3.0, 2.0 / 3.0, 2.0 + 1.0 / 6.0) } else { (1.0, 0.0, 4.0) };
+            assert!((q[[0, 0]] - want0).abs() < 0.15 && (q[[0, 1]] - want1).abs() < 0.15, "common {common}: {q}");
+            assert!((q[[1, 2]] - other).abs() < 0.3, "common {common}: agent 1 {q}");
+        }
     }
 
     /// `standardise_rewards`: the running statistics follow the sampled rewards (uniform play:
