@@ -269,7 +269,7 @@ pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String>
                 if let Some(g) = trained.iter().find(|g| g.goal == letter.to_string()) {
                     writeln!(
                         s,
-                        "  in training's last {} episodes with goal {letter}: success {:.3}",
+                        "  in training, the last {} episodes aimed at {letter} succeeded {:.3} of the time",
                         g.episodes, g.success_rate
                     )?;
                 }

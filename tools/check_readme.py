@@ -42,6 +42,7 @@ SKIP = [
     ("maal show [--maze FILE]", "a synopsis; `maal show` and `maal show --maze ...` run elsewhere"),
     ("maal show --run DIR", "a synopsis; `show --run runs/tiny` runs below"),
     ("maal launch [train flags]", "a synopsis"),
+    ("maal maze generate --width W", "a synopsis; `maal maze generate --width 11 ...` runs in the README and docs/maze.md"),
     ("maal config [train flags]", "a synopsis; `maal config --method ...` runs above"),
     ("maal eval --run DIR", "a synopsis; `maal eval --run runs/eval-nav ...` runs above"),
     ("maal sweep FILE.toml", "a synopsis"),

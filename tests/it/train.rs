@@ -498,7 +498,7 @@ fn a_generated_maze_is_written_whole_and_trains() {
     assert_eq!(episodes, summary["last_window"]["episodes"].as_u64().unwrap());
     let (ok, msg) = maal(&["show", "--run", run.to_str().unwrap()]);
     assert!(ok && msg.contains("goal A:") && msg.contains("goal C:"), "{msg}");
-    assert!(msg.contains("in training's last") && msg.contains("episodes with goal C: success"), "{msg}");
+    assert!(msg.contains("in training, the last") && msg.contains("episodes aimed at C succeeded"), "{msg}");
     let (ok, other) = maal(&["maze", "generate", "--width", "9", "--height", "8", "--exits", "3", "--seed", "6"]);
     assert!(ok && other != printed, "seeds 5 and 6 gave one maze");
     let bad = dir.path().join("bad.maze");
