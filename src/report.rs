@@ -534,14 +534,6 @@ pub fn following_table(runs: &[RunData]) -> Option<String> {
 /// none with one seed or when every difference is the same). `None` without such pairs.
 pub fn paired_table(runs: &[RunData]) -> Option<String> {
     let tail = |r: &RunData| WindowSummary::of_tail(&r.rows, r.config.summary_window);
-    let same = |a: &TrainConfig, b: &TrainConfig| {
-        a.algorithm == b.algorithm
-            && a.recognizer == b.recognizer
-            && a.env == b.env
-            && a.tag == b.tag
-            && a.maze == b.maze
-            && a.episodes == b.episodes
-    };
     let mut md = String::from(
         "\n| MAAL against its learner | seeds | success, per seed (MAAL - base) | mean | paired t (df) | score, per seed | mean | paired t (df) |\n|---|---|---|---|---|---|---|---|\n",
     );
@@ -553,10 +545,7 @@ pub fn paired_table(runs: &[RunData]) -> Option<String> {
         let mut d_success = Vec::new();
         let mut d_score = Vec::new();
         for r in &rs {
-            let base = runs
-                .iter()
-                .find(|b| !b.config.is_maal() && b.config.seed == r.config.seed && same(&b.config, &r.config));
-            if let Some(b) = base {
+            if let Some(b) = base_of(runs, r) {
                 let (m, o) = (tail(r), tail(b));
                 d_success.push(m.success_rate - o.success_rate);
                 d_score.push(m.score - o.score);
@@ -567,14 +556,7 @@ pub fn paired_table(runs: &[RunData]) -> Option<String> {
         }
         any = true;
         let list = |d: &[f64]| d.iter().map(|x| format!("{x:+.3}")).collect::<Vec<_>>().join(", ");
-        let t = |d: &[f64]| {
-            let n = d.len() as f64;
-            let m = d.iter().sum::<f64>() / n;
-            let var = d.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0).max(1.0);
-            let t = (d.len() > 1 && var > 0.0).then(|| m / (var / n).sqrt());
-            (m, t.map_or("-".into(), |t| format!("{t:.2} ({})", d.len() - 1)))
-        };
-        let ((ms, ts), (mc, tc)) = (t(&d_success), t(&d_score));
+        let ((ms, ts), (mc, tc)) = (paired_t(&d_success), paired_t(&d_score));
         md.push_str(&format!(
             "| {label} | {} | {} | {ms:+.3} | {ts} | {} | {mc:+.3} | {tc} |\n",
             d_success.len(),
@@ -583,6 +565,104 @@ pub fn paired_table(runs: &[RunData]) -> Option<String> {
         ));
     }
     any.then_some(md)
+}
+
+/// The run without MAAL that `r` (a MAAL run) is compared with: the same algorithm,
+/// recognizer, domain, tag, maze, episodes and seed, beta 0.
+fn base_of<'a>(runs: &'a [RunData], r: &RunData) -> Option<&'a RunData> {
+    let (a, s) = (&r.config, r.config.seed);
+    runs.iter().find(|b| {
+        let c = &b.config;
+        !c.is_maal()
+            && c.seed == s
+            && c.algorithm == a.algorithm
+            && c.recognizer == a.recognizer
+            && c.env == a.env
+            && c.tag == a.tag
+            && c.maze == a.maze
+            && c.episodes == a.episodes
+    })
+}
+
+/// The mean of paired differences and the paired t statistic with its degrees of freedom as
+/// text (`-` with one pair or when every difference is the same).
+fn paired_t(d: &[f64]) -> (f64, String) {
+    let n = d.len() as f64;
+    let m = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0).max(1.0);
+    let t = (d.len() > 1 && var > 0.0).then(|| m / (var / n).sqrt());
+    (m, t.map_or("-".into(), |t| format!("{t:.2} ({})", d.len() - 1)))
+}
+
+/// Each MAAL method against its learner without MAAL over several mazes (issue 31's
+/// generalization benchmark): per maze, the means over seeds of success, score, oracle gap and
+/// PTR of both; then on how many mazes the MAAL method's mean score is at least the base's,
+/// and the paired t of the score over every (maze, seed) pair. `None` unless the pairs span
+/// at least two mazes.
+pub fn mazes_table(runs: &[RunData]) -> Option<String> {
+    let tail = |r: &RunData| WindowSummary::of_tail(&r.rows, r.config.summary_window);
+    let maze_name = |c: &TrainConfig| {
+        c.maze.as_ref().and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string())
+    };
+    // (MAAL method, base method) -> maze -> the seeds' (MAAL, base) summaries
+    type Pairs = BTreeMap<String, Vec<(WindowSummary, WindowSummary)>>;
+    let mut by_method: BTreeMap<(String, String), Pairs> = BTreeMap::new();
+    for r in runs.iter().filter(|r| r.config.is_maal()) {
+        if let Some(b) = base_of(runs, r) {
+            let key = (
+                format!("{} beta={} {}", r.config.method_name(), r.config.beta, r.config.pi.name()),
+                b.config.method_name(),
+            );
+            by_method.entry(key).or_default().entry(maze_name(&r.config)).or_default().push((tail(r), tail(b)));
+        }
+    }
+    let mut md = String::new();
+    for ((maal, base), mazes) in by_method.iter().filter(|(_, m)| m.len() >= 2) {
+        md.push_str(&format!(
+            "\n{maal} against {base} on {} mazes (last window, mean over seeds):\n\n\
+             | maze | seeds | success | {base} | score | {base} | oracle gap | {base} | PTR | {base} |\n\
+             |---|---|---|---|---|---|---|---|---|---|\n",
+            mazes.len()
+        ));
+        let (mut at_least, mut d_score) = (0, Vec::new());
+        for (maze, pairs) in mazes {
+            let n = pairs.len() as f64;
+            let mean = |f: &dyn Fn(&WindowSummary) -> f64, which: usize| {
+                pairs.iter().map(|p| f(if which == 0 { &p.0 } else { &p.1 })).sum::<f64>() / n
+            };
+            let gap = |which: usize| {
+                let g: Vec<f64> =
+                    pairs.iter().filter_map(|p| if which == 0 { p.0.oracle_gap } else { p.1.oracle_gap }).collect();
+                if g.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!("{:.3}", g.iter().sum::<f64>() / g.len() as f64)
+                }
+            };
+            let (sm, sb) = (mean(&|w| w.score, 0), mean(&|w| w.score, 1));
+            at_least += (sm >= sb) as usize;
+            d_score.extend(pairs.iter().map(|p| p.0.score - p.1.score));
+            md.push_str(&format!(
+                "| {maze} | {} | {:.3} | {:.3} | {sm:.4} | {sb:.4} | {} | {} | {:.3} | {:.3} |\n",
+                pairs.len(),
+                mean(&|w| w.success_rate, 0),
+                mean(&|w| w.success_rate, 1),
+                gap(0),
+                gap(1),
+                mean(&|w| w.ptr, 0),
+                mean(&|w| w.ptr, 1),
+            ));
+        }
+        let (m, t) = paired_t(&d_score);
+        md.push_str(&format!(
+            "\n{maal}'s mean score is at least {base}'s on {at_least} of {} mazes ({:.2}); \
+             score difference over {} (maze, seed) pairs: mean {m:+.4}, paired t {t}\n",
+            mazes.len(),
+            at_least as f64 / mazes.len() as f64,
+            d_score.len()
+        ));
+    }
+    (!md.is_empty()).then_some(md)
 }
 
 /// The two-sided 95% quantile of Student's t with `df` degrees of freedom (1.96 past 30).
@@ -706,6 +786,9 @@ pub fn report(dir: &Path) -> Result<PathBuf> {
     }
     if let Some(paired) = paired_table(&runs) {
         md.push_str(&paired);
+    }
+    if let Some(m) = mazes_table(&runs) {
+        md.push_str(&m);
     }
     if let Some(b) = benchmark_table(&runs) {
         md.push_str(&b);

@@ -288,3 +288,33 @@ fn paired_table_by_hand() {
     );
     assert!(paired_table(&runs[3..]).is_none(), "no MAAL run, no table");
 }
+
+/// ql-maal against its learner on several mazes: the per-maze means, on how many mazes its
+/// score is at least the base's, and the paired t over (maze, seed) pairs.
+#[test]
+fn mazes_table_by_hand() {
+    use maal::report::{mazes_table, RunData};
+    let run = |method, beta: f64, maze: &str, seed: u64, ret: f64, ptr: f64| {
+        let c = TrainConfig { beta, seed, episodes: 10, maze: Some(maze.into()), ..TrainConfig::for_method(method) };
+        // the summary window is the last episode: it succeeds, returns `ret` each, PTR `ptr`
+        let rows = (0..10).map(|e| row(e, e == 9, if e == 9 { ret } else { 0.0 }, 0.0, ptr)).collect();
+        RunData { dir: format!("{maze}-{seed}").into(), config: c, rows, eval: Vec::new(), wall_time_s: None }
+    };
+    let mut runs = Vec::new();
+    // maze a: MAAL 0.9 and 0.7 against 0.8 and 0.8 (tie on the mean); maze b: 0.5, 0.6 against 0.7, 0.9
+    for (maze, maal, base) in [("m/a.maze", [0.9, 0.7], [0.8, 0.8]), ("m/b.maze", [0.5, 0.6], [0.7, 0.9])] {
+        for seed in 0..2 {
+            runs.push(run(Method::QlMaal, 0.01, maze, seed, maal[seed as usize], 0.25));
+            runs.push(run(Method::Ql, 0.0, maze, seed, base[seed as usize], 0.5));
+        }
+    }
+    let md = mazes_table(&runs).unwrap();
+    assert!(md.contains("ql-maal beta=0.01 observer-model against ql on 2 mazes"), "{md}");
+    assert!(md.contains("| a | 2 | 1.000 | 1.000 | 0.8000 | 0.8000 | 2.000 | 2.000 | 0.250 | 0.500 |"), "{md}");
+    assert!(md.contains("| b | 2 | 1.000 | 1.000 | 0.5500 | 0.8000 |"), "{md}");
+    // differences +0.1, -0.1, -0.2, -0.3: mean -0.125, sd 0.171, t = -1.46 (3)
+    assert!(md.contains("at least ql's on 1 of 2 mazes (0.50)"), "{md}");
+    assert!(md.contains("over 4 (maze, seed) pairs: mean -0.1250, paired t -1.46 (3)"), "{md}");
+    // one maze only: no table
+    assert!(mazes_table(&runs[..4]).is_none());
+}
