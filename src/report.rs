@@ -20,7 +20,7 @@ use plotters::prelude::*;
 
 use maal_shared::config::TrainConfig;
 use maal_shared::metrics::{EpisodeMetrics, WindowSummary};
-use maal_shared::rundir::{atomic_write, read_metrics};
+use maal_shared::rundir::{atomic_write, read_metrics, read_metrics_written};
 
 /// Points per learning curve.
 const CURVE_BINS: usize = 100;
@@ -76,7 +76,10 @@ pub fn load_runs(dir: &Path) -> Result<Vec<RunData>> {
             continue;
         }
         let config = TrainConfig::from_toml_file(&d.join("config.toml"))?;
-        let rows = read_metrics(&d.join("metrics.csv"))?;
+        // a run without summary.json may still be writing: its row being written is left out
+        let finished = d.join("summary.json").exists();
+        let read = |p: &Path| if finished { read_metrics(p) } else { read_metrics_written(p) };
+        let rows = read(&d.join("metrics.csv"))?;
         if rows.is_empty() {
             continue;
         }
@@ -84,7 +87,7 @@ pub fn load_runs(dir: &Path) -> Result<Vec<RunData>> {
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .and_then(|v| v["wall_time_s"].as_f64());
-        let eval = if d.join("eval.csv").exists() { read_metrics(&d.join("eval.csv"))? } else { Vec::new() };
+        let eval = if d.join("eval.csv").exists() { read(&d.join("eval.csv"))? } else { Vec::new() };
         runs.push(RunData { dir: d, config, rows, eval, wall_time_s });
     }
     if runs.is_empty() {

@@ -349,11 +349,28 @@ pub fn read_metrics(path: &Path) -> Result<Vec<EpisodeMetrics>, RunDirError> {
 /// Read the first `n` rows of `metrics.csv` (for resume: rows after the checkpoint, possibly a
 /// half-written last line of a killed run, are not read).
 pub fn read_metrics_prefix(path: &Path, n: usize) -> Result<Vec<EpisodeMetrics>, RunDirError> {
-    let mut rd = csv::Reader::from_path(path).map_err(|e| RunDirError::Csv {
+    let rd = csv::Reader::from_path(path).map_err(|e| RunDirError::Csv {
         path: path.into(),
         line: 0,
         message: e.to_string(),
     })?;
+    read_metrics_from(rd, path, n)
+}
+
+/// [`read_metrics`] of a file that a running training may be appending to: a last line
+/// without its newline (the row being written) is left out; every complete line is read as
+/// strictly as ever.
+pub fn read_metrics_written(path: &Path) -> Result<Vec<EpisodeMetrics>, RunDirError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |k| k + 1);
+    read_metrics_from(csv::Reader::from_reader(&bytes[..complete]), path, usize::MAX)
+}
+
+fn read_metrics_from<R: std::io::Read>(
+    mut rd: csv::Reader<R>,
+    path: &Path,
+    n: usize,
+) -> Result<Vec<EpisodeMetrics>, RunDirError> {
     let headers =
         rd.headers().map_err(|e| RunDirError::Csv { path: path.into(), line: 1, message: e.to_string() })?.clone();
     let n_returns = headers.iter().filter(|h| h.starts_with("return_")).count();

@@ -318,3 +318,24 @@ fn mazes_table_by_hand() {
     // one maze only: no table
     assert!(mazes_table(&runs[..4]).is_none());
 }
+
+/// A run still being written (no summary.json) may end in half a row: the report leaves that
+/// row out and reads the rest. A finished run's half row is still an error naming the file.
+#[test]
+fn report_reads_a_run_while_it_writes_its_last_row() {
+    let tmp = tempfile::tempdir().unwrap();
+    let c = TrainConfig { episodes: 10, ..TrainConfig::for_method(Method::QlMaal) };
+    fixture(tmp.path(), "live", &c, row(0, true, 1.0, 1.0, 0.25), 2.0);
+    let live = tmp.path().join("live");
+    std::fs::remove_file(live.join("summary.json")).unwrap();
+    let csv = live.join("metrics.csv");
+    let mut text = std::fs::read_to_string(&csv).unwrap();
+    let last = text.lines().last().unwrap().to_string();
+    text.push_str(&last[..last.len() / 2]);
+    std::fs::write(&csv, &text).unwrap();
+    let runs = maal::report::load_runs(tmp.path()).unwrap();
+    assert_eq!(runs[0].rows.len(), 10, "the complete rows, not the half one");
+    std::fs::write(live.join("summary.json"), "{\"wall_time_s\": 2.0}").unwrap();
+    let Err(e) = maal::report::load_runs(tmp.path()) else { panic!("a finished run's half row was read") };
+    assert!(format!("{e:#}").contains("metrics.csv"), "{e:#}");
+}
