@@ -46,10 +46,14 @@ impl RunData {
     }
 }
 
+/// The name a run's maze goes by in the report: its file's stem, `default` without a file.
+fn maze_name(c: &TrainConfig) -> String {
+    c.maze.as_ref().and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string())
+}
+
 /// The label of a run's group: everything but the seed.
 pub fn group_label(c: &TrainConfig) -> String {
-    let maze =
-        c.maze.as_ref().and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
+    let maze = maze_name(c);
     let maze = if maze == "default" { String::new() } else { format!(" [{maze}]") };
     let maze = match &c.tag {
         Some(t) => format!(" {{{t}}}{maze}"),
@@ -604,9 +608,6 @@ fn paired_t(d: &[f64]) -> (f64, String) {
 /// at least two mazes.
 pub fn mazes_table(runs: &[RunData]) -> Option<String> {
     let tail = |r: &RunData| WindowSummary::of_tail(&r.rows, r.config.summary_window);
-    let maze_name = |c: &TrainConfig| {
-        c.maze.as_ref().and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string())
-    };
     // (MAAL method, base method) -> maze -> the seeds' (MAAL, base) summaries
     type Pairs = BTreeMap<String, Vec<(WindowSummary, WindowSummary)>>;
     let mut by_method: BTreeMap<(String, String), Pairs> = BTreeMap::new();

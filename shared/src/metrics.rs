@@ -372,11 +372,16 @@ pub struct GoalSuccess {
 
 /// Episodes and successes per goal name, the goal-less (`-`) left out.
 fn count_goals(counts: &mut std::collections::BTreeMap<String, (usize, usize)>, goal: &str, success: bool) {
-    if goal != "-" {
-        let c = counts.entry(goal.to_string()).or_insert((0, 0));
-        c.0 += 1;
-        c.1 += success as usize;
+    if goal == "-" {
+        return;
     }
+    // every episode passes here: a goal's name is copied only the first time it is seen
+    if !counts.contains_key(goal) {
+        counts.insert(goal.to_string(), (0, 0));
+    }
+    let c = counts.get_mut(goal).expect("inserted above");
+    c.0 += 1;
+    c.1 += success as usize;
 }
 
 fn goal_successes(counts: &std::collections::BTreeMap<String, (usize, usize)>) -> Vec<GoalSuccess> {

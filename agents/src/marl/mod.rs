@@ -333,7 +333,9 @@ pub(crate) mod testing {
         }
     }
 
-    fn obs(episode: u64, t: u32, i: usize, reward: f64, done: bool) -> Observation {
+    /// Agent `i`'s observation at step `t` of a one-feature game: the reward for `t - 1`, and
+    /// terminated when `done`.
+    pub fn obs(episode: u64, t: u32, i: usize, reward: f64, done: bool) -> Observation {
         let mut o = Observation::empty(i, 2);
         o.header = MessageHeader { episode, step: t, agent: i as u32 };
         o.n_features = 1;

@@ -328,16 +328,7 @@ mod tests {
     /// team's (the mean) they are 0.5 and 0, each plus half agent 1's expected 4/3.
     #[test]
     fn iql_on_own_rewards_fits_each_agents_own_payoff() {
-        use maal_shared::wire::{MessageHeader, FLAG_TERMINATED};
-        let obs = |episode: u64, t: u32, i: usize, reward: f64, done: bool| {
-            let mut o = Observation::empty(i, 2);
-            o.header = MessageHeader { episode, step: t, agent: i as u32 };
-            o.n_features = 1;
-            o.features[0] = 1.0;
-            o.reward = reward;
-            o.flags = if done { FLAG_TERMINATED } else { 0 };
-            o
-        };
+        use super::super::testing::obs;
         for common in [false, true] {
             let mut c = matrix_config(Algorithm::Iql, 0);
             c.marl.common_reward = common;
