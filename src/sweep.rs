@@ -9,8 +9,11 @@
 //! estimator's error is logged. `recognizers = ["lstm", "boltzmann"]` runs each method with each
 //! listed recognizer it takes (a run with another than the method's own is named
 //! `..._<method>_<recognizer>_...` and reported as `<algorithm>+<recognizer>`); without the list,
-//! a `recognizer` under `[base]` is kept, else each method brings its own. Any other
-//! `TrainConfig` field goes under `[base]`.
+//! a `recognizer` under `[base]` is kept, else each method brings its own; so is a
+//! `recognition_in_policy` (the run is then named by its variant, not the shorthand). Any other
+//! `TrainConfig` field goes under `[base]`, except those the grid sets for every run (`method`,
+//! `algorithm`, `beta`, `pi`, `seed`, `maze`, and `episodes` when the top level sets it): they
+//! are refused there by line, since the grid would overwrite them.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -154,6 +157,7 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
     let mut runs = Vec::new();
     for (variant, table) in &variants {
         let what = variant.as_ref().map_or("[base]".to_string(), |v| format!("[variants.{v}] over [base]"));
+        refuse_grid_keys(table, &text, path, variant.as_deref(), f.episodes.is_some())?;
         let base: TrainConfig =
             table.clone().try_into().map_err(|e| anyhow::anyhow!("sweep file {}: {what}: {e}", path.display()))?;
         // a key of another domain is refused as in a config file, named where the file sets it
@@ -183,6 +187,45 @@ pub fn expand(path: &Path) -> Result<Vec<SweepRun>> {
         )?;
     }
     Ok(runs)
+}
+
+/// The fields that the sweep's grid sets for every run, each with the top-level key that sets
+/// it: under `[base]` or a variant they would be overwritten without a word, so they are refused.
+const GRID_KEYS: [(&str, &str); 7] = [
+    ("method", "methods"),
+    ("algorithm", "methods"),
+    ("beta", "betas"),
+    ("pi", "pi"),
+    ("seed", "seeds"),
+    ("maze", "mazes"),
+    ("episodes", "episodes"),
+];
+
+/// An error naming the line where `[base]` or `[variants.NAME]` sets a field of the grid
+/// (`episodes` only when the top level sets it too).
+fn refuse_grid_keys(
+    table: &toml::Table,
+    text: &str,
+    path: &Path,
+    variant: Option<&str>,
+    top_episodes: bool,
+) -> Result<()> {
+    for (key, axis) in GRID_KEYS {
+        if !table.contains_key(key) || (key == "episodes" && !top_episodes) {
+            continue;
+        }
+        let sections = variant.map(|v| format!("variants.{v}")).into_iter().chain(["base".to_string()]);
+        let (section, line) = sections
+            .filter_map(|s| maal_shared::config::key_line(text, &format!("{s}.{key}")).map(|l| (s, l)))
+            .next()
+            .unwrap_or(("base".to_string(), 1));
+        bail!(
+            "{}, line {line}: [{section}] sets `{key}`, which the sweep's grid sets for every run \
+             (the top-level `{axis}`): list it there, or run the value as a sweep of its own",
+            path.display()
+        );
+    }
+    Ok(())
 }
 
 /// The runs of one variant (`base` already holds it), appended to `runs`.
@@ -256,8 +299,15 @@ fn expand_variant(
                         // the domain's discount for the learner, unless the file sets it
                         c.fit_discount(Some(table));
                         c.recognizer = recognizer;
-                        if recognizer != own {
-                            // the shorthand names its own recognizer; this run is another
+                        // a policy input the file chooses itself stays (as in a config file)
+                        let own_input = table.contains_key("recognition_in_policy")
+                            && base.recognition_in_policy != c.recognition_in_policy;
+                        if own_input {
+                            c.recognition_in_policy = base.recognition_in_policy;
+                        }
+                        if recognizer != own || own_input {
+                            // the shorthand names its own recognizer and policy input; this
+                            // run is another
                             c.method = None;
                         }
                         c.beta = beta;

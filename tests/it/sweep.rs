@@ -187,6 +187,26 @@ fn variants_lay_their_fields_over_base_and_are_reported_apart() {
     std::fs::write(&file, "methods = [\"ql\"]\n[variants.x]\nlearner = { alpah = 0.5 }\n").unwrap();
     let e = format!("{:#}", expand(&file).unwrap_err());
     assert!(e.contains("[variants.x] over [base]") && e.contains("alpah"), "{e}");
+    // a field that the grid sets for every run is refused where the file sets it, not dropped
+    std::fs::write(&file, "methods = [\"ql-maal\"]\nbetas = [0.01]\n[variants.x]\n\nbeta = 0.0\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("v.toml, line 5: [variants.x] sets `beta`") && e.contains("`betas`"), "{e}");
+    std::fs::write(&file, "methods = [\"ql\"]\n[base]\nseed = 3\n[variants.x]\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("v.toml, line 3: [base] sets `seed`") && e.contains("`seeds`"), "{e}");
+    std::fs::write(&file, "methods = [\"ql\"]\nepisodes = 10\n[base]\nepisodes = 20\n").unwrap();
+    let e = format!("{:#}", expand(&file).unwrap_err());
+    assert!(e.contains("v.toml, line 4: [base] sets `episodes`"), "{e}");
+    // without a top-level `episodes`, [base] sets them
+    std::fs::write(&file, "methods = [\"ql\"]\n[base]\nepisodes = 20\n").unwrap();
+    assert_eq!(expand(&file).unwrap()[0].config.episodes, 20);
+    // a policy input the variant chooses stays, where the method's shorthand would set its own
+    std::fs::write(&file, "methods = [\"ql-maal\"]\n[variants.norip]\nrecognition_in_policy = false\n[variants.own]\n")
+        .unwrap();
+    let runs = expand(&file).unwrap();
+    let input: Vec<bool> = runs.iter().map(|r| r.config.recognition_in_policy).collect();
+    assert_eq!(input, [false, true]);
+    assert_eq!((runs[0].config.method, runs[1].config.method), (None, Some(Method::QlMaal)));
 }
 
 #[test]
