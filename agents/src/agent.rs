@@ -38,7 +38,7 @@ use crate::policy_cache::PolicyCache;
 use crate::q_learning::QLearning;
 use crate::recognizer::Recognizer;
 use crate::sarsa::Sarsa;
-use crate::tabular::{softmax, QTable};
+use crate::tabular::{epsilon_greedy_row, softmax, QTable};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AgentError {
@@ -66,6 +66,13 @@ pub enum AgentError {
     CheckpointShape { agent: usize, found: String, expected: String },
 }
 
+/// A follower's value under `shared_values`: the goal-blind part at the joint index of `s`
+/// (the state is `joint * (goals + 1) + prediction`) plus the part at `s`.
+#[inline]
+fn shared_value(blind: &QTable, q: &QTable, slots: usize, s: usize, a: usize) -> f64 {
+    blind.get(s / slots, a) + q.get(s, a)
+}
+
 /// The learner of a maze agent (DQN's network lives in [`AgentState::dqn`]).
 #[derive(Debug, Clone, Copy)]
 enum Learner {
@@ -81,6 +88,9 @@ pub struct AgentState {
     /// The next episode this agent expects.
     pub next_episode: u64,
     pub q: QTable,
+    /// The goal-blind part of a follower's values, by joint index (`learner.shared_values`;
+    /// `q` then holds the part by joint index and prediction, and the value is their sum).
+    pub shared: Option<QTable>,
     /// `recognizers[j]`: the model of agent `j`'s goal-conditioned policy (agents with goals).
     pub recognizers: Vec<Option<Recognizer>>,
     pub rng: Rng,
@@ -199,7 +209,8 @@ pub struct MaalAgent {
     /// `softmax(Q(s, .) / tau)` per state for the `observer-model` estimator, updated only
     /// where `Q(s, .)` changed (exactly the same numbers as computing it every step).
     policy: PolicyCache,
-    /// Scratch for a sparse table's softmax (too many states to cache).
+    /// Scratch for a sparse table's softmax (too many states to cache), and for a follower's
+    /// summed values under `shared_values`.
     scratch: Vec<f64>,
 }
 
@@ -278,11 +289,20 @@ impl MaalAgent {
             _ => (Learner::Q(QLearning::from(&config.learner)), None),
         };
         let states = if dqn.is_some() { 0 } else { states };
+        // the sum starts at initial_q: the goal-blind part holds it, the other part 0
+        let shared = (dqn.is_none()
+            && !has_goal
+            && config.recognition_in_policy
+            && leader.is_some()
+            && config.learner.shared_values)
+            .then(|| QTable::filled(joint, n_actions, config.learner.initial_q));
+        let q0 = if shared.is_some() { 0.0 } else { config.learner.initial_q };
         Ok(MaalAgent {
             state: AgentState {
                 id,
                 next_episode: 0,
-                q: QTable::filled(states, n_actions, config.learner.initial_q),
+                q: QTable::filled(states, n_actions, q0),
+                shared,
                 recognizers,
                 rng,
                 dqn,
@@ -707,7 +727,15 @@ impl MaalAgent {
         let action = if done && !(obs.truncated() && matches!(self.learner, Learner::Sarsa(_))) {
             None
         } else {
-            Some(self.state.q.epsilon_greedy(s, epsilon, &mut self.state.rng))
+            Some(match &self.state.shared {
+                None => self.state.q.epsilon_greedy(s, epsilon, &mut self.state.rng),
+                Some(blind) => {
+                    let (q, slots) = (&self.state.q, self.spec.n_goals() + 1);
+                    self.scratch.clear();
+                    self.scratch.extend((0..q.actions()).map(|a| shared_value(blind, q, slots, s, a)));
+                    epsilon_greedy_row(&self.scratch, epsilon, &mut self.state.rng)
+                }
+            })
         };
         if let (Some((s0, a0)), false) = (self.ep.prev, self.frozen()) {
             let step = Transition { s: s0, a: a0, r: r_tilde, next: (!obs.terminated()).then_some((s, action)) };
@@ -743,8 +771,29 @@ impl MaalAgent {
     /// One tabular update (Q-learning or SARSA) for `t`.
     fn learn(&mut self, t: Transition) {
         self.policy.touch(t.s, t.a);
-        let q = &mut self.state.q;
         let alpha = self.ep.alpha;
+        if let Some(blind) = self.state.shared.as_mut() {
+            // the TD error of the sum, half of the step to each part (two active features of
+            // a linear value, each with half the step size)
+            let (q, ng1) = (&mut self.state.q, self.spec.n_goals() + 1);
+            let value = |blind: &QTable, q: &QTable, s: usize, a: usize| shared_value(blind, q, ng1, s, a);
+            let next = match (self.learner, t.next) {
+                (_, None) => 0.0,
+                (Learner::Q(l), Some((s2, _))) => {
+                    l.gamma * (0..q.actions()).map(|a| value(blind, q, s2, a)).fold(f64::NEG_INFINITY, f64::max)
+                }
+                (Learner::Sarsa(l), Some((s2, a2))) => {
+                    l.gamma * value(blind, q, s2, a2.expect("SARSA picks an action on truncation"))
+                }
+                (Learner::Dqn, _) => unreachable!("DQN steps in dqn_step"),
+            };
+            let half = 0.5 * alpha * (t.r + next - value(blind, q, t.s, t.a));
+            let j = t.s / ng1;
+            blind.set(j, t.a, blind.get(j, t.a) + half);
+            q.set(t.s, t.a, q.get(t.s, t.a) + half);
+            return;
+        }
+        let q = &mut self.state.q;
         match self.learner {
             Learner::Q(l) => QLearning { alpha, ..l }.update(q, t.s, t.a, t.r, t.next.map(|(s, _)| s)),
             Learner::Sarsa(l) => {
@@ -1022,6 +1071,7 @@ mod tests {
             initial_q: 0.0,
             backward_replay,
             hindsight,
+            shared_values: false,
             ..Default::default()
         };
         c
@@ -1060,6 +1110,29 @@ mod tests {
             assert_eq!((best(j1 * 3 + 1), best(j0 * 3 + 1)), if hindsight { (1.0, 1.0) } else { (0.0, 0.0) });
             assert_eq!(best(j0 * 3), 0.0, "goal A's slot is untouched");
         }
+    }
+
+    /// Under `shared_values` a follower's value is the goal-blind part plus the part by
+    /// prediction, each TD step moving both by half: the last step's reward 1 (alpha 1, from
+    /// 0) gives 0.5 + 0.5 in the slot it was in (undecided) and 0.5 in every other slot of
+    /// the same joint cells, which the single table leaves at 0.
+    #[test]
+    fn shared_values_split_each_step_between_the_goal_blind_and_the_predicted_parts() {
+        let mut c = replay_config(false, false);
+        c.learner.shared_values = true;
+        let mut f = MaalAgent::new(1, &spec(), &c, None).unwrap();
+        play_episode(&mut f, 1);
+        let (q, blind) = (&f.state().q, f.state().shared.as_ref().expect("a follower with recognition"));
+        let j1 = 1 + 3;
+        let a = (0..2).find(|&a| q.get(j1 * 3 + 2, a) != 0.0).expect("the last step learned");
+        assert_eq!((blind.get(j1, a), q.get(j1 * 3 + 2, a)), (0.5, 0.5));
+        for slot in [0, 1] {
+            assert_eq!(shared_value(blind, q, 3, j1 * 3 + slot, a), 0.5, "slot {slot} shares the goal-blind half");
+        }
+        // the leader and the single table have no goal-blind part
+        assert!(MaalAgent::new(0, &spec(), &c, None).unwrap().state().shared.is_none());
+        c.learner.shared_values = false;
+        assert!(MaalAgent::new(1, &spec(), &c, None).unwrap().state().shared.is_none());
     }
 
     #[test]

@@ -188,25 +188,7 @@ impl QTable {
 
     /// A greedy action, ties broken uniformly at random (no bias toward low action indices).
     pub fn greedy(&self, s: usize, rng: &mut Rng) -> usize {
-        let row = self.row(s);
-        let (mut best, mut ties) = (f64::NEG_INFINITY, 0);
-        for &v in row {
-            if v > best {
-                (best, ties) = (v, 1);
-            } else if v == best {
-                ties += 1;
-            }
-        }
-        let mut pick = if ties > 1 { rng.random_range(0..ties) } else { 0 };
-        for (a, &v) in row.iter().enumerate() {
-            if v == best {
-                if pick == 0 {
-                    return a;
-                }
-                pick -= 1;
-            }
-        }
-        unreachable!("the maximum is in the row")
+        greedy_row(self.row(s), rng)
     }
 
     /// The greedy action without randomness (lowest index on ties), for displays.
@@ -218,12 +200,40 @@ impl QTable {
 
     /// Epsilon-greedy: a uniform action with probability `epsilon`, else greedy.
     pub fn epsilon_greedy(&self, s: usize, epsilon: f64, rng: &mut Rng) -> usize {
-        if rng.random::<f64>() < epsilon {
-            rng.random_range(0..self.actions())
-        } else {
-            self.greedy(s, rng)
+        epsilon_greedy_row(self.row(s), epsilon, rng)
+    }
+}
+
+/// Epsilon-greedy over a row of action values: a uniform action with probability `epsilon`,
+/// else [`greedy_row`].
+pub fn epsilon_greedy_row(row: &[f64], epsilon: f64, rng: &mut Rng) -> usize {
+    if rng.random::<f64>() < epsilon {
+        rng.random_range(0..row.len())
+    } else {
+        greedy_row(row, rng)
+    }
+}
+
+/// A greedy action of `row`, ties broken uniformly at random (no bias toward low indices).
+pub fn greedy_row(row: &[f64], rng: &mut Rng) -> usize {
+    let (mut best, mut ties) = (f64::NEG_INFINITY, 0);
+    for &v in row {
+        if v > best {
+            (best, ties) = (v, 1);
+        } else if v == best {
+            ties += 1;
         }
     }
+    let mut pick = if ties > 1 { rng.random_range(0..ties) } else { 0 };
+    for (a, &v) in row.iter().enumerate() {
+        if v == best {
+            if pick == 0 {
+                return a;
+            }
+            pick -= 1;
+        }
+    }
+    unreachable!("the maximum is in the row")
 }
 
 /// `softmax(values / temperature)` into `out`, numerically stable.

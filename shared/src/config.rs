@@ -407,13 +407,22 @@ pub struct LearnerConfig {
     /// every episode, right or wrong. Tabular learners whose policy sees the prediction only
     /// (under `iql` there is nothing to relabel, and it does nothing).
     pub hindsight: bool,
+    /// A follower whose policy sees its prediction learns its values in two parts: a
+    /// goal-blind table over the joint cells (what `iql`'s follower learns) and a table over
+    /// the joint cells and the prediction; it acts on their sum and each TD step moves both by
+    /// half. What it learns about following the leader then holds under every prediction,
+    /// where separate tables per prediction left a goal that had never succeeded to values
+    /// learned from its failures alone (issue 31; docs/design.md, "The follower's values").
+    /// `false` is one table over joint cells and prediction.
+    pub shared_values: bool,
 }
 
 impl Default for LearnerConfig {
     fn default() -> Self {
         // alpha 0.5 -> 0.05, epsilon over 20% of the run, hindsight: issue 10's ablation
         // (experiments/maze-ablation.toml, experiments/RESULTS.md); the paper's learner was
-        // alpha 0.1 constant and epsilon over half the run
+        // alpha 0.1 constant and epsilon over half the run. Backward replay and shared values:
+        // issue 31's ablation on generated mazes (experiments/mazes-ablation-31.toml)
         LearnerConfig {
             alpha: 0.5,
             alpha_end: Some(0.05),
@@ -422,8 +431,9 @@ impl Default for LearnerConfig {
             epsilon_end: 0.01,
             epsilon_decay_fraction: 0.2,
             initial_q: 1.0,
-            backward_replay: false,
+            backward_replay: true,
             hindsight: true,
+            shared_values: true,
         }
     }
 }

@@ -32,14 +32,17 @@ fn quiet() -> SessionOptions {
 fn learners_reach_the_known_optimum_on_the_tiny_maze() {
     for (method, beta) in [(Method::QlMaal, 0.01), (Method::SarsaMaal, 0.01), (Method::Ql, 0.0), (Method::Iql, 0.0)] {
         let dir = tempfile::tempdir().unwrap();
-        let c = tiny(method, beta, PiMode::ObserverModel, 20_000);
+        let c = TrainConfig { eval_every: 20_000, ..tiny(method, beta, PiMode::ObserverModel, 20_000) };
         let s = train_in_process(&c, dir.path(), &quiet()).unwrap();
         // the last 10% of episodes (epsilon 0.01) behave optimally up to exploration noise
         let w = &s.last_window;
         assert!(w.success_rate > 0.97, "{method:?}: {w:?}");
         // independent learners settle on a convention: the 2.5-step optimum, or the follower
-        // waiting for the leader's first move whatever the goal (3 steps, plus exploration noise)
-        let bound = 3.1;
+        // waiting for the leader's first move whatever the goal (3 steps); greedy, exactly so
+        let greedy = &s.eval.as_ref().expect("evaluated at the end").window;
+        assert!(greedy.success_rate == 1.0 && greedy.mean_steps <= 3.0, "{method:?}: greedy {greedy:?}");
+        // and with exploration (two agents, epsilon 0.01 each, on 3 steps) a little above
+        let bound = 3.2;
         assert!(w.mean_steps < bound, "{method:?}: mean team time {} (optimum 2.5)", w.mean_steps);
         assert!(w.pcr > 0.99, "{method:?}: the follower recognises the goal by the end: {w:?}");
         let (_, trajs) = maal::show::greedy_trajectories(dir.path()).unwrap();
@@ -511,4 +514,31 @@ fn a_generated_maze_is_written_whole_and_trains() {
         assert!(!ok && msg.contains(says), "{flag} {value}: {msg}");
         assert!(!bad.exists(), "{flag} {value} wrote a file");
     }
+}
+
+/// Issue 31: on a generated maze whose two far exits (24 and 26 oracle steps) `ql-maal`
+/// used to miss, the follower's shared values and backward replay (the defaults) reach every
+/// exit in 250k episodes; one table per prediction slot without replay (the learner before)
+/// stays near half the episodes, its far exits almost never reached.
+#[test]
+fn ql_maal_reaches_every_exit_of_a_generated_maze_it_used_to_miss() {
+    let maze = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/mazes/generated/w11-h19-e4.maze");
+    let run = |shared_values: bool, backward_replay: bool| {
+        let mut c = TrainConfig {
+            episodes: 250_000,
+            seed: 0,
+            maze: Some(maze.clone()),
+            ..TrainConfig::for_method(Method::QlMaal)
+        };
+        c.learner.shared_values = shared_values;
+        c.learner.backward_replay = backward_replay;
+        let dir = tempfile::tempdir().unwrap();
+        train_in_process(&c, dir.path(), &quiet()).unwrap().last_window
+    };
+    let now = run(true, true);
+    assert!(now.success_rate > 0.9, "{now:?}");
+    assert!(now.per_goal.iter().all(|g| g.success_rate > 0.8), "every exit: {:?}", now.per_goal);
+    let before = run(false, false);
+    assert!(before.success_rate < 0.7, "{before:?}");
+    assert!(before.per_goal.iter().any(|g| g.success_rate < 0.1), "a far exit missed: {:?}", before.per_goal);
 }
