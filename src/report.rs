@@ -613,9 +613,11 @@ pub fn mazes_table(runs: &[RunData]) -> Option<String> {
     let mut by_method: BTreeMap<(String, String), Pairs> = BTreeMap::new();
     for r in runs.iter().filter(|r| r.config.is_maal()) {
         if let Some(b) = base_of(runs, r) {
+            // a variant's pairs are its own (base_of pairs only within one variant)
+            let tag = r.config.tag.as_ref().map_or(String::new(), |t| format!(" {{{t}}}"));
             let key = (
-                format!("{} beta={} {}", r.config.method_name(), r.config.beta, r.config.pi.name()),
-                b.config.method_name(),
+                format!("{} beta={} {}{tag}", r.config.method_name(), r.config.beta, r.config.pi.name()),
+                format!("{}{tag}", b.config.method_name()),
             );
             by_method.entry(key).or_default().entry(maze_name(&r.config)).or_default().push((tail(r), tail(b)));
         }

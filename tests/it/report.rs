@@ -317,6 +317,27 @@ fn mazes_table_by_hand() {
     assert!(md.contains("over 4 (maze, seed) pairs: mean -0.1250, paired t -1.46 (3)"), "{md}");
     // one maze only: no table
     assert!(mazes_table(&runs[..4]).is_none());
+    // two variants of the same runs: a table each, each pairing only its own runs
+    let tagged: Vec<RunData> = ["x", "y"]
+        .iter()
+        .flat_map(|t| {
+            runs.iter().map(move |r| RunData {
+                dir: r.dir.clone(),
+                config: TrainConfig { tag: Some(t.to_string()), ..r.config.clone() },
+                rows: r.rows.clone(),
+                eval: r.eval.clone(),
+                wall_time_s: r.wall_time_s,
+            })
+        })
+        .collect();
+    let md = mazes_table(&tagged).unwrap();
+    for t in ["x", "y"] {
+        assert!(
+            md.contains(&format!("ql-maal beta=0.01 observer-model {{{t}}} against ql {{{t}}} on 2 mazes")),
+            "{md}"
+        );
+    }
+    assert_eq!(md.matches("| a | 2 |").count(), 2, "2 seeds per variant, not 4: {md}");
 }
 
 /// A run still being written (no summary.json) may end in half a row: the report leaves that
