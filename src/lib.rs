@@ -9,6 +9,7 @@ pub mod bench;
 pub mod bench_heap;
 pub mod bench_nn;
 pub mod bench_raw;
+pub mod bench_scale;
 pub mod cli;
 pub mod eval;
 pub mod joint;

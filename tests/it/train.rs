@@ -542,3 +542,23 @@ fn ql_maal_reaches_every_exit_of_a_generated_maze_it_used_to_miss() {
     assert!(before.success_rate < 0.7, "{before:?}");
     assert!(before.per_goal.iter().any(|g| g.success_rate < 0.1), "a far exit missed: {:?}", before.per_goal);
 }
+
+/// `maal bench scale` times one run per team size on both domains and prints each row's time
+/// per episode against the table's first row (1.00x on that row).
+#[test]
+fn the_scale_bench_prints_a_row_per_team_size() {
+    let o = crate::common::maal(&["bench", "scale", "--episodes", "20"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for k in 1..=7 {
+        assert!(text.contains(&format!("maze, {k} follower(s)")), "{text}");
+    }
+    for n in 2..=8 {
+        assert!(text.contains(&format!("simple-navigation, {n} agents")), "{text}");
+    }
+    let firsts: Vec<&str> =
+        text.lines().filter(|l| l.starts_with("maze, 1 ") || l.starts_with("simple-navigation, 2 ")).collect();
+    assert_eq!(firsts.len(), 2, "{text}");
+    assert!(firsts.iter().all(|l| l.trim_end().ends_with("1.00x")), "{text}");
+    assert!(text.contains("20 maze episodes, 2 Simple Navigation episodes per row"), "{text}");
+}
