@@ -1,6 +1,7 @@
 //! `maal sweep FILE.toml`: methods x betas x P^i modes x seeds x mazes, run in parallel, each in
 //! its own run directory, resumable (finished runs are skipped, interrupted ones resume from
-//! their checkpoint), with one progress bar for the whole sweep. `--status` runs nothing and
+//! their checkpoint), each run under a lock beside its folder ([`RunLock`]), with one progress
+//! bar for the whole sweep. `--status` runs nothing and
 //! prints each run's progress from its folder ([`progress`], [`status_lines`]).
 //!
 //! Expansion: every method runs for every seed and maze. The MAAL methods (`ql-maal`,
@@ -413,6 +414,8 @@ pub fn run(runs: &[SweepRun], opts: &SweepOptions) -> Result<Vec<(String, RunSta
     order.sort_by_key(|&i| runs[i].config.seed);
     let next = AtomicUsize::new(0);
     let errors = Mutex::new(Vec::new());
+    // runs whose lock another live process on this host holds: (name, what holds it)
+    let busy = Mutex::new(Vec::new());
     let finished = AtomicUsize::new(states.iter().filter(|s| **s == RunState::Finished).count());
     std::thread::scope(|scope| {
         for _ in 0..opts.jobs.max(1) {
@@ -423,7 +426,25 @@ pub fn run(runs: &[SweepRun], opts: &SweepOptions) -> Result<Vec<(String, RunSta
                         continue;
                     }
                     let dir = opts.out.join(&r.name);
-                    let resume = states[i] == RunState::Resumable;
+                    let _lock = match RunLock::acquire(&opts.out, &r.name) {
+                        Ok(Ok(lock)) => lock,
+                        Ok(Err(holder)) => {
+                            busy.lock().unwrap_or_else(|p| p.into_inner()).push((r.name.clone(), holder));
+                            continue;
+                        }
+                        Err(e) => {
+                            errors.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{}: {e:#}", r.name));
+                            continue;
+                        }
+                    };
+                    // with the lock, the run's folder as it is now (another sweep may have
+                    // finished or started it since this one looked)
+                    let state = run_state(&dir, &r.config);
+                    if state == RunState::Finished {
+                        finished.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    }
+                    let resume = state == RunState::Resumable;
                     if !resume {
                         let _ = std::fs::remove_dir_all(&dir);
                     }
@@ -438,7 +459,10 @@ pub fn run(runs: &[SweepRun], opts: &SweepOptions) -> Result<Vec<(String, RunSta
                 }
             });
         }
-        while finished.load(Ordering::Relaxed) + errors.lock().map_or(0, |e| e.len()) < runs.len() {
+        let settled = || {
+            finished.load(Ordering::Relaxed) + errors.lock().map_or(0, |e| e.len()) + busy.lock().map_or(0, |b| b.len())
+        };
+        while settled() < runs.len() {
             bar.set_position(progress.load(Ordering::Relaxed).min(total));
             bar.set_message(format!("{}/{} runs", finished.load(Ordering::Relaxed), runs.len()));
             std::thread::sleep(Duration::from_millis(100));
@@ -449,7 +473,95 @@ pub fn run(runs: &[SweepRun], opts: &SweepOptions) -> Result<Vec<(String, RunSta
     if !errors.is_empty() {
         bail!("{} run(s) failed:\n{}", errors.len(), errors.join("\n"));
     }
+    // a run another process held may have finished meanwhile; the others are named
+    let busy: Vec<String> = busy
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner())
+        .into_iter()
+        .filter_map(|(name, holder)| {
+            let r = runs.iter().find(|r| r.name == name).expect("a run of this sweep");
+            (run_state(&opts.out.join(&name), &r.config) != RunState::Finished).then(|| format!("{name}: {holder}"))
+        })
+        .collect();
+    if !busy.is_empty() {
+        bail!(
+            "{} run(s) left to another process that is running them (each run's lock file is \
+             {}/<run>.lock):\n{}\nrun the sweep again once it is done; the other runs are finished",
+            busy.len(),
+            opts.out.display(),
+            busy.join("\n")
+        );
+    }
     Ok(runs.iter().zip(states).map(|(r, s)| (r.name.clone(), s)).collect())
+}
+
+/// A run's lock, `OUT/<run>.lock` beside its folder (a fresh run empties the folder itself),
+/// holding the pid and host of the sweep that runs it; removed when dropped. Two sweeps into
+/// one `--out` then never run the same run at once: the second leaves it to the first. A lock
+/// whose process is gone (the same host, no such pid) or that another host wrote is taken
+/// over: a Slurm task resubmitted on another node resumes its run without a hand to clear it.
+#[derive(Debug)]
+pub struct RunLock {
+    path: PathBuf,
+}
+
+impl RunLock {
+    /// The lock, or (`Err`) what holds it: a live process of this host other than this one.
+    pub fn acquire(out: &Path, name: &str) -> Result<std::result::Result<RunLock, String>> {
+        let path = out.join(format!("{name}.lock"));
+        let me = format!("{} {}", std::process::id(), host_name());
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    use std::io::Write as _;
+                    writeln!(f, "{me}").with_context(|| format!("writing {}", path.display()))?;
+                    return Ok(Ok(RunLock { path }));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let text = std::fs::read_to_string(&path).unwrap_or_default();
+                    let mut w = text.split_whitespace();
+                    let (pid, host) = (w.next().and_then(|p| p.parse::<i32>().ok()), w.next().unwrap_or(""));
+                    let alive = |pid: i32| {
+                        // signal 0 checks that the process exists; EPERM means it does
+                        // SAFETY: kill with signal 0 sends nothing
+                        pid > 0
+                            && (unsafe { libc::kill(pid, 0) } == 0
+                                || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM))
+                    };
+                    match pid {
+                        Some(p) if host == host_name() && p as u32 != std::process::id() && alive(p) => {
+                            return Ok(Err(format!("process {p} on this host holds {}", path.display())));
+                        }
+                        // gone, another host's, or unreadable: take it over
+                        _ => {
+                            let _ = std::fs::remove_file(&path);
+                        }
+                    }
+                }
+                Err(e) => return Err(e).with_context(|| format!("creating the lock {}", path.display())),
+            }
+        }
+        Ok(Err(format!("another process took {} at the same time", path.display())))
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// This machine's host name (empty if it cannot be read).
+fn host_name() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: the buffer is valid for its length; gethostname writes at most that many bytes
+    let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    if ok {
+        String::from_utf8_lossy(&buf[..end]).into_owned()
+    } else {
+        String::new()
+    }
 }
 
 fn run_one(r: &SweepRun, dir: &Path, resume: bool, opts: &SweepOptions, progress: &Arc<AtomicU64>) -> Result<()> {

@@ -419,3 +419,40 @@ fn a_slurm_array_task_runs_exactly_its_run() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("--index 4") && err.contains("has 4 runs (0 to 3)"), "{err}");
 }
+
+/// A run whose lock another live process of this host holds is left to it: the sweep runs
+/// the rest, then names the run and the lock. Once that process is gone, the lock is taken
+/// over and the run made; no lock is left behind.
+#[test]
+fn a_run_locked_by_another_live_process_is_left_to_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("l.toml");
+    std::fs::write(&file, "methods = [\"ql-maal\"]\nseeds = [0, 1]\nepisodes = 50\n").unwrap();
+    let runs = expand(&file).unwrap();
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut holder = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+    let mut host = [0u8; 256];
+    // SAFETY: the buffer is valid for its length
+    assert_eq!(unsafe { libc::gethostname(host.as_mut_ptr().cast(), host.len()) }, 0);
+    let host = String::from_utf8_lossy(&host[..host.iter().position(|&b| b == 0).unwrap()]).into_owned();
+    let lock = out.join(format!("{}.lock", runs[0].name));
+    std::fs::write(&lock, format!("{} {host}\n", holder.id())).unwrap();
+    let e = format!("{:#}", run(&runs, &opts(&out)).unwrap_err());
+    assert!(e.contains("1 run(s) left to another process") && e.contains(&runs[0].name), "{e}");
+    assert!(e.contains(&format!("process {} on this host", holder.id())), "{e}");
+    assert!(out.join(&runs[1].name).join("summary.json").exists(), "the other run ran");
+    assert!(!out.join(&runs[0].name).exists(), "the locked run was not touched");
+    holder.kill().unwrap();
+    holder.wait().unwrap();
+    // its process is gone: the lock is stale, taken over, and removed at the end
+    let states = run(&runs, &opts(&out)).unwrap();
+    assert!(out.join(&runs[0].name).join("summary.json").exists());
+    assert_eq!(states.iter().map(|s| s.1).collect::<Vec<_>>(), vec![RunState::Fresh, RunState::Finished]);
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "lock"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
