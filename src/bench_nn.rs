@@ -267,6 +267,15 @@ fn shared_batch(n: u32) -> Result<(f64, f64)> {
 /// Rounds of each side, interleaved (the machine's speed drifts between runs).
 const ROUNDS: usize = 5;
 
+/// The speed-up of each interleaved round (`theirs[i] / ours[i]`): its smallest, median and
+/// largest, so a reader sees how stable the median is.
+pub fn round_speedups(ours: &[f64], theirs: &[f64]) -> (f64, f64, f64) {
+    let r: Vec<f64> = ours.iter().zip(theirs).map(|(o, t)| t / o).collect();
+    let lo = r.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (lo, median(&r), hi)
+}
+
 /// `maal bench nn`.
 /// The medians over [`ROUNDS`] runs of a timing that gives two figures.
 fn median_pair(mut time: impl FnMut() -> Result<(f64, f64)>) -> Result<(f64, f64)> {
@@ -317,16 +326,33 @@ pub fn bench(updates: u32) -> Result<String> {
     }
     let ours = (median(&ours_dqn), median(&ours_lstm));
     let theirs = torch.map(|_| (median(&their_dqn), median(&their_lstm)));
-    writeln!(out, "{:<58} {:>12} {:>12} {:>12}", "work", "ours", "PyTorch", "speed-up")?;
-    let line = |name: &str, us: f64, them: Option<f64>| {
-        let (t, r) = match them {
-            Some(t) => (format!("{:.1} us", t * 1e6), format!("{:.1}x", t / us)),
-            None => ("skipped".into(), "-".into()),
+    writeln!(out, "{:<58} {:>12} {:>12} {:>12} {:>14}", "work", "ours", "PyTorch", "speed-up", "rounds")?;
+    let line = |name: &str, us: f64, them: Option<f64>, rounds: (&[f64], &[f64])| {
+        let (t, r, spread) = match them {
+            Some(t) => {
+                let (lo, _, hi) = round_speedups(rounds.0, rounds.1);
+                (format!("{:.1} us", t * 1e6), format!("{:.1}x", t / us), format!("{lo:.1}-{hi:.1}x"))
+            }
+            None => ("skipped".into(), "-".into(), "-".into()),
         };
-        format!("{name:<58} {:>12} {t:>12} {r:>12}\n", format!("{:.1} us", us * 1e6))
+        format!("{name:<58} {:>12} {t:>12} {r:>12} {spread:>14}\n", format!("{:.1} us", us * 1e6))
     };
-    out += &line("DQN update: 2x64 MLP, batch 64, Huber, Adam", ours.0, theirs.as_ref().ok().map(|t| t.0));
-    out += &line("LSTM(64) recognizer: 25 steps, batch 32, CE, BPTT, Adam", ours.1, theirs.as_ref().ok().map(|t| t.1));
+    out += &line(
+        "DQN update: 2x64 MLP, batch 64, Huber, Adam",
+        ours.0,
+        theirs.as_ref().ok().map(|t| t.0),
+        (&ours_dqn, &their_dqn),
+    );
+    out += &line(
+        "LSTM(64) recognizer: 25 steps, batch 32, CE, BPTT, Adam",
+        ours.1,
+        theirs.as_ref().ok().map(|t| t.1),
+        (&ours_lstm, &their_lstm),
+    );
+    writeln!(
+        out,
+        "speed-up: the ratio of the medians; rounds: the smallest and largest speed-up of the {ROUNDS} interleaved rounds"
+    )?;
     if let Err(e) = &theirs {
         writeln!(out, "PyTorch skipped: {e}")?;
     }
@@ -353,4 +379,18 @@ pub fn bench(updates: u32) -> Result<String> {
     writeln!(out, "reproduce: maal bench nn --updates {updates}   (MAAL_PYTHON=path/to/python with torch)")
         .context("format")?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_speedups;
+
+    /// Each round's ratio, then their smallest, median and largest.
+    #[test]
+    fn round_speedups_by_hand() {
+        let ours = [1.0, 2.0, 1.0, 4.0, 1.0];
+        let theirs = [7.0, 10.0, 9.0, 24.0, 8.0];
+        // ratios 7, 5, 9, 6, 8
+        assert_eq!(round_speedups(&ours, &theirs), (5.0, 7.0, 9.0));
+    }
 }
