@@ -607,6 +607,8 @@ fn paired_t(d: &[f64]) -> (f64, String) {
 /// and the paired t of the score over every (maze, seed) pair. `None` unless the pairs span
 /// at least two mazes.
 pub fn mazes_table(runs: &[RunData]) -> Option<String> {
+    // the success a maze counts as solved at (issue 31's goal)
+    const SOLVED: f64 = 0.97;
     let tail = |r: &RunData| WindowSummary::of_tail(&r.rows, r.config.summary_window);
     // (MAAL method, base method) -> maze -> the seeds' (MAAL, base) summaries
     type Pairs = BTreeMap<String, Vec<(WindowSummary, WindowSummary)>>;
@@ -631,6 +633,8 @@ pub fn mazes_table(runs: &[RunData]) -> Option<String> {
             mazes.len()
         ));
         let (mut at_least, mut d_score) = (0, Vec::new());
+        // issue 31's goal: success at least 0.97 (each side), PTR and oracle gap below the base's
+        let (mut solved, mut solved_base, mut ptr_better, mut gap_better) = (0, 0, 0, 0);
         for (maze, pairs) in mazes {
             let n = pairs.len() as f64;
             let mean = |f: &dyn Fn(&WindowSummary) -> f64, which: usize| {
@@ -647,6 +651,15 @@ pub fn mazes_table(runs: &[RunData]) -> Option<String> {
             };
             let (sm, sb) = (mean(&|w| w.score, 0), mean(&|w| w.score, 1));
             at_least += (sm >= sb) as usize;
+            solved += (mean(&|w| w.success_rate, 0) >= SOLVED) as usize;
+            solved_base += (mean(&|w| w.success_rate, 1) >= SOLVED) as usize;
+            ptr_better += (mean(&|w| w.ptr, 0) < mean(&|w| w.ptr, 1)) as usize;
+            let mean_gap = |which: usize| {
+                let g: Vec<f64> =
+                    pairs.iter().filter_map(|p| if which == 0 { p.0.oracle_gap } else { p.1.oracle_gap }).collect();
+                (!g.is_empty()).then(|| g.iter().sum::<f64>() / g.len() as f64)
+            };
+            gap_better += matches!((mean_gap(0), mean_gap(1)), (Some(a), Some(b)) if a < b) as usize;
             d_score.extend(pairs.iter().map(|p| p.0.score - p.1.score));
             md.push_str(&format!(
                 "| {maze} | {} | {:.3} | {:.3} | {sm:.4} | {sb:.4} | {} | {} | {:.3} | {:.3} |\n",
@@ -660,11 +673,13 @@ pub fn mazes_table(runs: &[RunData]) -> Option<String> {
             ));
         }
         let (m, t) = paired_t(&d_score);
+        let n = mazes.len();
         md.push_str(&format!(
-            "\n{maal}'s mean score is at least {base}'s on {at_least} of {} mazes ({:.2}); \
-             score difference over {} (maze, seed) pairs: mean {m:+.4}, paired t {t}\n",
-            mazes.len(),
-            at_least as f64 / mazes.len() as f64,
+            "\n{maal}'s mean score is at least {base}'s on {at_least} of {n} mazes ({:.2}); \
+             score difference over {} (maze, seed) pairs: mean {m:+.4}, paired t {t}\n\
+             {maal}'s mean success is at least {SOLVED} on {solved} of {n} mazes ({base}: {solved_base}); \
+             its PTR is below {base}'s on {ptr_better} and its oracle gap on {gap_better} of {n}\n",
+            at_least as f64 / n as f64,
             d_score.len()
         ));
     }

@@ -315,6 +315,8 @@ fn mazes_table_by_hand() {
     // differences +0.1, -0.1, -0.2, -0.3: mean -0.125, sd 0.171, t = -1.46 (3)
     assert!(md.contains("at least ql's on 1 of 2 mazes (0.50)"), "{md}");
     assert!(md.contains("over 4 (maze, seed) pairs: mean -0.1250, paired t -1.46 (3)"), "{md}");
+    // every run succeeds; MAAL's PTR (0.25) is below the base's (0.5) on both mazes, its gap level
+    assert!(md.contains("mean success is at least 0.97 on 2 of 2 mazes (ql: 2); its PTR is below ql's on 2 and its oracle gap on 0 of 2"), "{md}");
     // one maze only: no table
     assert!(mazes_table(&runs[..4]).is_none());
     // two variants of the same runs: a table each, each pairing only its own runs
