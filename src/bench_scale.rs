@@ -2,8 +2,8 @@
 //!
 //! Two tables, each against its smallest row run in the same command:
 //! - the default maze, `ql-maal` (beta 0.01, observer-model) with k = 1..7 followers on the
-//!   follower start: each agent's tabular state is the joint cells, so the tables go sparse
-//!   from k = 2 on and every step touches one entry per agent;
+//!   follower start: each agent's tabular state is the joint cells, so the tables outgrow the
+//!   caches from k = 2 on, go sparse from k = 3 on, and every step touches one entry per agent;
 //! - Simple Navigation with its scripted MAAL agents and 2..8 agents: the particle world's
 //!   contact forces are quadratic in the bodies, and every observer runs one recognizer per
 //!   agent it observes.

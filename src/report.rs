@@ -640,25 +640,18 @@ pub fn mazes_table(runs: &[RunData]) -> Option<String> {
             let mean = |f: &dyn Fn(&WindowSummary) -> f64, which: usize| {
                 pairs.iter().map(|p| f(if which == 0 { &p.0 } else { &p.1 })).sum::<f64>() / n
             };
-            let gap = |which: usize| {
-                let g: Vec<f64> =
-                    pairs.iter().filter_map(|p| if which == 0 { p.0.oracle_gap } else { p.1.oracle_gap }).collect();
-                if g.is_empty() {
-                    "-".to_string()
-                } else {
-                    format!("{:.3}", g.iter().sum::<f64>() / g.len() as f64)
-                }
-            };
-            let (sm, sb) = (mean(&|w| w.score, 0), mean(&|w| w.score, 1));
-            at_least += (sm >= sb) as usize;
-            solved += (mean(&|w| w.success_rate, 0) >= SOLVED) as usize;
-            solved_base += (mean(&|w| w.success_rate, 1) >= SOLVED) as usize;
-            ptr_better += (mean(&|w| w.ptr, 0) < mean(&|w| w.ptr, 1)) as usize;
+            // the mean over the seeds that have one (`None`: none has)
             let mean_gap = |which: usize| {
                 let g: Vec<f64> =
                     pairs.iter().filter_map(|p| if which == 0 { p.0.oracle_gap } else { p.1.oracle_gap }).collect();
                 (!g.is_empty()).then(|| g.iter().sum::<f64>() / g.len() as f64)
             };
+            let gap = |which: usize| mean_gap(which).map_or("-".to_string(), |g| format!("{g:.3}"));
+            let (sm, sb) = (mean(&|w| w.score, 0), mean(&|w| w.score, 1));
+            at_least += (sm >= sb) as usize;
+            solved += (mean(&|w| w.success_rate, 0) >= SOLVED) as usize;
+            solved_base += (mean(&|w| w.success_rate, 1) >= SOLVED) as usize;
+            ptr_better += (mean(&|w| w.ptr, 0) < mean(&|w| w.ptr, 1)) as usize;
             gap_better += matches!((mean_gap(0), mean_gap(1)), (Some(a), Some(b)) if a < b) as usize;
             d_score.extend(pairs.iter().map(|p| p.0.score - p.1.score));
             md.push_str(&format!(

@@ -6,6 +6,12 @@ use maal::sweep::{expand, progress, run, status_lines, RunState, SweepOptions};
 use maal_env_server::session::SessionOptions;
 use maal_shared::config::Method;
 
+/// `text` written to `file`, and the error its expansion gives.
+fn expand_error(file: &Path, text: &str) -> String {
+    std::fs::write(file, text).unwrap();
+    format!("{:#}", expand(file).unwrap_err())
+}
+
 fn opts(out: &Path) -> SweepOptions {
     SweepOptions { out: out.to_path_buf(), jobs: 2, processes: false, quiet: true }
 }
@@ -181,21 +187,16 @@ fn variants_lay_their_fields_over_base_and_are_reported_apart() {
         ]
     );
     assert!(rows.iter().all(|r| r.seeds == 2 && r.greedy.is_some()));
-    std::fs::write(&file, "methods = [\"ql\"]\n[variants.\"a b\"]\nlearner = { alpha = 0.5 }\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql\"]\n[variants.\"a b\"]\nlearner = { alpha = 0.5 }\n");
     assert!(e.contains("variant name \"a b\""), "{e}");
-    std::fs::write(&file, "methods = [\"ql\"]\n[variants.x]\nlearner = { alpah = 0.5 }\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql\"]\n[variants.x]\nlearner = { alpah = 0.5 }\n");
     assert!(e.contains("[variants.x] over [base]") && e.contains("alpah"), "{e}");
     // a field that the grid sets for every run is refused where the file sets it, not dropped
-    std::fs::write(&file, "methods = [\"ql-maal\"]\nbetas = [0.01]\n[variants.x]\n\nbeta = 0.0\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql-maal\"]\nbetas = [0.01]\n[variants.x]\n\nbeta = 0.0\n");
     assert!(e.contains("v.toml, line 5: [variants.x] sets `beta`") && e.contains("`betas`"), "{e}");
-    std::fs::write(&file, "methods = [\"ql\"]\n[base]\nseed = 3\n[variants.x]\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql\"]\n[base]\nseed = 3\n[variants.x]\n");
     assert!(e.contains("v.toml, line 3: [base] sets `seed`") && e.contains("`seeds`"), "{e}");
-    std::fs::write(&file, "methods = [\"ql\"]\nepisodes = 10\n[base]\nepisodes = 20\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql\"]\nepisodes = 10\n[base]\nepisodes = 20\n");
     assert!(e.contains("v.toml, line 4: [base] sets `episodes`"), "{e}");
     // without a top-level `episodes`, [base] sets them
     std::fs::write(&file, "methods = [\"ql\"]\n[base]\nepisodes = 20\n").unwrap();
@@ -213,17 +214,13 @@ fn variants_lay_their_fields_over_base_and_are_reported_apart() {
 fn bad_sweep_files_name_the_line() {
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("bad.toml");
-    std::fs::write(&file, "# a sweep\nmethods = [\"ql\",\n  \"dqn-plus\"]\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "# a sweep\nmethods = [\"ql\",\n  \"dqn-plus\"]\n");
     assert!(e.contains("bad.toml, line 3") && e.contains("unknown method \"dqn-plus\""), "{e}");
-    std::fs::write(&file, "methods = [\"ql-maal\"]\n\nbetas = [0.01, -0.5]\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql-maal\"]\n\nbetas = [0.01, -0.5]\n");
     assert!(e.contains("bad.toml, line 3") && e.contains("beta -0.5"), "{e}");
-    std::fs::write(&file, "methods = [\"ql-maal\"]\npi = [\"psychic\"]\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql-maal\"]\npi = [\"psychic\"]\n");
     assert!(e.contains("line 2") && e.contains("unknown P^i mode"), "{e}");
-    std::fs::write(&file, "methods = [\"ql-maal\"]\nbetaz = [1.0]\n").unwrap();
-    let e = format!("{:#}", expand(&file).unwrap_err());
+    let e = expand_error(&file, "methods = [\"ql-maal\"]\nbetaz = [1.0]\n");
     assert!(e.contains("betaz") && e.contains("line 2"), "{e}");
     // a key of another domain under [base], or under a variant, as a config file refuses it
     std::fs::write(
