@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
-use maal_agents::process::ProcessStats;
+use maal_agents::runtime::process::ProcessStats;
 use maal_env_server::session::{ProcessPeak, RunSummary};
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::{atomic_write, RunDir};

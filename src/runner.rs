@@ -6,14 +6,14 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use maal_agents::actor::Agent;
+use maal_agents::maal::Agent;
 use maal_env_server::session::{run_session, AgentLink, LinkError, RunSummary, SessionOptions};
 use maal_shared::belief::Belief;
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::RunDir;
 use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS};
 
-pub use maal_agents::agent::build_agent;
+pub use maal_agents::domains::maze::build_agent;
 pub use maal_env_server::lfm::load_maze;
 
 /// Every agent in this process.
@@ -116,7 +116,7 @@ pub fn build_link(
         return Ok(Box::new(crate::joint::JointLink::new(trainer)));
     }
     let agents = (0..spec.n_agents())
-        .map(|i| maal_agents::actor::build(i, &spec, config, from))
+        .map(|i| maal_agents::runtime::build(i, &spec, config, from))
         .collect::<Result<Vec<_>, _>>()?;
     Ok(Box::new(InProcessLink { agents }))
 }
@@ -124,7 +124,7 @@ pub fn build_link(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maal_agents::navigation::NavAgent;
+    use maal_agents::domains::navigation::NavAgent;
     use maal_shared::config::EnvKind;
 
     /// The in-process link, and with `settle` the agent processes' order: every agent settles

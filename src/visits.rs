@@ -10,7 +10,7 @@ use std::path::Path;
 use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
 
-use maal_agents::actor::Agent;
+use maal_agents::maal::Agent;
 use maal_env_server::session::{run_session, AgentLink, LinkError, RunSummary, SessionOptions};
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::{atomic_write, RunDir};
@@ -162,7 +162,7 @@ pub fn train_counting_states(
     let spec = env.spec().clone();
     let dir = RunDir::create(out)?;
     let agents = (0..spec.n_agents())
-        .map(|i| maal_agents::actor::build(i, &spec, config, None))
+        .map(|i| maal_agents::runtime::build(i, &spec, config, None))
         .collect::<Result<Vec<_>, _>>()?;
     let n = agents.len();
     let mut link = CountingLink {

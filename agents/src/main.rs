@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 
-use maal_agents::process::{announced_spec, AgentProcess};
+use maal_agents::runtime::process::{announced_spec, AgentProcess};
 use maal_shared::config::TrainConfig;
 use maal_shared::rundir::RunDir;
 use maal_shared::spec::Role;
@@ -68,7 +68,7 @@ fn run(args: &Args) -> Result<()> {
     } else {
         None
     };
-    let agent = maal_agents::actor::build(args.id, &spec, &config, from.map(|e| (&dir, e)))?;
+    let agent = maal_agents::runtime::build(args.id, &spec, &config, from.map(|e| (&dir, e)))?;
     let process =
         AgentProcess::connect(transport, &spec, agent, dir, args.wait, Duration::from_secs(args.connect_timeout))?
             .with_step_timeout(Duration::from_secs_f64(config.step_timeout));

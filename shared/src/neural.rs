@@ -1,6 +1,6 @@
 //! The neural learners' hyperparameters, one struct per learner, each default with where it
 //! comes from (the `[dqn]`, `[ddpg]`, `[td3]` and `[lstm]` tables of a run's config). The
-//! learners themselves are `maal_agents::{dqn, td3, ddpg, lstm_recognizer}`; the values live
+//! learners themselves are `maal_agents::learners::{dqn, td3, ddpg}` and `maal_agents::recognition::lstm`; the values live
 //! here so that a run's `config.toml` holds every number it is a function of.
 //!
 //! Sources: CleanRL's `dqn.py`, `ddpg_continuous_action.py` and `td3_continuous_action.py`

@@ -363,8 +363,8 @@ fn the_config_files_recognizer_is_kept() {
 /// A loss that is not a number stops the agent with an error naming it and the episode.
 #[test]
 fn a_non_finite_loss_names_the_agent_and_the_episode() {
-    use maal_agents::actor::Agent;
-    use maal_agents::navigation::NavAgent;
+    use maal_agents::domains::navigation::NavAgent;
+    use maal_agents::maal::Agent;
     use maal_shared::wire::{ActionData, MessageHeader, Observation};
     let tmp = tempfile::tempdir().unwrap();
     let body = "method = \"dqn\"\n[env]\nkind = \"simple-navigation\"\n\
@@ -400,7 +400,8 @@ fn a_non_finite_loss_names_the_agent_and_the_episode() {
 /// off and only the buffers differ; a resumed run equals the uninterrupted one.
 #[test]
 fn hindsight_stores_each_follower_transition_again_with_the_revealed_target() {
-    use maal_agents::navigation::{NavLearner, NavState};
+    use maal_agents::domains::navigation::NavState;
+    use maal_agents::learners::neural::NeuralLearner;
     let tmp = tempfile::tempdir().unwrap();
     let quiet = SessionOptions { quiet: true, ..Default::default() };
     for (method, section) in [("dqn-maal", "dqn"), ("td3-maal", "td3")] {
@@ -423,15 +424,15 @@ fn hindsight_stores_each_follower_transition_again_with_the_revealed_target() {
             maal_shared::rundir::load_checkpoint(&p).unwrap()
         };
         let len = |s: &NavState| match s.learner.as_ref().unwrap() {
-            NavLearner::Dqn(d) => d.buffer().len(),
-            NavLearner::Td3(t) => t.replay_len(),
+            NeuralLearner::Dqn(d) => d.buffer().len(),
+            NeuralLearner::Td3(t) => t.replay_len(),
         };
         let steps = 4 * 40;
         assert_eq!((len(&state(&off, 0)), len(&state(&on, 0))), (steps, steps), "{method}: the leader");
         for k in [1, 2] {
             assert_eq!((len(&state(&off, k)), len(&state(&on, k))), (steps, 2 * steps), "{method}: follower {k}");
         }
-        if let NavLearner::Dqn(d) = state(&on, 1).learner.unwrap() {
+        if let NeuralLearner::Dqn(d) = state(&on, 1).learner.unwrap() {
             // episode 0's 40 transitions, then the same 40 relabelled with its target
             let goal: usize = read(&on.join("metrics.csv")).lines().nth(1).unwrap().split(',').nth(1).unwrap()[1..]
                 .parse::<usize>()

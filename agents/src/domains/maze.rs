@@ -23,7 +23,6 @@ use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::{Belief, Prediction};
 use maal_shared::config::{PiMode, TrainConfig};
-use maal_shared::legibility::{kl_to_goal, shaped_reward};
 use maal_shared::observers::ObserverWeights;
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, GoalModel};
@@ -31,40 +30,16 @@ use maal_shared::wire::{
     ActionData, MessageHeader, Observation, StepReport, FLAG_TERMINATED, FLAG_TRUNCATED, MAX_AGENTS, MAX_GOALS, NO_GOAL,
 };
 
-use crate::dqn::Dqn;
-use crate::estimators::action_inference_update;
+use crate::learners::dqn::Dqn;
+use crate::learners::policy_cache::PolicyCache;
+use crate::learners::q_learning::QLearning;
+use crate::learners::sarsa::Sarsa;
+use crate::learners::tabular::{epsilon_greedy_row, softmax, QTable};
+use crate::maal::error::{AgentError, BuildError};
+use crate::maal::estimators::action_inference_update;
+use crate::maal::MaalCore;
 use crate::nn::F;
-use crate::policy_cache::PolicyCache;
-use crate::q_learning::QLearning;
-use crate::recognizer::Recognizer;
-use crate::sarsa::Sarsa;
-use crate::tabular::{epsilon_greedy_row, softmax, QTable};
-
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum AgentError {
-    #[error("agent {agent}: observation addressed to agent {addressee}")]
-    WrongAddressee { agent: usize, addressee: usize },
-    #[error("agent {agent}: expected observation for episode {expected_episode} step {expected_step}, got episode {episode} step {step}")]
-    OutOfOrder { agent: usize, expected_episode: u64, expected_step: u32, episode: u64, step: u32 },
-    #[error("agent {agent}: observation of agent {other} has action {action}, outside 0..{n_actions}")]
-    BadAction { agent: usize, other: usize, action: u32, n_actions: usize },
-    #[error("agent {agent}: observation has {got} values, the observation space {expected}")]
-    BadObservation { agent: usize, got: usize, expected: usize },
-    #[error("agent {agent}: centralized mode needs the observers' beliefs before acting at step {step}")]
-    MissingObserverBeliefs { agent: usize, step: u32 },
-    #[error("agent {agent}: expected {expected} observer beliefs, got {got}")]
-    WrongObserverCount { agent: usize, expected: usize, got: usize },
-    #[error("agent {agent}: act called before an observation")]
-    NoObservation { agent: usize },
-    #[error("agent {agent}: {message}")]
-    Unsupported { agent: usize, message: String },
-    #[error("agent {agent}: observer weights: {message}")]
-    Weights { agent: usize, message: String },
-    #[error("agent {agent}, episode {episode}: {message}")]
-    Learner { agent: usize, episode: u64, message: String },
-    #[error("agent {agent}: the checkpoint has {found}, this run {expected}")]
-    CheckpointShape { agent: usize, found: String, expected: String },
-}
+use crate::recognition::counts::Recognizer;
 
 /// A follower's value under `shared_values`: the goal-blind part at the joint index of `s`
 /// (the state is `joint * (goals + 1) + prediction`) plus the part at `s`.
@@ -102,20 +77,10 @@ pub struct AgentState {
 #[derive(Debug, Clone)]
 struct Episode {
     episode: u64,
-    /// The step of the last observation taken.
-    step: u32,
-    observed: bool,
-    acted: bool,
     obs: Seen,
     goal: Option<usize>,
-    /// `beliefs[j]`: `b^j_t`, this agent's belief about agent `j`'s goal.
-    beliefs: [Option<Belief>; MAX_AGENTS],
     /// Decentralized `b^{i|j}` estimates, by observer.
     estimates: [Belief; MAX_AGENTS],
-    /// Centralized `b^{i|j}` as received for the current step.
-    received: Option<Belief>,
-    /// `KL(g^i || b_hat^i_{t-1})`, the first term of the next step's gain (Eq. KLG).
-    prev_kl: Option<f64>,
     /// (state, action) taken at `t - 1`.
     prev: Option<(usize, usize)>,
     /// A greedy evaluation episode (`FLAG_EVAL`): nothing is learned, nothing counted.
@@ -131,7 +96,6 @@ struct Episode {
     /// DQN: the input at `t - 1`, and scratch for the input at `t`.
     prev_input: Vec<F>,
     input: Vec<F>,
-    report: StepReport,
 }
 
 /// One tabular transition `(s, a, r_tilde, s', a')`; `next = None` when `s'` is terminal.
@@ -191,8 +155,8 @@ pub struct MaalAgent {
     spec: EnvSpec,
     config: TrainConfig,
     learner: Learner,
-    weights: Option<ObserverWeights>,
-    observers: Vec<usize>,
+    /// Lockstep, `I^i`'s beliefs, `P^i`, the gain and the report ([`MaalCore`]).
+    core: MaalCore,
     /// The agent whose cell and goal a follower's tabular state includes.
     leader: Option<usize>,
     goal_model: Option<Box<dyn GoalModel + Send>>,
@@ -310,8 +274,7 @@ impl MaalAgent {
             spec: spec.clone(),
             config: config.clone(),
             learner,
-            weights,
-            observers,
+            core: MaalCore::new(id, observers, weights, config.pi, config.beta),
             leader,
             goal_model,
             replays: config.learner.backward_replay
@@ -322,15 +285,9 @@ impl MaalAgent {
             scratch: Vec::new(),
             ep: Episode {
                 episode: 0,
-                step: 0,
-                observed: false,
-                acted: false,
                 obs: Seen::empty(id),
                 goal: None,
-                beliefs: [None; MAX_AGENTS],
                 estimates: [Belief::uniform(n_goals); MAX_AGENTS],
-                received: None,
-                prev_kl: None,
                 prev: None,
                 eval: false,
                 trace: Vec::new(),
@@ -339,7 +296,6 @@ impl MaalAgent {
                 epsilon: config.epsilon(0),
                 prev_input: Vec::new(),
                 input: Vec::new(),
-                report: StepReport::empty(id),
             },
         })
     }
@@ -394,23 +350,23 @@ impl MaalAgent {
 
     /// Whether `act` needs the observers' actual beliefs first (centralized `P^i`).
     pub fn wants_observer_beliefs(&self) -> bool {
-        self.has_goal() && self.config.pi == PiMode::Centralized
+        self.core.wants_observer_beliefs()
     }
 
     /// The agents whose beliefs about this agent make up `P^i`, in the order
     /// [`Self::receive_observer_beliefs`] expects them.
     pub fn observers(&self) -> &[usize] {
-        &self.observers
+        self.core.observers()
     }
 
     /// This agent's current belief `b^j_t` about agent `j`'s goal (the answer to a query).
     pub fn belief_about(&self, j: usize) -> Option<&Belief> {
-        self.ep.beliefs.get(j).and_then(|b| b.as_ref())
+        self.core.belief_about(j)
     }
 
     /// The (episode, step) of the last observation taken, if any.
     pub fn position(&self) -> Option<(u64, u32)> {
-        self.ep.observed.then_some((self.ep.episode, self.ep.step))
+        self.core.position()
     }
 
     pub fn config(&self) -> &TrainConfig {
@@ -422,14 +378,7 @@ impl MaalAgent {
         self.settle();
         let id = self.state.id;
         let h = obs.header;
-        let last = crate::actor::Progress {
-            observed: self.ep.observed,
-            episode: self.ep.episode,
-            step: self.ep.step,
-            done: self.ep.obs.done(),
-            acted: self.ep.acted,
-        };
-        crate::actor::check_observation(id, &self.spec, obs, last, self.state.next_episode)?;
+        self.core.check(&self.spec, obs, self.state.next_episode)?;
         let n = self.spec.n_agents();
         let n_actions = self.spec.n_actions();
         if h.step == 0 {
@@ -455,10 +404,7 @@ impl MaalAgent {
             }
         }
         self.ep.obs = Seen::of(obs);
-        self.ep.step = h.step;
-        self.ep.observed = true;
-        self.ep.acted = false;
-        self.ep.received = None;
+        self.core.observed(obs);
         Ok(())
     }
 
@@ -478,11 +424,11 @@ impl MaalAgent {
             std::mem::swap(&mut rng, &mut self.state.rng);
             self.eval_rng = Some((after, rng));
         }
+        let recognised = (0..n).filter(|&j| self.state.recognizers[j].is_some());
+        self.core.begin_episode(obs.header.episode, recognised, ng);
         for j in 0..n {
-            self.ep.beliefs[j] = self.state.recognizers[j].as_ref().map(|_| Belief::uniform(ng));
             self.ep.estimates[j] = Belief::uniform(ng);
         }
-        self.ep.prev_kl = None;
         self.ep.prev = None;
         self.ep.trace.clear();
         self.ep.alpha = self.config.alpha(self.ep.episode);
@@ -496,7 +442,7 @@ impl MaalAgent {
     fn update_beliefs(&mut self, obs: &Observation) {
         let prev_cells = self.ep.obs.cells;
         for (j, rec) in self.state.recognizers.iter_mut().enumerate() {
-            if let (Some(rec), Some(b)) = (rec.as_mut(), self.ep.beliefs[j].as_mut()) {
+            if let (Some(rec), Some(b)) = (rec.as_mut(), self.core.beliefs[j].as_mut()) {
                 rec.observe(b, prev_cells[j], obs.last_actions[j].discrete as usize);
             }
         }
@@ -531,7 +477,7 @@ impl MaalAgent {
             }
             PiMode::ActionInference => {
                 let model = self.goal_model.as_deref().expect("checked in new");
-                for &j in &self.observers {
+                for &j in self.core.observers() {
                     action_inference_update(
                         &mut self.ep.estimates[j],
                         model,
@@ -565,42 +511,25 @@ impl MaalAgent {
     /// Centralized `P^i`: the observers' actual beliefs about this agent at the current step,
     /// in the order of [`Self::observers`].
     pub fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError> {
-        let id = self.state.id;
-        let w = self.weights.as_ref().ok_or(AgentError::Unsupported {
-            agent: id,
-            message: "only an agent with a private goal has observers".into(),
-        })?;
-        if beliefs.len() != self.observers.len() {
-            return Err(AgentError::WrongObserverCount {
-                agent: id,
-                expected: self.observers.len(),
-                got: beliefs.len(),
-            });
-        }
-        self.ep.received = Some(w.aggregate(beliefs));
-        Ok(())
+        self.core.receive_observer_beliefs(beliefs)
     }
 
-    /// `b_hat^i_t` for the current step (Eq. p).
+    /// `b_hat^i_t` for the current step (Eq. p): the decentralized estimators' here
+    /// (`observer-model` keeps its one estimate in slot 0; `action-inference` one per
+    /// observer, aggregated with their weights).
     fn current_estimate(&self) -> Result<Option<Belief>, AgentError> {
-        let Some(w) = &self.weights else {
-            return Ok(None);
-        };
         if self.ep.goal.is_none() {
             return Ok(None);
         }
-        Ok(Some(match self.config.pi {
-            PiMode::Centralized => self
-                .ep
-                .received
-                .ok_or(AgentError::MissingObserverBeliefs { agent: self.state.id, step: self.ep.step })?,
-            PiMode::ObserverModel => self.ep.estimates[0],
+        self.core.estimate(|| match self.config.pi {
             PiMode::ActionInference => {
+                let observers = self.core.observers();
                 let per: [Belief; MAX_AGENTS] =
-                    std::array::from_fn(|k| self.ep.estimates[self.observers.get(k).copied().unwrap_or(0)]);
-                w.aggregate(&per[..self.observers.len()])
+                    std::array::from_fn(|k| self.ep.estimates[observers.get(k).copied().unwrap_or(0)]);
+                self.core.aggregate(&per[..observers.len()]).expect("an agent with an estimate has weights")
             }
-        }))
+            _ => self.ep.estimates[0],
+        })
     }
 
     /// Mixed-radix index of the joint positions of all agents.
@@ -621,7 +550,7 @@ impl MaalAgent {
             return joint;
         }
         let pred =
-            match self.leader.and_then(|l| self.ep.beliefs[l]).map(|b| b.predict(self.config.undecided_threshold)) {
+            match self.leader.and_then(|l| self.core.beliefs[l]).map(|b| b.predict(self.config.undecided_threshold)) {
                 Some(Prediction::Goal(g)) => g,
                 _ => ng,
             };
@@ -659,7 +588,7 @@ impl MaalAgent {
             return None;
         }
         let ng = self.spec.n_goals();
-        Some(match self.leader.and_then(|l| self.ep.beliefs[l]).map(|b| b.predict(self.config.undecided_threshold)) {
+        Some(match self.leader.and_then(|l| self.core.beliefs[l]).map(|b| b.predict(self.config.undecided_threshold)) {
             Some(Prediction::Goal(g)) => g,
             _ => ng,
         })
@@ -673,7 +602,8 @@ impl MaalAgent {
         let slot = self.goal_slot();
         self.fill_input(&cells, slot);
         let dqn = self.state.dqn.as_mut().expect("a DQN agent");
-        let failed = |e: crate::dqn::DqnError| AgentError::Learner { agent: id, episode, message: e.to_string() };
+        let failed =
+            |e: crate::learners::dqn::DqnError| AgentError::Learner { agent: id, episode, message: e.to_string() };
         if let (Some((_, a0)), false) = (self.ep.prev, self.evaluation || self.ep.eval) {
             dqn.record(&self.ep.prev_input, a0, r_tilde, &self.ep.input, status.terminated(), &mut self.state.rng)
                 .map_err(failed)?;
@@ -696,23 +626,13 @@ impl MaalAgent {
     pub fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
         self.settle();
         let id = self.state.id;
-        if !self.ep.observed || self.ep.acted {
+        if !self.core.ready_to_act() {
             return Err(AgentError::NoObservation { agent: id });
         }
         let estimate = self.current_estimate()?;
-        // Eq. KLG, with the previous step's term kept (the same numbers as legibility_gain)
-        let kl = match (self.ep.goal, &estimate) {
-            (Some(g), Some(b)) => Some(kl_to_goal(b, g)),
-            _ => None,
-        };
-        let klg = match (self.ep.prev_kl, kl) {
-            (Some(prev), Some(now)) => prev - now,
-            _ => 0.0,
-        };
-        self.ep.prev_kl = kl;
         let obs = self.ep.obs;
         let header = obs.header;
-        let r_tilde = if header.step == 0 { 0.0 } else { shaped_reward(obs.reward, self.config.beta, klg) };
+        let (klg, r_tilde) = self.core.gain(self.ep.goal, estimate.as_ref(), obs.reward);
         if matches!(self.learner, Learner::Dqn) {
             if header.step == 0 {
                 self.ep.prev = None;
@@ -839,18 +759,8 @@ impl MaalAgent {
         estimate: Option<Belief>,
         action: Option<usize>,
     ) -> Option<ActionData> {
-        let id = self.state.id;
         let done = obs.done();
-        self.ep.acted = true;
-
-        let r = &mut self.ep.report;
-        r.header = MessageHeader { episode: obs.header.episode, step: obs.header.step, agent: id as u32 };
-        r.shaped_reward = r_tilde;
-        r.legibility_gain = klg;
-        for j in 0..self.spec.n_agents() {
-            r.beliefs[j].set(self.ep.beliefs[j].as_ref());
-        }
-        r.estimate.set(estimate.as_ref());
+        self.core.record(obs.header, r_tilde, klg, estimate, self.spec.n_agents());
         if done {
             if self.ep.eval {
                 // the training generator comes back; the episode does not count
@@ -867,11 +777,11 @@ impl MaalAgent {
 
     /// What the agent believed and estimated at the step it last acted on.
     pub fn report(&self) -> &StepReport {
-        &self.ep.report
+        self.core.report()
     }
 }
 
-impl crate::actor::Agent for MaalAgent {
+impl crate::maal::agent::Agent for MaalAgent {
     fn id(&self) -> usize {
         MaalAgent::id(self)
     }
@@ -915,7 +825,7 @@ impl crate::actor::Agent for MaalAgent {
         MaalAgent::settle(self)
     }
     fn tabular_state(&self) -> Option<usize> {
-        (!matches!(self.learner, Learner::Dqn) && self.ep.observed).then(|| self.encode_state())
+        (!matches!(self.learner, Learner::Dqn) && self.core.position().is_some()).then(|| self.encode_state())
     }
 
     fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
@@ -930,19 +840,6 @@ fn cells_of(obs: &Observation) -> [u32; MAX_AGENTS] {
         *c = v as u32;
     }
     cells
-}
-
-/// Why an agent could not be built or restored.
-#[derive(Debug, thiserror::Error)]
-pub enum BuildError {
-    #[error(transparent)]
-    Agent(#[from] AgentError),
-    #[error(transparent)]
-    Checkpoint(#[from] maal_shared::rundir::RunDirError),
-    #[error("{path}: agent checkpoint is at episode {found}, the run's at {expected}")]
-    Mismatch { path: String, found: u64, expected: u64 },
-    #[error("{path}: the checkpoint has {found}, this run {expected}; it belongs to another configuration")]
-    Shape { path: String, found: String, expected: String },
 }
 
 /// Agent `id` of a run, fresh or from the checkpoint taken after `from.1` episodes in `from.0`.

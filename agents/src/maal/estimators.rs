@@ -4,7 +4,7 @@
 //! - `observer-model`: `i` runs the Bayesian update an observer would run (Eq. update_belief) on
 //!   its own actions, with its own current softmax policy `softmax(Q_i(s, g, .) / tau)` as the
 //!   observer's `pi_hat`. Every observer sees the same actions, so one estimate serves all. It
-//!   needs the agent's Q-table, so it lives in `agent.rs` (with a per-state policy cache).
+//!   needs the agent's Q-table, so it lives in `crate::domains::maze` (with a per-state policy cache).
 //! - `action-inference`: `i` infers what `j` believes from `j`'s moves. It models `j` as
 //!   goal-directed and Boltzmann-rational toward the goal `j` believes in,
 //!   `P(a^j | s^j, g) = softmax(V(s^j, a^j, g) / tau)` with `V` the domain's goal model (minus the
@@ -14,7 +14,7 @@ use maal_shared::belief::Belief;
 use maal_shared::spec::GoalModel;
 use maal_shared::wire::MAX_GOALS;
 
-use crate::tabular::softmax;
+use crate::learners::tabular::softmax;
 
 /// Likelihood of the observed action under each goal, written into `lik[..n_goals]`:
 /// the Boltzmann policy over `values_of(g)` evaluated at `action`.

@@ -30,7 +30,7 @@ use maal_shared::wire::{
     Observation, StepHeader, WireBelief, WireLayout, FLAG_SHUTDOWN, MAX_AGENTS, NO_GOAL,
 };
 
-use crate::actor::Agent;
+use crate::maal::agent::Agent;
 
 const LIVENESS_EVERY: Duration = Duration::from_millis(200);
 

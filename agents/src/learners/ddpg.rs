@@ -1,12 +1,12 @@
 //! DDPG (Lillicrap et al. 2016) as CleanRL's `ddpg_continuous_action.py` has it: a
 //! deterministic `tanh` actor, one critic `Q(o, a)`, Gaussian exploration noise 0.1, soft
 //! targets (tau 0.005), the actor updated every second step. The update is TD3's
-//! ([`crate::td3`]) without its two additions, twin critics and target policy smoothing; the
+//! ([`crate::learners::td3`]) without its two additions, twin critics and target policy smoothing; the
 //! other defaults are the same in both CleanRL files.
 
 use rand::Rng;
 
-use crate::td3::{Td3, Td3Config};
+use crate::learners::td3::{Td3, Td3Config};
 
 /// A DDPG learner for observations of `obs_dim` and actions in `[-1, 1]^act_dim`, with `config`
 /// (start from [`Td3Config::ddpg`]; its twin critics and smoothing are switched off here).
@@ -17,7 +17,7 @@ pub fn ddpg<R: Rng + ?Sized>(obs_dim: usize, act_dim: usize, config: Td3Config, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::td3::tests::{bandit, small};
+    use crate::learners::td3::tests::{bandit, small};
     use rand::SeedableRng;
 
     #[test]

@@ -4,10 +4,10 @@
 //! A Q update changes one entry of one row. When the row's maximum is the same afterwards, the
 //! other actions' `exp((q - max) / tau)` are the same numbers as before, so only the changed
 //! entries are recomputed; the sum is then taken again in action order. The probabilities are
-//! therefore bit for bit those of [`crate::tabular::softmax`] on the current row (tested below),
+//! therefore bit for bit those of [`crate::learners::tabular::softmax`] on the current row (tested below),
 //! at about one `exp` per update instead of one per action.
 
-use crate::tabular::QTable;
+use crate::learners::tabular::QTable;
 
 /// Every action of a state needs its `exp` (never computed, or the maximum moved).
 const ALL: u64 = u64::MAX;
@@ -103,7 +103,7 @@ impl PolicyCache {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tabular::softmax;
+    use crate::learners::tabular::softmax;
     use maal_shared::seeding::agent_rng;
     use rand::Rng as _;
 

@@ -12,7 +12,7 @@
 //! Epsilon falls over episodes, or over environment steps as CleanRL's does
 //! (`exploration_steps`). Truncation is not
 //! terminal: the target bootstraps unless the episode terminated. The MAAL agents that drive
-//! it are `crate::navigation` (Simple Navigation) and `crate::agent` (the maze).
+//! it are `crate::domains::navigation` (Simple Navigation) and `crate::domains::maze`.
 
 use ndarray::{Array2, Axis};
 use rand::Rng;

@@ -1,7 +1,7 @@
 //! The one agent of Gymnasium's `cartpole` and `pendulum` (env-server's `domains::control`):
 //! a neural learner on the environment's reward and nothing else (one agent, no goals, so no
 //! recognition, no `P^i`, no legibility term). It exists to prove the learners that the MAAL
-//! agents drive ([`crate::dqn`], [`crate::td3`], [`crate::ddpg`]) on tasks with published
+//! agents drive ([`crate::learners::dqn`], [`crate::learners::td3`], [`crate::learners::ddpg`]) on tasks with published
 //! results, through the same runtime (the lockstep, checkpoints, resume, greedy evaluation)
 //! as every other run (docs/control.md).
 //!
@@ -22,12 +22,12 @@ use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
 use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport};
 
-use crate::actor::{check_observation, load_agent_checkpoint, Agent, Progress};
-use crate::agent::{AgentError, BuildError};
-use crate::dqn::{argmax, Dqn};
-use crate::navigation::NavLearner;
+use crate::learners::dqn::{argmax, Dqn};
+use crate::learners::neural::NeuralLearner;
+use crate::learners::td3::Td3;
+use crate::maal::agent::{check_observation, load_agent_checkpoint, Agent, Progress};
+use crate::maal::error::{AgentError, BuildError};
 use crate::nn::F;
-use crate::td3::Td3;
 
 /// What survives episodes: the generator and the learner (networks, optimiser moments, replay
 /// buffer), so that a resume continues bit for bit.
@@ -36,7 +36,7 @@ pub struct ControlState {
     pub id: usize,
     pub next_episode: u64,
     pub rng: Rng,
-    pub learner: NavLearner,
+    pub learner: NeuralLearner,
 }
 
 pub struct ControlAgent {
@@ -60,14 +60,19 @@ impl ControlAgent {
         let mut rng = agent_rng(config.seed, id);
         let (learner, bounds) = match (config.algorithm, &me.action) {
             (Algorithm::Dqn, Space::Discrete { n }) => {
-                (NavLearner::Dqn(Box::new(Dqn::new(obs_dim, *n, config.dqn.clone(), &mut rng))), (0.0, 0.0))
+                (NeuralLearner::Dqn(Box::new(Dqn::new(obs_dim, *n, config.dqn.clone(), &mut rng))), (0.0, 0.0))
             }
             (Algorithm::Ddpg, Space::Box { low, high, shape }) => (
-                NavLearner::Td3(Box::new(crate::ddpg::ddpg(obs_dim, *shape, config.ddpg.clone(), &mut rng))),
+                NeuralLearner::Td3(Box::new(crate::learners::ddpg::ddpg(
+                    obs_dim,
+                    *shape,
+                    config.ddpg.clone(),
+                    &mut rng,
+                ))),
                 (*low, *high),
             ),
             (Algorithm::Td3, Space::Box { low, high, shape }) => {
-                (NavLearner::Td3(Box::new(Td3::new(obs_dim, *shape, config.td3.clone(), &mut rng))), (*low, *high))
+                (NeuralLearner::Td3(Box::new(Td3::new(obs_dim, *shape, config.td3.clone(), &mut rng))), (*low, *high))
             }
             (a, space) => {
                 return Err(unsupported(format!(
@@ -161,8 +166,10 @@ impl Agent for ControlAgent {
         if let (Some((x0, a0)), false) = (self.prev.take(), eval) {
             let terminated = self.obs.terminated();
             match &mut self.state.learner {
-                NavLearner::Dqn(d) => d.record(&x0, a0[0] as usize, r, x, terminated, rng).map_err(|e| e.to_string()),
-                NavLearner::Td3(t) => t.record(&x0, &a0, r, x, terminated, rng).map_err(|e| e.to_string()),
+                NeuralLearner::Dqn(d) => {
+                    d.record(&x0, a0[0] as usize, r, x, terminated, rng).map_err(|e| e.to_string())
+                }
+                NeuralLearner::Td3(t) => t.record(&x0, &a0, r, x, terminated, rng).map_err(|e| e.to_string()),
             }
             .map_err(failed)?;
         }
@@ -176,7 +183,7 @@ impl Agent for ControlAgent {
             return Ok(None);
         }
         let (taken, action) = match &self.state.learner {
-            NavLearner::Dqn(d) => {
+            NeuralLearner::Dqn(d) => {
                 let a = if eval {
                     argmax(&d.q_values(x).map_err(|e| failed(e.to_string()))?)
                 } else {
@@ -185,7 +192,7 @@ impl Agent for ControlAgent {
                 };
                 (vec![a as F], ActionData::discrete(a))
             }
-            NavLearner::Td3(t) => {
+            NeuralLearner::Td3(t) => {
                 let a = if eval { t.policy(x) } else { t.act(x, rng) }.map_err(|e| failed(e.to_string()))?;
                 let u: Vec<F> = a.iter().map(|&v| self.to_box(v)).collect();
                 (a, ActionData::continuous(&u))

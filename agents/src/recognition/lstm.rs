@@ -6,7 +6,7 @@
 //! **Input.** The paper feeds observer `k`'s observation with agent `j`'s action. We feed the
 //! part of `o^k` that concerns `j`, re-expressed around `j` and taken from the observation at
 //! which `j` acted: for every landmark `g`, a few numbers of `j`'s move relative to it (the
-//! caller's choice; Simple Navigation's are in `crate::navigation`). These are numbers `k` has;
+//! caller's choice; Simple Navigation's are in `crate::domains::navigation`). These are numbers `k` has;
 //! and `j` can compute the same numbers from its own observation, which is what the
 //! `observer-model` estimate needs: `j` trains its own copy of the recognizer on its own
 //! moves and revealed target, and reads its estimate `b^{j|k}` off that copy. The belief at

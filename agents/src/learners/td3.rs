@@ -1,7 +1,7 @@
 //! TD3 (Fujimoto et al. 2018) for one agent with continuous actions in `[-1, 1]^d`,
 //! CleanRL-style (`td3_continuous_action.py`): twin critics, target policy smoothing (noise 0.2
 //! clipped at 0.5), the actor and the targets updated every second step. DDPG
-//! ([`crate::ddpg`]) is this learner with one critic and no target smoothing, which is how
+//! ([`crate::learners::ddpg`]) is this learner with one critic and no target smoothing, which is how
 //! CleanRL's `ddpg_continuous_action.py` differs from its TD3.
 //!
 //! The hyperparameters are [`Td3Config`] (`maal_shared::neural`, the `[td3]` and `[ddpg]`
@@ -9,7 +9,7 @@
 //! for both networks, gamma 0.99, tau 0.005, batch 256, exploration noise 0.1, learning from
 //! step 25,000, policy frequency 2), with three departures said there (a buffer of 100,000, an
 //! update every 4 steps, 64-64 networks). The actor ends in `tanh`; how an action in
-//! `[-1, 1]^2` becomes MPE's five numbers is the agent's business (`crate::navigation`).
+//! `[-1, 1]^2` becomes MPE's five numbers is the agent's business (`crate::domains::navigation`).
 
 use ndarray::{s, Array2};
 use rand::Rng;

@@ -4,7 +4,7 @@
 
 use maal_shared::config::LearnerConfig;
 
-use crate::tabular::QTable;
+use crate::learners::tabular::QTable;
 
 /// Hyperparameters of SARSA.
 #[derive(Debug, Clone, Copy, PartialEq)]

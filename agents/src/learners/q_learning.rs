@@ -3,7 +3,7 @@
 
 use maal_shared::config::LearnerConfig;
 
-use crate::tabular::QTable;
+use crate::learners::tabular::QTable;
 
 /// Hyperparameters of Q-learning.
 #[derive(Debug, Clone, Copy, PartialEq)]

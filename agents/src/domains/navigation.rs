@@ -62,103 +62,20 @@ use maal_shared::particle::{self as mpe, continuous_action_of, continuous_contro
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
-use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport, MAX_AGENTS, MAX_GOALS, NO_GOAL};
+use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS, MAX_GOALS, NO_GOAL};
 
-use crate::actor::Agent;
-use crate::agent::{AgentError, BuildError};
-use crate::dqn::{argmax, Dqn};
-use crate::lstm_recognizer::{LstmRecognizer, Track};
+use crate::learners::dqn::{argmax, Dqn};
+use crate::learners::neural::NeuralLearner;
+use crate::learners::td3::Td3;
+use crate::maal::agent::Agent;
+use crate::maal::error::{AgentError, BuildError};
+use crate::maal::MaalCore;
 use crate::nn::F;
-use crate::td3::Td3;
+use crate::recognition::boltzmann::{BoltzmannRecognizer, LikelihoodTable};
+use crate::recognition::lstm::{LstmRecognizer, Track};
 
 /// Numbers per landmark and step in the LSTM recognizer's input (see `NavAgent::lstm_input`).
 const LSTM_FEATURES: usize = 4;
-
-/// The goal-directed Boltzmann model of a particle agent.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BoltzmannRecognizer {
-    pub kappa: f64,
-    pub continuous: bool,
-}
-
-fn cos_angle(u: [f64; 2], d: [f64; 2]) -> f64 {
-    let (nu, nd) = ((u[0] * u[0] + u[1] * u[1]).sqrt(), (d[0] * d[0] + d[1] * d[1]).sqrt());
-    if nu == 0.0 || nd == 0.0 {
-        0.0
-    } else {
-        (u[0] * d[0] + u[1] * d[1]) / (nu * nd)
-    }
-}
-
-impl BoltzmannRecognizer {
-    /// `exp(kappa * cos(u, d))`; `exp(kappa * 0)` is exactly 1, so the no-op needs no `exp`.
-    fn score(&self, u: [f64; 2], d: [f64; 2]) -> f64 {
-        if u == [0.0, 0.0] && self.kappa.is_finite() {
-            1.0
-        } else {
-            (self.kappa * cos_angle(u, d)).exp()
-        }
-    }
-
-    /// `p(u | from, g)` for every goal `g` at `directions[g] = l_g - p` into `out`.
-    pub fn likelihoods(&self, u: [f64; 2], directions: &[[f64; 2]], out: &mut [f64]) {
-        match (0..mpe::N_DISCRETE).find(|&a| discrete_control(a) == Some(u)) {
-            // a discrete control: its term is one of the table's
-            Some(a) => self.table(directions).likelihoods(a, out),
-            None => {
-                for (l, d) in out.iter_mut().zip(directions) {
-                    *l = if self.continuous {
-                        self.score(u, *d)
-                    } else {
-                        let z: f64 =
-                            (0..mpe::N_DISCRETE).map(|b| self.score(discrete_control(b).expect("0..5"), *d)).sum();
-                        self.score(u, *d) / z
-                    };
-                }
-            }
-        }
-    }
-
-    /// Every discrete control's terms at `directions`, computed once for all of them (a
-    /// legible choice weighs each control against the same directions).
-    pub fn table(&self, directions: &[[f64; 2]]) -> LikelihoodTable {
-        let mut t = LikelihoodTable { continuous: self.continuous, n: directions.len(), ..Default::default() };
-        for (g, d) in directions.iter().enumerate() {
-            let mut z = 0.0;
-            for a in 0..mpe::N_DISCRETE {
-                t.terms[g][a] = self.score(discrete_control(a).expect("0..5"), *d);
-                z += t.terms[g][a];
-            }
-            t.z[g] = z;
-        }
-        t
-    }
-}
-
-/// The Boltzmann terms of every discrete control at one position, per goal.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct LikelihoodTable {
-    continuous: bool,
-    n: usize,
-    terms: [[f64; mpe::N_DISCRETE]; MAX_GOALS],
-    z: [f64; MAX_GOALS],
-}
-
-impl LikelihoodTable {
-    /// `p(discrete_control(a) | from, g)` for every goal, as [`BoltzmannRecognizer::likelihoods`]
-    /// computes it (the same numbers).
-    pub fn likelihoods(&self, a: usize, out: &mut [f64]) {
-        for (g, l) in out.iter_mut().enumerate().take(self.n) {
-            *l = if !self.continuous {
-                self.terms[g][a] / self.z[g]
-            } else if a == 0 {
-                1.0
-            } else {
-                self.terms[g][a]
-            };
-        }
-    }
-}
 
 /// The unit control an action carries on the wire, `None` before the first step.
 fn control_of(a: &ActionData) -> Option<[f64; 2]> {
@@ -169,36 +86,6 @@ fn control_of(a: &ActionData) -> Option<[f64; 2]> {
     }
 }
 
-/// A neural agent's learner (DDPG is [`Td3`] with DDPG's config).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum NavLearner {
-    Dqn(Box<Dqn>),
-    Td3(Box<Td3>),
-}
-
-impl NavLearner {
-    /// The networks' shapes by name (`q 40-120-84-5`), to refuse a checkpoint of another shape.
-    pub fn shape(&self) -> String {
-        match self {
-            NavLearner::Dqn(d) => format!("network q {}", d.q.shape_name()),
-            NavLearner::Td3(t) => format!(
-                "networks actor {}, critics {} x {}",
-                t.actor.shape_name(),
-                t.critics.len(),
-                t.critics[0].shape_name()
-            ),
-        }
-    }
-
-    /// The learner's update count and its last loss, for progress lines.
-    pub fn progress(&self) -> (u64, Option<f64>) {
-        match self {
-            NavLearner::Dqn(d) => (d.updates, d.last_loss),
-            NavLearner::Td3(t) => (t.updates, t.last_loss),
-        }
-    }
-}
-
 /// What survives episodes: the generator and, for a neural agent, its learner (networks,
 /// optimiser moments, replay buffer), so that a resume continues bit for bit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -206,7 +93,7 @@ pub struct NavState {
     pub id: usize,
     pub next_episode: u64,
     pub rng: Rng,
-    pub learner: Option<NavLearner>,
+    pub learner: Option<NeuralLearner>,
     /// `lstm[j]`: the LSTM recognizer of agent `j`'s target (`recognizer = "lstm"`).
     pub lstm: Vec<Option<LstmRecognizer>>,
     /// `observer-model` with the LSTM: this agent's own copy of its observers' recognizer.
@@ -216,7 +103,7 @@ pub struct NavState {
 impl NavState {
     /// The learner's and the recognizers' network shapes, to refuse a checkpoint of another.
     pub fn shape(&self) -> String {
-        let mut parts = vec![self.learner.as_ref().map_or("no learner".to_string(), NavLearner::shape)];
+        let mut parts = vec![self.learner.as_ref().map_or("no learner".to_string(), NeuralLearner::shape)];
         for (j, r) in self.lstm.iter().enumerate() {
             if let Some(r) = r {
                 parts.push(format!("recognizer of agent {j}: {}", r.shape()));
@@ -267,15 +154,10 @@ pub struct NavAgent {
     n_obstacles: usize,
     /// The agents this one recognises, and where each sits in its observation.
     targets: Vec<(usize, usize)>,
-    observers: Vec<usize>,
-    weights: Option<ObserverWeights>,
+    /// Lockstep, `I^i`'s beliefs, `P^i`, the gain and the report ([`MaalCore`]).
+    core: MaalCore,
     // the current episode
-    episode: u64,
-    step: u32,
-    observed: bool,
-    acted: bool,
     obs: Observation,
-    beliefs: [Option<Belief>; MAX_AGENTS],
     /// `observer-model`: the agent's own run of its observers' recognizer.
     self_model: Belief,
     /// The Boltzmann terms at this agent's own position, computed by the legible choice at
@@ -287,9 +169,6 @@ pub struct NavAgent {
     target_tables: [Option<((u64, u32), LikelihoodTable)>; MAX_AGENTS],
     /// How many recognition updates used a table of `target_tables`.
     prefetch_hits: u64,
-    received: Option<Belief>,
-    prev_estimate: Option<Belief>,
-    report: StepReport,
     /// The policy input and action of `t - 1` (neural agents).
     prev: Option<(Vec<F>, Taken)>,
     /// Scratch for the policy input of `t`.
@@ -335,12 +214,15 @@ impl NavAgent {
             }
             Algorithm::Dqn => {
                 let n_actions = spec.agents[id].action.n();
-                Some(NavLearner::Dqn(Box::new(Dqn::new(input_dim, n_actions, config.dqn.clone(), &mut rng))))
+                Some(NeuralLearner::Dqn(Box::new(Dqn::new(input_dim, n_actions, config.dqn.clone(), &mut rng))))
             }
-            Algorithm::Ddpg => {
-                Some(NavLearner::Td3(Box::new(crate::ddpg::ddpg(input_dim, 2, config.ddpg.clone(), &mut rng))))
-            }
-            Algorithm::Td3 => Some(NavLearner::Td3(Box::new(Td3::new(input_dim, 2, config.td3.clone(), &mut rng)))),
+            Algorithm::Ddpg => Some(NeuralLearner::Td3(Box::new(crate::learners::ddpg::ddpg(
+                input_dim,
+                2,
+                config.ddpg.clone(),
+                &mut rng,
+            )))),
+            Algorithm::Td3 => Some(NeuralLearner::Td3(Box::new(Td3::new(input_dim, 2, config.td3.clone(), &mut rng)))),
             Algorithm::Scripted => None,
             a => return Err(unsupported(&format!("{} is a tabular learner (the maze's)", a.name()))),
         };
@@ -372,21 +254,12 @@ impl NavAgent {
             n_landmarks: n_goals,
             n_obstacles: config.env.obstacles,
             targets,
-            observers,
-            weights,
-            episode: 0,
-            step: 0,
-            observed: false,
-            acted: false,
+            core: MaalCore::new(id, observers, weights, config.pi, config.beta),
             obs: Observation::empty(id, spec.n_agents()),
-            beliefs: [None; MAX_AGENTS],
             self_model: Belief::uniform(n_goals),
             own_table: None,
             target_tables: [None; MAX_AGENTS],
             prefetch_hits: 0,
-            received: None,
-            prev_estimate: None,
-            report: StepReport::empty(id),
             prev: None,
             input: Vec::with_capacity(input_dim),
             tracks: vec![None; spec.n_agents()],
@@ -403,7 +276,7 @@ impl NavAgent {
     ) -> Result<Self, BuildError> {
         let mut a = NavAgent::new(id, spec, config)?;
         if let Some((dir, episodes)) = from {
-            a.state = crate::actor::load_agent_checkpoint(dir, episodes, id, a.state.shape(), |s: &NavState| {
+            a.state = crate::maal::agent::load_agent_checkpoint(dir, episodes, id, a.state.shape(), |s: &NavState| {
                 (s.id, s.next_episode, s.shape())
             })?;
         }
@@ -499,22 +372,15 @@ impl NavAgent {
             return Some(g);
         }
         let (t, _) = *self.targets.first()?;
-        match self.beliefs[t]?.predict(self.config.undecided_threshold) {
+        match self.core.beliefs[t]?.predict(self.config.undecided_threshold) {
             Prediction::Goal(g) => Some(g),
             Prediction::Undecided => None,
         }
     }
 
+    /// `b_hat^i_t` (Eq. p): decentralized, the agent's own run of its observers' recognizer.
     fn current_estimate(&self) -> Result<Option<Belief>, AgentError> {
-        if self.observers.is_empty() {
-            return Ok(None);
-        }
-        Ok(Some(match self.config.pi {
-            PiMode::Centralized => {
-                self.received.ok_or(AgentError::MissingObserverBeliefs { agent: self.state.id, step: self.step })?
-            }
-            _ => self.self_model,
-        }))
+        self.core.estimate(|| self.self_model)
     }
 
     /// The neural policy's input `[o^i, goal part]` into `self.input` (see the module docs).
@@ -526,7 +392,7 @@ impl NavAgent {
         if self.spec.has_private_goal(id) || self.config.recognition_in_policy {
             let start = self.input.len();
             self.input.resize(start + ng, 0.0);
-            let belief = self.targets.first().and_then(|&(t, _)| self.beliefs[t]);
+            let belief = self.targets.first().and_then(|&(t, _)| self.core.beliefs[t]);
             match (self.obs.own_goal(), self.config.policy_input, belief) {
                 (None, PolicyInput::Belief, Some(b)) => {
                     for g in 0..ng {
@@ -579,10 +445,10 @@ impl NavAgent {
                 });
             }
             match (&mut *learner, a0) {
-                (NavLearner::Dqn(d), Taken::Discrete(a)) => {
+                (NeuralLearner::Dqn(d), Taken::Discrete(a)) => {
                     d.record(&x0, a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
                 }
-                (NavLearner::Td3(t), Taken::Continuous(a)) => {
+                (NeuralLearner::Td3(t), Taken::Continuous(a)) => {
                     t.record(&x0, &a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
                 }
                 _ => unreachable!("an agent keeps its learner"),
@@ -596,7 +462,7 @@ impl NavAgent {
             return Ok(None);
         }
         let (taken, action) = match learner {
-            NavLearner::Dqn(d) => {
+            NeuralLearner::Dqn(d) => {
                 let a = if eval {
                     argmax(&d.q_values(&self.input).map_err(|e| failed(e.to_string()))?)
                 } else {
@@ -605,7 +471,7 @@ impl NavAgent {
                 };
                 (Taken::Discrete(a), ActionData::discrete(a))
             }
-            NavLearner::Td3(t) => {
+            NeuralLearner::Td3(t) => {
                 let a = if eval { t.policy(&self.input) } else { t.act(&self.input, rng) }
                     .map_err(|e| failed(e.to_string()))?;
                 let f = [a[0], a[1]];
@@ -648,10 +514,10 @@ impl NavAgent {
                 let klg = step.estimate.map_or(0.0, |b| legibility_gain(step.prev_estimate.as_ref(), &b, g));
                 let r = shaped_reward(step.reward, self.config.beta, klg);
                 match (&mut *learner, &step.taken) {
-                    (NavLearner::Dqn(d), Taken::Discrete(a)) => {
+                    (NeuralLearner::Dqn(d), Taken::Discrete(a)) => {
                         d.remember(x0, *a, r, x1, step.terminated).map_err(|e| failed(e.to_string()))?
                     }
-                    (NavLearner::Td3(d), Taken::Continuous(a)) => {
+                    (NeuralLearner::Td3(d), Taken::Continuous(a)) => {
                         d.remember(x0, a, r, x1, step.terminated).map_err(|e| failed(e.to_string()))?
                     }
                     _ => unreachable!("an agent keeps its learner"),
@@ -678,7 +544,7 @@ impl NavAgent {
             return Some(Self::landmark(&self.obs, g));
         }
         let (t, _) = *self.targets.first()?;
-        let b = self.beliefs[t]?;
+        let b = self.core.beliefs[t]?;
         let mut p = [0.0; 2];
         for g in 0..self.n_landmarks {
             let l = Self::landmark(&self.obs, g);
@@ -740,25 +606,15 @@ impl Agent for NavAgent {
     fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
         let id = self.state.id;
         let h = obs.header;
-        let last = crate::actor::Progress {
-            observed: self.observed,
-            episode: self.episode,
-            step: self.step,
-            done: self.obs.done(),
-            acted: self.acted,
-        };
-        crate::actor::check_observation(id, &self.spec, obs, last, self.state.next_episode)?;
+        self.core.check(&self.spec, obs, self.state.next_episode)?;
         let ng = self.n_landmarks;
         if h.step == 0 {
-            self.episode = h.episode;
-            self.beliefs = [None; MAX_AGENTS];
+            self.core.begin_episode(h.episode, self.targets.iter().map(|&(t, _)| t), ng);
             for &(t, _) in &self.targets {
-                self.beliefs[t] = Some(Belief::uniform(ng));
                 self.tracks[t] = self.state.lstm[t].as_ref().map(LstmRecognizer::begin);
             }
             self.self_track = self.state.self_lstm.as_ref().map(LstmRecognizer::begin);
             self.self_model = Belief::uniform(ng);
-            self.prev_estimate = None;
         } else {
             let prev = self.obs;
             for &(t, slot) in &self.targets {
@@ -776,17 +632,17 @@ impl Agent for NavAgent {
                         self.tracks[t].as_mut().expect("checked"),
                     );
                     let b = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
-                    self.beliefs[t] = Some(b);
+                    self.core.beliefs[t] = Some(b);
                     continue;
                 }
-                let mut b = self.beliefs[t].expect("set at step 0");
+                let mut b = self.core.beliefs[t].expect("set at step 0");
                 // the terms `settle` computed at this position while the step was out
                 if self.update_at(&mut b, u, &prev, from, self.target_tables[t]) {
                     self.prefetch_hits += 1;
                 }
-                self.beliefs[t] = Some(b);
+                self.core.beliefs[t] = Some(b);
             }
-            if !self.observers.is_empty() && self.config.pi == PiMode::ObserverModel {
+            if self.core.estimates() && self.config.pi == PiMode::ObserverModel {
                 if let Some(u) = control_of(&obs.last_actions[id]) {
                     let vel = [Self::value(&prev, 0), Self::value(&prev, 1)];
                     let x = self.lstm_input(&prev, [0.0, 0.0], vel, u);
@@ -824,73 +680,47 @@ impl Agent for NavAgent {
             }
         }
         self.obs = *obs;
-        self.step = h.step;
-        self.observed = true;
-        self.acted = false;
-        self.received = None;
+        self.core.observed(obs);
         Ok(())
     }
 
     fn wants_observer_beliefs(&self) -> bool {
-        !self.observers.is_empty() && self.config.pi == PiMode::Centralized
+        self.core.wants_observer_beliefs()
     }
 
     fn observers(&self) -> &[usize] {
-        &self.observers
+        self.core.observers()
     }
 
     fn belief_about(&self, j: usize) -> Option<&Belief> {
-        self.beliefs.get(j).and_then(|b| b.as_ref())
+        self.core.belief_about(j)
     }
 
     fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError> {
-        let id = self.state.id;
-        let w = self.weights.as_ref().ok_or(AgentError::Unsupported { agent: id, message: "no observers".into() })?;
-        if beliefs.len() != self.observers.len() {
-            return Err(AgentError::WrongObserverCount {
-                agent: id,
-                expected: self.observers.len(),
-                got: beliefs.len(),
-            });
-        }
-        self.received = Some(w.aggregate(beliefs));
-        Ok(())
+        self.core.receive_observer_beliefs(beliefs)
     }
 
     fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
         let id = self.state.id;
-        if !self.observed || self.acted {
+        if !self.core.ready_to_act() {
             return Err(AgentError::NoObservation { agent: id });
         }
         let estimate = self.current_estimate()?;
         let goal = self.own_goal();
-        let klg = match (goal, &estimate) {
-            (Some(g), Some(b)) => legibility_gain(self.prev_estimate.as_ref(), b, g),
-            _ => 0.0,
-        };
+        let (klg, r_tilde) = self.core.gain(goal, estimate.as_ref(), self.obs.reward);
         let h = self.obs.header;
-        let r_tilde = if h.step == 0 { 0.0 } else { shaped_reward(self.obs.reward, self.config.beta, klg) };
         let done = self.obs.done();
         if h.step == 0 {
             self.prev = None;
             self.hindsight.steps.clear();
         }
         let neural = if self.state.learner.is_some() {
-            Some(self.learn_and_act(goal, r_tilde, (self.prev_estimate, estimate))?)
+            Some(self.learn_and_act(goal, r_tilde, (self.core.prev_estimate(), estimate))?)
         } else {
             None
         };
         let action = (!done && neural.is_none()).then(|| self.choose(goal, estimate.as_ref()));
-        self.prev_estimate = estimate;
-        self.acted = true;
-        let r = &mut self.report;
-        r.header = MessageHeader { episode: h.episode, step: h.step, agent: id as u32 };
-        r.shaped_reward = r_tilde;
-        r.legibility_gain = klg;
-        for j in 0..self.spec.n_agents() {
-            r.beliefs[j].set(self.beliefs[j].as_ref());
-        }
-        r.estimate.set(estimate.as_ref());
+        self.core.record(h, r_tilde, klg, estimate, self.spec.n_agents());
         if done {
             if !self.obs.is_eval() {
                 self.state.next_episode = h.episode + 1;
@@ -909,11 +739,11 @@ impl Agent for NavAgent {
     }
 
     fn report(&self) -> &StepReport {
-        &self.report
+        self.core.report()
     }
 
     fn position(&self) -> Option<(u64, u32)> {
-        self.observed.then_some((self.episode, self.step))
+        self.core.position()
     }
 
     fn config(&self) -> &TrainConfig {
@@ -924,7 +754,7 @@ impl Agent for NavAgent {
     /// observation, which the next one's recognition needs (a discrete-action target's control
     /// then picks a column). Skipping it changes nothing: `observe` computes what is missing.
     fn settle(&mut self) {
-        if !self.observed || !self.acted || self.obs.done() {
+        if !self.core.has_acted() || self.obs.done() {
             return;
         }
         let key = (self.obs.header.episode, self.obs.header.step);
@@ -950,7 +780,7 @@ impl Agent for NavAgent {
     }
 
     fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
-        self.state.learner.as_ref().map(NavLearner::progress)
+        self.state.learner.as_ref().map(NeuralLearner::progress)
     }
 }
 
@@ -995,7 +825,7 @@ pub fn path_length(p: [f64; 2], q: [f64; 2], discs: &[([f64; 2], f64)]) -> f64 {
     straight + extra
 }
 
-fn lstm_failed(agent: usize, episode: u64, e: crate::lstm_recognizer::LstmError) -> AgentError {
+fn lstm_failed(agent: usize, episode: u64, e: crate::recognition::lstm::LstmError) -> AgentError {
     AgentError::Learner { agent, episode, message: e.to_string() }
 }
 

@@ -2,17 +2,17 @@
 //! agent, whatever its domain and learner. One step `t`: `observe` (plan recognition and the
 //! decentralized `P^i` estimates), in centralized mode `receive_observer_beliefs` (answered
 //! from the observers' `belief_about`), then `act` (shaped reward, learning, the action) and
-//! `report`. [`build`] is the one place an agent is made from a run's config.
+//! `report`. `crate::runtime::build` is the one place an agent is made from a run's config.
 
 use std::path::Path;
 
 use maal_shared::belief::Belief;
-use maal_shared::config::{EnvKind, TrainConfig};
+use maal_shared::config::TrainConfig;
 use maal_shared::rundir::{RunDir, RunDirError};
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, Observation, StepReport};
 
-use crate::agent::{AgentError, BuildError};
+use crate::maal::error::{AgentError, BuildError};
 
 pub trait Agent: Send {
     fn id(&self) -> usize;
@@ -163,33 +163,4 @@ pub fn load_agent_checkpoint<S: serde::de::DeserializeOwned>(
         return Err(BuildError::Shape { path: path.display().to_string(), found, expected: shape });
     }
     Ok(state)
-}
-
-/// Agent `id` of a run on `spec`, fresh or from the checkpoint taken after `from.1` episodes.
-pub fn build(
-    id: usize,
-    spec: &EnvSpec,
-    config: &TrainConfig,
-    from: Option<(&RunDir, u64)>,
-) -> Result<Box<dyn Agent>, BuildError> {
-    Ok(match config.env.kind {
-        EnvKind::Maze => {
-            // the maze's distances come with the spec the env-server announces
-            let table = spec.goal_values.clone().ok_or_else(|| {
-                BuildError::Agent(AgentError::Unsupported {
-                    agent: id,
-                    message: "the maze's spec carries no goal table".into(),
-                })
-            })?;
-            Box::new(crate::agent::build_agent(id, spec, Box::new(table), config, from)?)
-        }
-        EnvKind::SimpleNavigation => Box::new(crate::navigation::NavAgent::build(id, spec, config, from)?),
-        EnvKind::Cartpole | EnvKind::Pendulum => Box::new(crate::control::ControlAgent::build(id, spec, config, from)?),
-        EnvKind::SimpleSpread => {
-            return Err(BuildError::Agent(AgentError::Unsupported {
-                agent: id,
-                message: "simple-spread runs the centralized baselines only (crate::marl)".into(),
-            }))
-        }
-    })
 }

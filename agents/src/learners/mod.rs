@@ -1,0 +1,16 @@
+//! The single-agent learners that MAAL trains on the shaped reward (paper §4: "any
+//! single-agent learner"), one file each, each its hyperparameters and its update and nothing
+//! else: tabular Q-learning ([`q_learning`]) and SARSA ([`sarsa`]) over a [`tabular`] Q-table
+//! (with [`policy_cache`], the observer-model's softmax of it kept up to date), and the neural
+//! [`dqn`], [`ddpg`] and [`td3`] ([`neural`] holds whichever one an agent drives). They know no
+//! goals, beliefs or domains; the learners are proven alone on Gymnasium's CartPole and Pendulum
+//! (`crate::domains::control`).
+
+pub mod ddpg;
+pub mod dqn;
+pub mod neural;
+pub mod policy_cache;
+pub mod q_learning;
+pub mod sarsa;
+pub mod tabular;
+pub mod td3;
