@@ -20,13 +20,14 @@ use maal_shared::config::{Algorithm, TrainConfig};
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
-use maal_shared::wire::{ActionData, MessageHeader, Observation, StepReport};
+use maal_shared::wire::{ActionData, Observation, StepReport};
 
-use crate::learners::dqn::{argmax, Dqn};
-use crate::learners::neural::NeuralLearner;
+use crate::learners::dqn::Dqn;
+use crate::learners::neural::{NeuralLearner, Taken};
 use crate::learners::td3::Td3;
-use crate::maal::agent::{check_observation, load_agent_checkpoint, Agent, Progress};
+use crate::maal::agent::{load_agent_checkpoint, Agent};
 use crate::maal::error::{AgentError, BuildError};
+use crate::maal::MaalCore;
 use crate::nn::F;
 
 /// What survives episodes: the generator and the learner (networks, optimiser moments, replay
@@ -45,11 +46,12 @@ pub struct ControlAgent {
     config: TrainConfig,
     /// The action box `[low, high]` (continuous actions).
     bounds: (F, F),
-    progress: Progress,
+    /// The lockstep and the report ([`MaalCore`] with no observers and no goals: no `P^i`, no
+    /// legibility term).
+    core: MaalCore,
     obs: Observation,
     /// The input and the learner's action (in `[-1, 1]^d` for DDPG/TD3) of `t - 1`.
-    prev: Option<(Vec<F>, Vec<F>)>,
-    report: StepReport,
+    prev: Option<(Vec<F>, Taken)>,
 }
 
 impl ControlAgent {
@@ -88,10 +90,9 @@ impl ControlAgent {
             spec: spec.clone(),
             config: config.clone(),
             bounds,
-            progress: Progress::default(),
+            core: MaalCore::new(id, Vec::new(), None, config.pi, 0.0),
             obs: Observation::empty(id, spec.n_agents()),
             prev: None,
-            report: StepReport::empty(id),
         })
     }
 
@@ -125,38 +126,36 @@ impl Agent for ControlAgent {
     }
 
     fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
-        check_observation(self.state.id, &self.spec, obs, self.progress, self.state.next_episode)?;
-        let h = obs.header;
-        if h.step == 0 {
+        self.core.check(&self.spec, obs, self.state.next_episode)?;
+        if obs.header.step == 0 {
             self.prev = None;
         }
         self.obs = *obs;
-        self.progress = Progress { observed: true, episode: h.episode, step: h.step, done: obs.done(), acted: false };
+        self.core.observed(obs);
         Ok(())
     }
 
     fn wants_observer_beliefs(&self) -> bool {
-        false
+        self.core.wants_observer_beliefs()
     }
 
     fn observers(&self) -> &[usize] {
-        &[]
+        self.core.observers()
     }
 
-    fn belief_about(&self, _j: usize) -> Option<&maal_shared::belief::Belief> {
-        None
+    fn belief_about(&self, j: usize) -> Option<&maal_shared::belief::Belief> {
+        self.core.belief_about(j)
     }
 
-    fn receive_observer_beliefs(&mut self, _beliefs: &[maal_shared::belief::Belief]) -> Result<(), AgentError> {
-        Err(AgentError::Unsupported { agent: self.state.id, message: "a control domain has no observers".into() })
+    fn receive_observer_beliefs(&mut self, beliefs: &[maal_shared::belief::Belief]) -> Result<(), AgentError> {
+        self.core.receive_observer_beliefs(beliefs)
     }
 
     fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
         let id = self.state.id;
-        if !self.progress.observed || self.progress.acted {
+        if !self.core.ready_to_act() {
             return Err(AgentError::NoObservation { agent: id });
         }
-        self.progress.acted = true;
         let h = self.obs.header;
         let (eval, done) = (self.obs.is_eval(), self.obs.done());
         let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
@@ -164,39 +163,20 @@ impl Agent for ControlAgent {
         let r = if h.step == 0 { 0.0 } else { self.obs.reward };
         let rng = &mut self.state.rng;
         if let (Some((x0, a0)), false) = (self.prev.take(), eval) {
-            let terminated = self.obs.terminated();
-            match &mut self.state.learner {
-                NeuralLearner::Dqn(d) => {
-                    d.record(&x0, a0[0] as usize, r, x, terminated, rng).map_err(|e| e.to_string())
-                }
-                NeuralLearner::Td3(t) => t.record(&x0, &a0, r, x, terminated, rng).map_err(|e| e.to_string()),
-            }
-            .map_err(failed)?;
+            self.state.learner.record(&x0, &a0, r, x, self.obs.terminated(), rng).map_err(failed)?;
         }
-        let r_report = &mut self.report;
-        r_report.header = MessageHeader { episode: h.episode, step: h.step, agent: id as u32 };
-        r_report.shaped_reward = r;
+        // the environment's reward, unshaped
+        self.core.record(h, r, 0.0, None, self.spec.n_agents());
         if done {
             if !eval {
                 self.state.next_episode = h.episode + 1;
             }
             return Ok(None);
         }
-        let (taken, action) = match &self.state.learner {
-            NeuralLearner::Dqn(d) => {
-                let a = if eval {
-                    argmax(&d.q_values(x).map_err(|e| failed(e.to_string()))?)
-                } else {
-                    let eps = d.config.epsilon_at(h.episode, self.config.episodes, d.steps);
-                    d.act(x, eps, rng).map_err(|e| failed(e.to_string()))?
-                };
-                (vec![a as F], ActionData::discrete(a))
-            }
-            NeuralLearner::Td3(t) => {
-                let a = if eval { t.policy(x) } else { t.act(x, rng) }.map_err(|e| failed(e.to_string()))?;
-                let u: Vec<F> = a.iter().map(|&v| self.to_box(v)).collect();
-                (a, ActionData::continuous(&u))
-            }
+        let taken = self.state.learner.act(x, eval, h.episode, self.config.episodes, rng).map_err(failed)?;
+        let action = match &taken {
+            Taken::Discrete(a) => ActionData::discrete(*a),
+            Taken::Continuous(a) => ActionData::continuous(&a.iter().map(|&v| self.to_box(v)).collect::<Vec<F>>()),
         };
         if !eval {
             self.prev = Some((x.to_vec(), taken));
@@ -205,11 +185,11 @@ impl Agent for ControlAgent {
     }
 
     fn report(&self) -> &StepReport {
-        &self.report
+        self.core.report()
     }
 
     fn position(&self) -> Option<(u64, u32)> {
-        self.progress.observed.then_some((self.progress.episode, self.progress.step))
+        self.core.position()
     }
 
     fn config(&self) -> &TrainConfig {

@@ -64,8 +64,8 @@ use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
 use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS, MAX_GOALS, NO_GOAL};
 
-use crate::learners::dqn::{argmax, Dqn};
-use crate::learners::neural::NeuralLearner;
+use crate::learners::dqn::Dqn;
+use crate::learners::neural::{NeuralLearner, Taken};
 use crate::learners::td3::Td3;
 use crate::maal::agent::Agent;
 use crate::maal::error::{AgentError, BuildError};
@@ -114,13 +114,6 @@ impl NavState {
         }
         parts.join("; ")
     }
-}
-
-/// The action taken at `t - 1`, kept with its input to record the transition at `t`.
-#[derive(Debug, Clone)]
-enum Taken {
-    Discrete(usize),
-    Continuous([F; 2]),
 }
 
 /// One transition of a training episode, kept for hindsight relabelling: the action, the
@@ -444,15 +437,7 @@ impl NavAgent {
                     estimate: estimates.1,
                 });
             }
-            match (&mut *learner, a0) {
-                (NeuralLearner::Dqn(d), Taken::Discrete(a)) => {
-                    d.record(&x0, a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
-                }
-                (NeuralLearner::Td3(t), Taken::Continuous(a)) => {
-                    t.record(&x0, &a, r_tilde, &self.input, terminated, rng).map_err(|e| failed(e.to_string()))?;
-                }
-                _ => unreachable!("an agent keeps its learner"),
-            }
+            learner.record(&x0, &a0, r_tilde, &self.input, terminated, rng).map_err(failed)?;
             spare = x0;
         }
         if done {
@@ -461,22 +446,10 @@ impl NavAgent {
             }
             return Ok(None);
         }
-        let (taken, action) = match learner {
-            NeuralLearner::Dqn(d) => {
-                let a = if eval {
-                    argmax(&d.q_values(&self.input).map_err(|e| failed(e.to_string()))?)
-                } else {
-                    let eps = d.config.epsilon_at(h.episode, self.config.episodes, d.steps);
-                    d.act(&self.input, eps, rng).map_err(|e| failed(e.to_string()))?
-                };
-                (Taken::Discrete(a), ActionData::discrete(a))
-            }
-            NeuralLearner::Td3(t) => {
-                let a = if eval { t.policy(&self.input) } else { t.act(&self.input, rng) }
-                    .map_err(|e| failed(e.to_string()))?;
-                let f = [a[0], a[1]];
-                (Taken::Continuous(f), ActionData::continuous(&continuous_action_of([f[0] as f64, f[1] as f64])))
-            }
+        let taken = learner.act(&self.input, eval, h.episode, self.config.episodes, rng).map_err(failed)?;
+        let action = match &taken {
+            Taken::Discrete(a) => ActionData::discrete(*a),
+            Taken::Continuous(f) => ActionData::continuous(&continuous_action_of([f[0] as f64, f[1] as f64])),
         };
         if !eval {
             spare.clear();
@@ -513,15 +486,7 @@ impl NavAgent {
                 let (x0, x1) = (&hs.inputs[t * n..(t + 1) * n], &hs.inputs[(t + 1) * n..(t + 2) * n]);
                 let klg = step.estimate.map_or(0.0, |b| legibility_gain(step.prev_estimate.as_ref(), &b, g));
                 let r = shaped_reward(step.reward, self.config.beta, klg);
-                match (&mut *learner, &step.taken) {
-                    (NeuralLearner::Dqn(d), Taken::Discrete(a)) => {
-                        d.remember(x0, *a, r, x1, step.terminated).map_err(|e| failed(e.to_string()))?
-                    }
-                    (NeuralLearner::Td3(d), Taken::Continuous(a)) => {
-                        d.remember(x0, a, r, x1, step.terminated).map_err(|e| failed(e.to_string()))?
-                    }
-                    _ => unreachable!("an agent keeps its learner"),
-                }
+                learner.remember(x0, &step.taken, r, x1, step.terminated).map_err(failed)?;
             }
         }
         hs.steps.clear();
