@@ -11,50 +11,71 @@
 //! as CleanRL's `action_scale` and `action_bias` do (Pendulum: `[-2, 2]`). In a greedy
 //! evaluation episode (`FLAG_EVAL`) nothing is recorded and no random number is drawn: DQN's
 //! argmax, the actor's `mu(o)`.
-
-use std::path::Path;
+//!
+//! The agent is the generic MAAL agent ([`crate::maal::domain`]) over [`Control`], a domain
+//! with no goals and no observers: the whole domain is this file's `Domain` implementation.
 
 use serde::{Deserialize, Serialize};
 
 use maal_shared::config::{Algorithm, TrainConfig};
-use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
-use maal_shared::seeding::{agent_rng, Rng};
+use maal_shared::rundir::RunDir;
+use maal_shared::seeding::agent_rng;
 use maal_shared::spec::{EnvSpec, Space};
-use maal_shared::wire::{ActionData, Observation, StepReport};
+use maal_shared::wire::{ActionData, Observation};
 
 use crate::learners::dqn::Dqn;
 use crate::learners::neural::{NeuralLearner, Taken};
 use crate::learners::td3::Td3;
-use crate::maal::agent::{load_agent_checkpoint, Agent};
+use crate::maal::domain::{Domain, DomainAgent, DomainState};
 use crate::maal::error::{AgentError, BuildError};
 use crate::maal::MaalCore;
 use crate::nn::F;
 
 /// What survives episodes: the generator and the learner (networks, optimiser moments, replay
-/// buffer), so that a resume continues bit for bit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ControlState {
-    pub id: usize,
-    pub next_episode: u64,
-    pub rng: Rng,
-    pub learner: NeuralLearner,
-}
+/// buffer); the domain keeps nothing.
+pub type ControlState = DomainState<()>;
 
-pub struct ControlAgent {
-    state: ControlState,
-    spec: EnvSpec,
-    config: TrainConfig,
+/// The CartPole/Pendulum agent: the generic MAAL agent over [`Control`].
+pub type ControlAgent = DomainAgent<Control>;
+
+/// What a control task's observations and actions mean: the observation is the learner's input
+/// as it is; an action is DQN's index or the actor's output on the action box.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct Control {
     /// The action box `[low, high]` (continuous actions).
     bounds: (F, F),
-    /// The lockstep and the report ([`MaalCore`] with no observers and no goals: no `P^i`, no
-    /// legibility term).
-    core: MaalCore,
-    obs: Observation,
-    /// The input and the learner's action (in `[-1, 1]^d` for DDPG/TD3) of `t - 1`.
-    prev: Option<(Vec<F>, Taken)>,
 }
 
-impl ControlAgent {
+impl Control {
+    /// The learner's action in `[-1, 1]` mapped onto the action box (CleanRL's
+    /// `action * action_scale + action_bias`).
+    fn onto_box(&self, a: F) -> F {
+        let (low, high) = self.bounds;
+        a * (high - low) / 2.0 + (high + low) / 2.0
+    }
+}
+
+impl Domain for Control {
+    type State = ();
+
+    fn goal(&self, _core: &MaalCore, _obs: &Observation) -> Option<usize> {
+        None
+    }
+
+    fn input(&self, _core: &MaalCore, obs: &Observation, _goal: Option<usize>, x: &mut Vec<F>) {
+        x.clear();
+        x.extend_from_slice(obs.values());
+    }
+
+    fn action(&self, taken: &Taken) -> ActionData {
+        match taken {
+            Taken::Discrete(a) => ActionData::discrete(*a),
+            Taken::Continuous(a) => ActionData::continuous(&a.iter().map(|&v| self.onto_box(v)).collect::<Vec<F>>()),
+        }
+    }
+}
+
+impl DomainAgent<Control> {
     pub fn new(id: usize, spec: &EnvSpec, config: &TrainConfig) -> Result<Self, AgentError> {
         let unsupported = |message: String| AgentError::Unsupported { agent: id, message };
         let me = spec.agents.get(id).ok_or_else(|| unsupported(format!("{} has one agent", spec.domain)))?;
@@ -85,15 +106,10 @@ impl ControlAgent {
                 )))
             }
         };
-        Ok(ControlAgent {
-            state: ControlState { id, next_episode: 0, rng, learner },
-            spec: spec.clone(),
-            config: config.clone(),
-            bounds,
-            core: MaalCore::new(id, Vec::new(), None, config.pi, 0.0),
-            obs: Observation::empty(id, spec.n_agents()),
-            prev: None,
-        })
+        let state = ControlState { id, next_episode: 0, rng, learner: Some(learner), domain: () };
+        // no observers and no goals: no P^i and no legibility term, the reward unshaped
+        let core = MaalCore::new(id, Vec::new(), None, config.pi, 0.0);
+        Ok(DomainAgent::from_parts(Control { bounds }, state, core, spec, config))
     }
 
     /// Agent `id`, fresh or from the checkpoint taken after `from.1` episodes.
@@ -103,108 +119,6 @@ impl ControlAgent {
         config: &TrainConfig,
         from: Option<(&RunDir, u64)>,
     ) -> Result<Self, BuildError> {
-        let mut a = ControlAgent::new(id, spec, config)?;
-        if let Some((dir, episodes)) = from {
-            a.state = load_agent_checkpoint(dir, episodes, id, a.state.learner.shape(), |s: &ControlState| {
-                (s.id, s.next_episode, s.learner.shape())
-            })?;
-        }
-        Ok(a)
-    }
-
-    /// The learner's action in `[-1, 1]` mapped onto the action box (CleanRL's
-    /// `action * action_scale + action_bias`).
-    fn to_box(&self, a: F) -> F {
-        let (low, high) = self.bounds;
-        a * (high - low) / 2.0 + (high + low) / 2.0
-    }
-}
-
-impl Agent for ControlAgent {
-    fn id(&self) -> usize {
-        self.state.id
-    }
-
-    fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
-        self.core.check(&self.spec, obs, self.state.next_episode)?;
-        if obs.header.step == 0 {
-            self.prev = None;
-        }
-        self.obs = *obs;
-        self.core.observed(obs);
-        Ok(())
-    }
-
-    fn wants_observer_beliefs(&self) -> bool {
-        self.core.wants_observer_beliefs()
-    }
-
-    fn observers(&self) -> &[usize] {
-        self.core.observers()
-    }
-
-    fn belief_about(&self, j: usize) -> Option<&maal_shared::belief::Belief> {
-        self.core.belief_about(j)
-    }
-
-    fn receive_observer_beliefs(&mut self, beliefs: &[maal_shared::belief::Belief]) -> Result<(), AgentError> {
-        self.core.receive_observer_beliefs(beliefs)
-    }
-
-    fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
-        let id = self.state.id;
-        if !self.core.ready_to_act() {
-            return Err(AgentError::NoObservation { agent: id });
-        }
-        let h = self.obs.header;
-        let (eval, done) = (self.obs.is_eval(), self.obs.done());
-        let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
-        let x = self.obs.values();
-        let r = if h.step == 0 { 0.0 } else { self.obs.reward };
-        let rng = &mut self.state.rng;
-        if let (Some((x0, a0)), false) = (self.prev.take(), eval) {
-            self.state.learner.record(&x0, &a0, r, x, self.obs.terminated(), rng).map_err(failed)?;
-        }
-        // the environment's reward, unshaped
-        self.core.record(h, r, 0.0, None, self.spec.n_agents());
-        if done {
-            if !eval {
-                self.state.next_episode = h.episode + 1;
-            }
-            return Ok(None);
-        }
-        let taken = self.state.learner.act(x, eval, h.episode, self.config.episodes, rng).map_err(failed)?;
-        let action = match &taken {
-            Taken::Discrete(a) => ActionData::discrete(*a),
-            Taken::Continuous(a) => ActionData::continuous(&a.iter().map(|&v| self.to_box(v)).collect::<Vec<F>>()),
-        };
-        if !eval {
-            self.prev = Some((x.to_vec(), taken));
-        }
-        Ok(Some(action))
-    }
-
-    fn report(&self) -> &StepReport {
-        self.core.report()
-    }
-
-    fn position(&self) -> Option<(u64, u32)> {
-        self.core.position()
-    }
-
-    fn config(&self) -> &TrainConfig {
-        &self.config
-    }
-
-    fn has_private_goal(&self) -> bool {
-        false
-    }
-
-    fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError> {
-        save_checkpoint(path, &self.state)
-    }
-
-    fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
-        Some(self.state.learner.progress())
+        ControlAgent::new(id, spec, config)?.resumed(from)
     }
 }

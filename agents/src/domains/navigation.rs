@@ -50,24 +50,22 @@
 //! count towards the agent's next training episode. A training run therefore plays the same
 //! training episodes with evaluation on or off.
 
-use std::path::Path;
-
 use serde::{Deserialize, Serialize};
 
 use maal_shared::belief::{Belief, Prediction};
 use maal_shared::config::{Algorithm, PiMode, PolicyInput, RecognizerKind, TrainConfig};
-use maal_shared::legibility::{legibility_gain, shaped_reward};
+use maal_shared::legibility::legibility_gain;
 use maal_shared::observers::ObserverWeights;
 use maal_shared::particle::{self as mpe, continuous_action_of, continuous_control, discrete_control};
-use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
+use maal_shared::rundir::RunDir;
 use maal_shared::seeding::{agent_rng, Rng};
 use maal_shared::spec::{EnvSpec, Space};
-use maal_shared::wire::{ActionData, Observation, StepReport, MAX_AGENTS, MAX_GOALS, NO_GOAL};
+use maal_shared::wire::{ActionData, Observation, MAX_AGENTS, MAX_GOALS};
 
 use crate::learners::dqn::Dqn;
 use crate::learners::neural::{NeuralLearner, Taken};
 use crate::learners::td3::Td3;
-use crate::maal::agent::Agent;
+use crate::maal::domain::{revealed, Domain, DomainAgent, DomainState};
 use crate::maal::error::{AgentError, BuildError};
 use crate::maal::MaalCore;
 use crate::nn::F;
@@ -86,60 +84,25 @@ fn control_of(a: &ActionData) -> Option<[f64; 2]> {
     }
 }
 
-/// What survives episodes: the generator and, for a neural agent, its learner (networks,
-/// optimiser moments, replay buffer), so that a resume continues bit for bit.
+/// What of Simple Navigation survives episodes besides the generator and the learner: the
+/// LSTM recognizers (`recognizer = "lstm"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct NavState {
-    pub id: usize,
-    pub next_episode: u64,
-    pub rng: Rng,
-    pub learner: Option<NeuralLearner>,
-    /// `lstm[j]`: the LSTM recognizer of agent `j`'s target (`recognizer = "lstm"`).
+pub struct NavRecognizers {
+    /// `lstm[j]`: the LSTM recognizer of agent `j`'s target.
     pub lstm: Vec<Option<LstmRecognizer>>,
     /// `observer-model` with the LSTM: this agent's own copy of its observers' recognizer.
     pub self_lstm: Option<LstmRecognizer>,
 }
 
-impl NavState {
-    /// The learner's and the recognizers' network shapes, to refuse a checkpoint of another.
-    pub fn shape(&self) -> String {
-        let mut parts = vec![self.learner.as_ref().map_or("no learner".to_string(), NeuralLearner::shape)];
-        for (j, r) in self.lstm.iter().enumerate() {
-            if let Some(r) = r {
-                parts.push(format!("recognizer of agent {j}: {}", r.shape()));
-            }
-        }
-        if let Some(r) = &self.self_lstm {
-            parts.push(format!("own recognizer copy: {}", r.shape()));
-        }
-        parts.join("; ")
-    }
-}
+/// A Simple Navigation agent's checkpointed state.
+pub type NavState = DomainState<NavRecognizers>;
 
-/// One transition of a training episode, kept for hindsight relabelling: the action, the
-/// environment reward, `terminated`, and the two estimates of `P^i` its legibility term
-/// compares (the inputs are [`Hindsight::inputs`]).
-#[derive(Debug, Clone)]
-struct HindStep {
-    taken: Taken,
-    reward: f64,
-    terminated: bool,
-    prev_estimate: Option<Belief>,
-    estimate: Option<Belief>,
-}
+/// A Simple Navigation agent: the generic MAAL agent over [`Navigation`].
+pub type NavAgent = DomainAgent<Navigation>;
 
-/// A follower's training episode for hindsight relabelling (`[dqn]`/`[ddpg]`/`[td3]`
-/// `hindsight`): the policy inputs of steps `0..=T`, one after another, and the `T` transitions
-/// between them. Cleared at every episode's start; the buffers keep their capacity.
-#[derive(Debug, Clone, Default)]
-struct Hindsight {
-    on: bool,
-    inputs: Vec<F>,
-    steps: Vec<HindStep>,
-}
-
-pub struct NavAgent {
-    state: NavState,
+/// What Simple Navigation's observations mean to agent `id` (see the module docs).
+pub struct Navigation {
+    id: usize,
     spec: EnvSpec,
     config: TrainConfig,
     recognizer: BoltzmannRecognizer,
@@ -147,10 +110,8 @@ pub struct NavAgent {
     n_obstacles: usize,
     /// The agents this one recognises, and where each sits in its observation.
     targets: Vec<(usize, usize)>,
-    /// Lockstep, `I^i`'s beliefs, `P^i`, the gain and the report ([`MaalCore`]).
-    core: MaalCore,
-    // the current episode
-    obs: Observation,
+    /// Whether training episodes are relabelled in hindsight.
+    hindsight: bool,
     /// `observer-model`: the agent's own run of its observers' recognizer.
     self_model: Belief,
     /// The Boltzmann terms at this agent's own position, computed by the legible choice at
@@ -162,14 +123,9 @@ pub struct NavAgent {
     target_tables: [Option<((u64, u32), LikelihoodTable)>; MAX_AGENTS],
     /// How many recognition updates used a table of `target_tables`.
     prefetch_hits: u64,
-    /// The policy input and action of `t - 1` (neural agents).
-    prev: Option<(Vec<F>, Taken)>,
-    /// Scratch for the policy input of `t`.
-    input: Vec<F>,
     /// The LSTM recognizers' running states this episode (by target; and the own copy's).
     tracks: Vec<Option<Track>>,
     self_track: Option<Track>,
-    hindsight: Hindsight,
 }
 
 impl NavAgent {
@@ -236,8 +192,8 @@ impl NavAgent {
             (0..spec.n_agents()).map(|j| (use_lstm && targets_of.contains(&j)).then(|| lstm_of(&mut rng))).collect();
         let self_lstm =
             (use_lstm && !observers.is_empty() && config.pi == PiMode::ObserverModel).then(|| lstm_of(&mut rng));
-        Ok(NavAgent {
-            state: NavState { id, next_episode: 0, rng, learner, lstm, self_lstm },
+        let domain = Navigation {
+            id,
             spec: spec.clone(),
             config: config.clone(),
             recognizer: BoltzmannRecognizer {
@@ -247,18 +203,17 @@ impl NavAgent {
             n_landmarks: n_goals,
             n_obstacles: config.env.obstacles,
             targets,
-            core: MaalCore::new(id, observers, weights, config.pi, config.beta),
-            obs: Observation::empty(id, spec.n_agents()),
+            hindsight,
             self_model: Belief::uniform(n_goals),
             own_table: None,
             target_tables: [None; MAX_AGENTS],
             prefetch_hits: 0,
-            prev: None,
-            input: Vec::with_capacity(input_dim),
             tracks: vec![None; spec.n_agents()],
             self_track: None,
-            hindsight: Hindsight { on: hindsight, ..Default::default() },
-        })
+        };
+        let state = NavState { id, next_episode: 0, rng, learner, domain: NavRecognizers { lstm, self_lstm } };
+        let core = MaalCore::new(id, observers, weights, config.pi, config.beta);
+        Ok(DomainAgent::from_parts(domain, state, core, spec, config))
     }
 
     pub fn build(
@@ -267,15 +222,16 @@ impl NavAgent {
         config: &TrainConfig,
         from: Option<(&RunDir, u64)>,
     ) -> Result<Self, BuildError> {
-        let mut a = NavAgent::new(id, spec, config)?;
-        if let Some((dir, episodes)) = from {
-            a.state = crate::maal::agent::load_agent_checkpoint(dir, episodes, id, a.state.shape(), |s: &NavState| {
-                (s.id, s.next_episode, s.shape())
-            })?;
-        }
-        Ok(a)
+        NavAgent::new(id, spec, config)?.resumed(from)
     }
 
+    /// How many recognition updates used the terms [`crate::maal::Agent::settle`] computed ahead.
+    pub fn prefetch_hits(&self) -> u64 {
+        self.domain().prefetch_hits
+    }
+}
+
+impl Navigation {
     fn value(o: &Observation, k: usize) -> f64 {
         o.features[k] as f64
     }
@@ -283,11 +239,6 @@ impl NavAgent {
     /// Landmark `g` relative to this agent in observation `o`.
     fn landmark(o: &Observation, g: usize) -> [f64; 2] {
         [Self::value(o, 4 + 2 * g), Self::value(o, 5 + 2 * g)]
-    }
-
-    /// How many recognition updates used the terms [`Agent::settle`] computed ahead.
-    pub fn prefetch_hits(&self) -> u64 {
-        self.prefetch_hits
     }
 
     /// The observed agent in slot `slot` of this agent's observation: relative position.
@@ -360,139 +311,15 @@ impl NavAgent {
 
     /// The goal this agent pursues and is legible about: the leader's target, a follower's
     /// prediction of the first agent it recognises (`None` while undecided).
-    fn own_goal(&self) -> Option<usize> {
-        if let Some(g) = self.obs.own_goal() {
+    fn own_goal(&self, core: &MaalCore, obs: &Observation) -> Option<usize> {
+        if let Some(g) = obs.own_goal() {
             return Some(g);
         }
         let (t, _) = *self.targets.first()?;
-        match self.core.beliefs[t]?.predict(self.config.undecided_threshold) {
+        match core.beliefs[t]?.predict(self.config.undecided_threshold) {
             Prediction::Goal(g) => Some(g),
             Prediction::Undecided => None,
         }
-    }
-
-    /// `b_hat^i_t` (Eq. p): decentralized, the agent's own run of its observers' recognizer.
-    fn current_estimate(&self) -> Result<Option<Belief>, AgentError> {
-        self.core.estimate(|| self.self_model)
-    }
-
-    /// The neural policy's input `[o^i, goal part]` into `self.input` (see the module docs).
-    fn fill_input(&mut self, goal: Option<usize>) {
-        let ng = self.n_landmarks;
-        self.input.clear();
-        self.input.extend_from_slice(self.obs.values());
-        let id = self.state.id;
-        if self.spec.has_private_goal(id) || self.config.recognition_in_policy {
-            let start = self.input.len();
-            self.input.resize(start + ng, 0.0);
-            let belief = self.targets.first().and_then(|&(t, _)| self.core.beliefs[t]);
-            match (self.obs.own_goal(), self.config.policy_input, belief) {
-                (None, PolicyInput::Belief, Some(b)) => {
-                    for g in 0..ng {
-                        self.input[start + g] = b.prob(g) as F;
-                    }
-                }
-                _ => {
-                    if let Some(g) = goal {
-                        self.input[start + g] = 1.0;
-                    }
-                }
-            }
-            if self.config.policy_input == PolicyInput::Aim {
-                let l = self.aim(goal).unwrap_or([0.0; 2]);
-                self.input.extend([l[0] as F, l[1] as F]);
-            }
-        }
-    }
-
-    /// A neural agent's step: record the transition ending at `t`, then act (unless done).
-    fn learn_and_act(
-        &mut self,
-        goal: Option<usize>,
-        r_tilde: f64,
-        estimates: (Option<Belief>, Option<Belief>),
-    ) -> Result<Option<ActionData>, AgentError> {
-        let id = self.state.id;
-        let h = self.obs.header;
-        let (done, terminated, eval) = (self.obs.done(), self.obs.terminated(), self.obs.is_eval());
-        self.fill_input(goal);
-        let learner = self.state.learner.as_mut().expect("a neural agent");
-        let rng = &mut self.state.rng;
-        let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
-        // the previous input's buffer is reused for this step's, so a step allocates nothing
-        let mut spare = Vec::new();
-        if let Some((x0, a0)) = self.prev.take().filter(|_| !eval) {
-            if self.hindsight.on {
-                let hs = &mut self.hindsight;
-                if hs.steps.is_empty() {
-                    hs.inputs.clear();
-                    hs.inputs.extend_from_slice(&x0);
-                }
-                hs.inputs.extend_from_slice(&self.input);
-                hs.steps.push(HindStep {
-                    taken: a0.clone(),
-                    reward: self.obs.reward,
-                    terminated,
-                    prev_estimate: estimates.0,
-                    estimate: estimates.1,
-                });
-            }
-            learner.record(&x0, &a0, r_tilde, &self.input, terminated, rng).map_err(failed)?;
-            spare = x0;
-        }
-        if done {
-            if !eval {
-                self.relabel_episode()?;
-            }
-            return Ok(None);
-        }
-        let taken = learner.act(&self.input, eval, h.episode, self.config.episodes, rng).map_err(failed)?;
-        let action = match &taken {
-            Taken::Discrete(a) => ActionData::discrete(*a),
-            Taken::Continuous(f) => ActionData::continuous(&continuous_action_of([f[0] as f64, f[1] as f64])),
-        };
-        if !eval {
-            spare.clear();
-            spare.extend_from_slice(&self.input);
-            self.prev = Some((spare, taken));
-        }
-        Ok(Some(action))
-    }
-
-    /// The episode is over: store its transitions once more, relabelled with the revealed
-    /// goal of the agent this one recognises as its recognised goal (see [`Hindsight`]).
-    fn relabel_episode(&mut self) -> Result<(), AgentError> {
-        let id = self.state.id;
-        let episode = self.obs.header.episode;
-        let mut hs = std::mem::take(&mut self.hindsight);
-        let revealed = self.targets.first().map(|&(t, _)| self.obs.revealed_goals[t]).filter(|&g| g != NO_GOAL);
-        if let (true, Some(g), false) = (hs.on, revealed, hs.steps.is_empty()) {
-            let g = g as usize;
-            let n = self.input.len();
-            let start = self.obs.values().len();
-            let (ng, aim) = (self.n_landmarks, self.config.policy_input == PolicyInput::Aim);
-            // the goal part of every input: onehot(g) and, with the aim, landmark g's position
-            // relative to the agent (observation values 4 + 2g, 5 + 2g)
-            for x in hs.inputs.chunks_exact_mut(n) {
-                x[start..start + ng].fill(0.0);
-                x[start + g] = 1.0;
-                if aim {
-                    (x[start + ng], x[start + ng + 1]) = (x[4 + 2 * g], x[5 + 2 * g]);
-                }
-            }
-            let learner = self.state.learner.as_mut().expect("a neural agent");
-            let failed = |message: String| AgentError::Learner { agent: id, episode, message };
-            for (t, step) in hs.steps.iter().enumerate() {
-                let (x0, x1) = (&hs.inputs[t * n..(t + 1) * n], &hs.inputs[(t + 1) * n..(t + 2) * n]);
-                let klg = step.estimate.map_or(0.0, |b| legibility_gain(step.prev_estimate.as_ref(), &b, g));
-                let r = shaped_reward(step.reward, self.config.beta, klg);
-                learner.remember(x0, &step.taken, r, x1, step.terminated).map_err(failed)?;
-            }
-        }
-        hs.steps.clear();
-        hs.inputs.clear();
-        self.hindsight = hs;
-        Ok(())
     }
 
     /// Obstacle `k` relative to this agent in observation `o`.
@@ -504,15 +331,15 @@ impl NavAgent {
     /// Where an agent heads: its goal's landmark, or while undecided its best guess of the
     /// target, the landmarks weighted by its belief about the agent it recognises (`None`
     /// for an agent that recognises no one).
-    fn aim(&self, goal: Option<usize>) -> Option<[f64; 2]> {
+    fn aim(&self, core: &MaalCore, obs: &Observation, goal: Option<usize>) -> Option<[f64; 2]> {
         if let Some(g) = goal {
-            return Some(Self::landmark(&self.obs, g));
+            return Some(Self::landmark(obs, g));
         }
         let (t, _) = *self.targets.first()?;
-        let b = self.core.beliefs[t]?;
+        let b = core.beliefs[t]?;
         let mut p = [0.0; 2];
         for g in 0..self.n_landmarks {
-            let l = Self::landmark(&self.obs, g);
+            let l = Self::landmark(obs, g);
             p = [p[0] + b.prob(g) * l[0], p[1] + b.prob(g) * l[1]];
         }
         Some(p)
@@ -521,9 +348,8 @@ impl NavAgent {
     /// The lookahead policy: the discrete move with the best one-step objective, the path
     /// length to the aim around the obstacles (see [`path_length`]) plus beta times the KLG
     /// of the move.
-    fn choose(&mut self, goal: Option<usize>, estimate: Option<&Belief>) -> usize {
-        let Some(l) = self.aim(goal) else { return 0 };
-        let o = &self.obs;
+    fn choose(&mut self, core: &MaalCore, o: &Observation, goal: Option<usize>, estimate: Option<&Belief>) -> usize {
+        let Some(l) = self.aim(core, o, goal) else { return 0 };
         let v = [Self::value(o, 0), Self::value(o, 1)];
         // obstacles grown by the agent's radius and the contact margin: the agent's centre
         // must stay out of them
@@ -563,166 +389,199 @@ impl NavAgent {
     }
 }
 
-impl Agent for NavAgent {
-    fn id(&self) -> usize {
-        self.state.id
+impl Domain for Navigation {
+    type State = NavRecognizers;
+
+    fn shape(state: &NavRecognizers) -> Vec<String> {
+        let mut parts = Vec::new();
+        for (j, r) in state.lstm.iter().enumerate() {
+            if let Some(r) = r {
+                parts.push(format!("recognizer of agent {j}: {}", r.shape()));
+            }
+        }
+        if let Some(r) = &state.self_lstm {
+            parts.push(format!("own recognizer copy: {}", r.shape()));
+        }
+        parts
     }
 
-    fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
-        let id = self.state.id;
-        let h = obs.header;
-        self.core.check(&self.spec, obs, self.state.next_episode)?;
+    fn begin_episode(&mut self, state: &NavRecognizers, core: &mut MaalCore, obs: &Observation) {
         let ng = self.n_landmarks;
-        if h.step == 0 {
-            self.core.begin_episode(h.episode, self.targets.iter().map(|&(t, _)| t), ng);
-            for &(t, _) in &self.targets {
-                self.tracks[t] = self.state.lstm[t].as_ref().map(LstmRecognizer::begin);
+        core.begin_episode(obs.header.episode, self.targets.iter().map(|&(t, _)| t), ng);
+        for &(t, _) in &self.targets {
+            self.tracks[t] = state.lstm[t].as_ref().map(LstmRecognizer::begin);
+        }
+        self.self_track = state.self_lstm.as_ref().map(LstmRecognizer::begin);
+        self.self_model = Belief::uniform(ng);
+    }
+
+    fn recognise(
+        &mut self,
+        state: &NavRecognizers,
+        core: &mut MaalCore,
+        prev: &Observation,
+        obs: &Observation,
+    ) -> Result<(), AgentError> {
+        let (id, h) = (self.id, obs.header);
+        for &(t, slot) in &self.targets {
+            let Some(u) = control_of(&obs.last_actions[t]) else {
+                return Err(AgentError::Unsupported {
+                    agent: id,
+                    message: format!("no action of agent {t} at step {}", h.step),
+                });
+            };
+            let from = self.observed_pos(prev, slot);
+            if self.tracks[t].is_some() {
+                let x = self.lstm_input(prev, from, self.observed_vel(prev, slot), u);
+                let (rec, track) = (
+                    state.lstm[t].as_ref().expect("a track has its recognizer"),
+                    self.tracks[t].as_mut().expect("checked"),
+                );
+                let b = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
+                core.beliefs[t] = Some(b);
+                continue;
             }
-            self.self_track = self.state.self_lstm.as_ref().map(LstmRecognizer::begin);
-            self.self_model = Belief::uniform(ng);
-        } else {
-            let prev = self.obs;
-            for &(t, slot) in &self.targets {
-                let Some(u) = control_of(&obs.last_actions[t]) else {
-                    return Err(AgentError::Unsupported {
-                        agent: id,
-                        message: format!("no action of agent {t} at step {}", h.step),
-                    });
-                };
-                let from = self.observed_pos(&prev, slot);
-                if self.tracks[t].is_some() {
-                    let x = self.lstm_input(&prev, from, self.observed_vel(&prev, slot), u);
-                    let (rec, track) = (
-                        self.state.lstm[t].as_ref().expect("a track has its recognizer"),
-                        self.tracks[t].as_mut().expect("checked"),
-                    );
-                    let b = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
-                    self.core.beliefs[t] = Some(b);
-                    continue;
-                }
-                let mut b = self.core.beliefs[t].expect("set at step 0");
-                // the terms `settle` computed at this position while the step was out
-                if self.update_at(&mut b, u, &prev, from, self.target_tables[t]) {
-                    self.prefetch_hits += 1;
-                }
-                self.core.beliefs[t] = Some(b);
+            let mut b = core.beliefs[t].expect("set at step 0");
+            // the terms `settle` computed at this position while the step was out
+            if self.update_at(&mut b, u, prev, from, self.target_tables[t]) {
+                self.prefetch_hits += 1;
             }
-            if self.core.estimates() && self.config.pi == PiMode::ObserverModel {
-                if let Some(u) = control_of(&obs.last_actions[id]) {
-                    let vel = [Self::value(&prev, 0), Self::value(&prev, 1)];
-                    let x = self.lstm_input(&prev, [0.0, 0.0], vel, u);
-                    if let (Some(rec), Some(track)) = (self.state.self_lstm.as_ref(), self.self_track.as_mut()) {
-                        self.self_model = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
-                    } else {
-                        let mut b = self.self_model;
-                        // the terms the choice at the previous step computed at this position
-                        self.update_at(&mut b, u, &prev, [0.0, 0.0], self.own_table);
-                        self.self_model = b;
-                    }
+            core.beliefs[t] = Some(b);
+        }
+        if core.estimates() && self.config.pi == PiMode::ObserverModel {
+            if let Some(u) = control_of(&obs.last_actions[id]) {
+                let vel = [Self::value(prev, 0), Self::value(prev, 1)];
+                let x = self.lstm_input(prev, [0.0, 0.0], vel, u);
+                if let (Some(rec), Some(track)) = (state.self_lstm.as_ref(), self.self_track.as_mut()) {
+                    self.self_model = rec.step(track, &x).map_err(|e| lstm_failed(id, h.episode, e))?;
+                } else {
+                    let mut b = self.self_model;
+                    // the terms the choice at the previous step computed at this position
+                    self.update_at(&mut b, u, prev, [0.0, 0.0], self.own_table);
+                    self.self_model = b;
                 }
             }
         }
-        if obs.done() && obs.is_eval() {
-            // a greedy episode teaches no recognizer
-            self.tracks.iter_mut().for_each(|t| *t = None);
-            self.self_track = None;
-        } else if obs.done() {
-            // the target is revealed: every LSTM recognizer keeps the episode and trains
-            let rng = &mut self.state.rng;
-            for (t, rec) in self.state.lstm.iter_mut().enumerate() {
-                if let (Some(rec), Some(track)) = (rec.as_mut(), self.tracks[t].take()) {
-                    if obs.revealed_goals[t] != NO_GOAL {
-                        rec.reveal(track, obs.revealed_goals[t] as usize, rng)
-                            .map_err(|e| lstm_failed(id, h.episode, e))?;
-                    }
-                }
-            }
-            if let (Some(rec), Some(track)) = (self.state.self_lstm.as_mut(), self.self_track.take()) {
-                if obs.revealed_goals[id] != NO_GOAL {
-                    rec.reveal(track, obs.revealed_goals[id] as usize, rng)
-                        .map_err(|e| lstm_failed(id, h.episode, e))?;
-                }
-            }
-        }
-        self.obs = *obs;
-        self.core.observed(obs);
         Ok(())
     }
 
-    fn wants_observer_beliefs(&self) -> bool {
-        self.core.wants_observer_beliefs()
-    }
-
-    fn observers(&self) -> &[usize] {
-        self.core.observers()
-    }
-
-    fn belief_about(&self, j: usize) -> Option<&Belief> {
-        self.core.belief_about(j)
-    }
-
-    fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError> {
-        self.core.receive_observer_beliefs(beliefs)
-    }
-
-    fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
-        let id = self.state.id;
-        if !self.core.ready_to_act() {
-            return Err(AgentError::NoObservation { agent: id });
+    fn end_episode(
+        &mut self,
+        state: &mut NavRecognizers,
+        obs: &Observation,
+        eval: bool,
+        rng: &mut Rng,
+    ) -> Result<(), AgentError> {
+        let (id, episode) = (self.id, obs.header.episode);
+        if eval {
+            // a greedy episode teaches no recognizer
+            self.tracks.iter_mut().for_each(|t| *t = None);
+            self.self_track = None;
+            return Ok(());
         }
-        let estimate = self.current_estimate()?;
-        let goal = self.own_goal();
-        let (klg, r_tilde) = self.core.gain(goal, estimate.as_ref(), self.obs.reward);
-        let h = self.obs.header;
-        let done = self.obs.done();
-        if h.step == 0 {
-            self.prev = None;
-            self.hindsight.steps.clear();
-        }
-        let neural = if self.state.learner.is_some() {
-            Some(self.learn_and_act(goal, r_tilde, (self.core.prev_estimate(), estimate))?)
-        } else {
-            None
-        };
-        let action = (!done && neural.is_none()).then(|| self.choose(goal, estimate.as_ref()));
-        self.core.record(h, r_tilde, klg, estimate, self.spec.n_agents());
-        if done {
-            if !self.obs.is_eval() {
-                self.state.next_episode = h.episode + 1;
+        // the target is revealed: every LSTM recognizer keeps the episode and trains
+        for (t, rec) in state.lstm.iter_mut().enumerate() {
+            if let (Some(rec), Some(track)) = (rec.as_mut(), self.tracks[t].take()) {
+                if let Some(g) = revealed(obs, t) {
+                    rec.reveal(track, g, rng).map_err(|e| lstm_failed(id, episode, e))?;
+                }
             }
-            return Ok(None);
         }
-        if let Some(a) = neural {
-            return Ok(a);
+        if let (Some(rec), Some(track)) = (state.self_lstm.as_mut(), self.self_track.take()) {
+            if let Some(g) = revealed(obs, id) {
+                rec.reveal(track, g, rng).map_err(|e| lstm_failed(id, episode, e))?;
+            }
         }
-        let a = action.expect("not done");
-        Ok(Some(if self.recognizer.continuous {
+        Ok(())
+    }
+
+    /// `b_hat^i_t` (Eq. p), decentralized: the agent's own run of its observers' recognizer.
+    fn estimate(&self) -> Belief {
+        self.self_model
+    }
+
+    fn goal(&self, core: &MaalCore, obs: &Observation) -> Option<usize> {
+        self.own_goal(core, obs)
+    }
+
+    /// The neural policy's input `[o^i, goal part]` (see the module docs).
+    fn input(&self, core: &MaalCore, obs: &Observation, goal: Option<usize>, x: &mut Vec<F>) {
+        let ng = self.n_landmarks;
+        x.clear();
+        x.extend_from_slice(obs.values());
+        if self.spec.has_private_goal(self.id) || self.config.recognition_in_policy {
+            let start = x.len();
+            x.resize(start + ng, 0.0);
+            let belief = self.targets.first().and_then(|&(t, _)| core.beliefs[t]);
+            match (obs.own_goal(), self.config.policy_input, belief) {
+                (None, PolicyInput::Belief, Some(b)) => {
+                    for g in 0..ng {
+                        x[start + g] = b.prob(g) as F;
+                    }
+                }
+                _ => {
+                    if let Some(g) = goal {
+                        x[start + g] = 1.0;
+                    }
+                }
+            }
+            if self.config.policy_input == PolicyInput::Aim {
+                let l = self.aim(core, obs, goal).unwrap_or([0.0; 2]);
+                x.extend([l[0] as F, l[1] as F]);
+            }
+        }
+    }
+
+    /// DQN's move, or DDPG/TD3's force `(f_x, f_y)` as MPE's five numbers.
+    fn action(&self, taken: &Taken) -> ActionData {
+        match taken {
+            Taken::Discrete(a) => ActionData::discrete(*a),
+            Taken::Continuous(f) => ActionData::continuous(&continuous_action_of([f[0] as f64, f[1] as f64])),
+        }
+    }
+
+    fn hindsight(&self) -> bool {
+        self.hindsight
+    }
+
+    /// The revealed target of the first agent this one recognises.
+    fn revealed_goal(&self, obs: &Observation) -> Option<usize> {
+        self.targets.first().and_then(|&(t, _)| revealed(obs, t))
+    }
+
+    /// The goal part of an input: `onehot(g)` and, with the aim, landmark `g`'s position
+    /// relative to the agent (observation values `4 + 2g`, `5 + 2g`).
+    fn relabel(&self, x: &mut [F], g: usize) {
+        let start = self.spec.agents[self.id].observation.dim();
+        let ng = self.n_landmarks;
+        x[start..start + ng].fill(0.0);
+        x[start + g] = 1.0;
+        if self.config.policy_input == PolicyInput::Aim {
+            (x[start + ng], x[start + ng + 1]) = (x[4 + 2 * g], x[5 + 2 * g]);
+        }
+    }
+
+    /// The scripted agents' one-step lookahead (see the module docs).
+    fn scripted(
+        &mut self,
+        core: &MaalCore,
+        obs: &Observation,
+        goal: Option<usize>,
+        estimate: Option<&Belief>,
+    ) -> ActionData {
+        let a = self.choose(core, obs, goal, estimate);
+        if self.recognizer.continuous {
             ActionData::continuous(&continuous_action_of(discrete_control(a).expect("0..5")))
         } else {
             ActionData::discrete(a)
-        }))
-    }
-
-    fn report(&self) -> &StepReport {
-        self.core.report()
-    }
-
-    fn position(&self) -> Option<(u64, u32)> {
-        self.core.position()
-    }
-
-    fn config(&self) -> &TrainConfig {
-        &self.config
+        }
     }
 
     /// Once the step message is out: the Boltzmann terms at each target's position in this
     /// observation, which the next one's recognition needs (a discrete-action target's control
-    /// then picks a column). Skipping it changes nothing: `observe` computes what is missing.
-    fn settle(&mut self) {
-        if !self.core.has_acted() || self.obs.done() {
-            return;
-        }
-        let key = (self.obs.header.episode, self.obs.header.step);
+    /// then picks a column). Skipping it changes nothing: `recognise` computes what is missing.
+    fn settle(&mut self, _core: &MaalCore, obs: &Observation) {
+        let key = (obs.header.episode, obs.header.step);
         let mut directions = [[0.0; 2]; MAX_GOALS];
         for i in 0..self.targets.len() {
             let (t, slot) = self.targets[i];
@@ -730,22 +589,10 @@ impl Agent for NavAgent {
             if !discrete || self.tracks[t].is_some() || self.target_tables[t].is_some_and(|(k, _)| k == key) {
                 continue;
             }
-            let from = self.observed_pos(&self.obs, slot);
-            self.directions_from(&self.obs, from, &mut directions);
+            let from = self.observed_pos(obs, slot);
+            self.directions_from(obs, from, &mut directions);
             self.target_tables[t] = Some((key, self.recognizer.table(&directions[..self.n_landmarks])));
         }
-    }
-
-    fn has_private_goal(&self) -> bool {
-        self.spec.has_private_goal(self.state.id)
-    }
-
-    fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError> {
-        save_checkpoint(path, &self.state)
-    }
-
-    fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
-        self.state.learner.as_ref().map(NeuralLearner::progress)
     }
 }
 

@@ -10,6 +10,7 @@
 
 pub mod agent;
 pub mod core;
+pub mod domain;
 pub mod error;
 pub mod estimators;
 

@@ -1,0 +1,415 @@
+//! One MAAL agent for any domain ([`DomainAgent`]), generic over a small [`Domain`] trait: the
+//! agent sequences the lockstep step (paper §3.3, Algorithm 1) and drives the learner, the
+//! domain says what its observations mean.
+//!
+//! At each step `t` the agent, in this order:
+//! 1. `observe`: checks the observation ([`MaalCore::check`]); at step 0 the domain starts an
+//!    episode ([`Domain::begin_episode`]: `b^j_0`, its estimator), later it updates `I^i` and
+//!    its decentralized `P^i` from the actions at `t - 1` ([`Domain::recognise`]); at an
+//!    episode's end its learned recognizers see the revealed goals ([`Domain::end_episode`]);
+//! 2. (centralized `P^i`) receives the observers' beliefs ([`MaalCore`]);
+//! 3. `act`: forms `b_hat^i_t` (Eq. p), takes the goal it is legible about
+//!    ([`Domain::goal`]) and the shaped reward `r_tilde = r + beta * KLG` (Eq. delta_Dkl,
+//!    Eq. reward_shaping); then, with a learner, records the transition `(x_{t-1}, a_{t-1},
+//!    r_tilde_t, x_t)` ending at `t` (terminal only if the episode terminated: truncation
+//!    bootstraps) with `x_t` the domain's policy input ([`Domain::input`]), and picks the action
+//!    (exploring, or greedy in an evaluation episode); without one, the domain's own policy
+//!    picks it ([`Domain::scripted`]);
+//! 4. `report`: what it believed and estimated.
+//!
+//! **Hindsight** (a follower whose input holds its recognised goal, `[dqn]`/`[ddpg]`/`[td3]`
+//! `hindsight`): at the end of a training episode every transition is stored once more with the
+//! revealed goal in the input ([`Domain::relabel`]) and the legibility term recomputed for it.
+//!
+//! **Evaluation episodes** (`FLAG_EVAL`): recognition, `P^i` and the gain run as in training,
+//! but nothing is learned and no random number is drawn, and the episode does not count
+//! towards the next training episode.
+//!
+//! A new domain is one implementation of [`Domain`] and its arm in `crate::runtime::build`;
+//! neither this file nor a learner changes.
+
+use std::fmt::Debug;
+use std::path::Path;
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use maal_shared::belief::Belief;
+use maal_shared::config::TrainConfig;
+use maal_shared::legibility::{legibility_gain, shaped_reward};
+use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
+use maal_shared::seeding::Rng;
+use maal_shared::spec::EnvSpec;
+use maal_shared::wire::{ActionData, Observation, StepReport, NO_GOAL};
+
+use crate::learners::neural::{NeuralLearner, Taken};
+use crate::maal::agent::{load_agent_checkpoint, Agent};
+use crate::maal::error::{AgentError, BuildError};
+use crate::maal::MaalCore;
+use crate::nn::F;
+
+/// What one domain tells the generic agent. `core` is the agent's [`MaalCore`]: its beliefs
+/// `b^j_t` are the domain's to update.
+pub trait Domain: Send {
+    /// What of the domain survives episodes and goes into checkpoints (its learned
+    /// recognizers; `()` when it has none).
+    type State: Clone + Debug + PartialEq + Serialize + DeserializeOwned + Send;
+
+    /// The networks of `state` by name, to refuse a checkpoint of another configuration (none by
+    /// default).
+    fn shape(_state: &Self::State) -> Vec<String> {
+        Vec::new()
+    }
+
+    /// Step 0 of a new episode, observation `obs`: `b^j_0` ([`MaalCore::begin_episode`]) and the
+    /// domain's per-episode state.
+    fn begin_episode(&mut self, _state: &Self::State, core: &mut MaalCore, obs: &Observation) {
+        core.begin_episode(obs.header.episode, [], 0);
+    }
+
+    /// Step `t > 0`: update `I^i` (`core.beliefs`) and the decentralized `P^i` estimate from the
+    /// actions at `t - 1`, seen from `prev`, the observation at `t - 1`.
+    fn recognise(
+        &mut self,
+        _state: &Self::State,
+        _core: &mut MaalCore,
+        _prev: &Observation,
+        _obs: &Observation,
+    ) -> Result<(), AgentError> {
+        Ok(())
+    }
+
+    /// `obs` ends the episode (`eval`: an evaluation episode, which teaches nothing): learned
+    /// recognizers learn from the revealed goals.
+    fn end_episode(
+        &mut self,
+        _state: &mut Self::State,
+        _obs: &Observation,
+        _eval: bool,
+        _rng: &mut Rng,
+    ) -> Result<(), AgentError> {
+        Ok(())
+    }
+
+    /// The decentralized `b_hat^i_t` (asked only of an agent with observers, outside
+    /// centralized mode).
+    fn estimate(&self) -> Belief {
+        unreachable!("a domain with observers gives its decentralized estimate")
+    }
+
+    /// The goal the agent pursues and is legible about at `obs` (`None`: none, or undecided).
+    fn goal(&self, core: &MaalCore, obs: &Observation) -> Option<usize>;
+
+    /// The learner's input at `obs` into `x` (cleared by the domain), for `goal`.
+    fn input(&self, core: &MaalCore, obs: &Observation, goal: Option<usize>, x: &mut Vec<F>);
+
+    /// The wire action of what the learner took.
+    fn action(&self, taken: &Taken) -> ActionData;
+
+    /// Whether training episodes are relabelled in hindsight (see the module docs).
+    fn hindsight(&self) -> bool {
+        false
+    }
+
+    /// The goal revealed at the episode's end `obs` to relabel with (hindsight).
+    fn revealed_goal(&self, _obs: &Observation) -> Option<usize> {
+        None
+    }
+
+    /// Rewrite the goal part of an input `x` of the episode for goal `g` (hindsight).
+    fn relabel(&self, _x: &mut [F], _g: usize) {}
+
+    /// The domain's own policy, for an agent without a learner.
+    fn scripted(
+        &mut self,
+        _core: &MaalCore,
+        _obs: &Observation,
+        _goal: Option<usize>,
+        _estimate: Option<&Belief>,
+    ) -> ActionData {
+        unreachable!("a domain whose agents may have no learner gives its own policy")
+    }
+
+    /// Work for after the step message is out (see [`Agent::settle`]).
+    fn settle(&mut self, _core: &MaalCore, _obs: &Observation) {}
+}
+
+/// What survives episodes (and goes into checkpoints): the generator, the learner (networks,
+/// optimiser moments, replay buffer) and the domain's state, so that a resume continues bit for
+/// bit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DomainState<S> {
+    pub id: usize,
+    pub next_episode: u64,
+    pub rng: Rng,
+    pub learner: Option<NeuralLearner>,
+    pub domain: S,
+}
+
+impl<S> DomainState<S> {
+    /// The learner's and the domain's network shapes, to refuse a checkpoint of another.
+    pub fn shape<D: Domain<State = S>>(&self) -> String {
+        let mut parts = vec![self.learner.as_ref().map_or("no learner".to_string(), NeuralLearner::shape)];
+        parts.extend(D::shape(&self.domain));
+        parts.join("; ")
+    }
+}
+
+/// One transition of a training episode, kept for hindsight relabelling: the action, the
+/// environment reward, `terminated`, and the two estimates its legibility term compares (the
+/// inputs are [`Hindsight::inputs`]).
+#[derive(Debug, Clone)]
+struct HindStep {
+    taken: Taken,
+    reward: f64,
+    terminated: bool,
+    prev_estimate: Option<Belief>,
+    estimate: Option<Belief>,
+}
+
+/// A training episode for hindsight relabelling: the policy inputs of steps `0..=T`, one after
+/// another, and the `T` transitions between them. Cleared at every episode's start; the
+/// buffers keep their capacity.
+#[derive(Debug, Clone, Default)]
+struct Hindsight {
+    on: bool,
+    inputs: Vec<F>,
+    steps: Vec<HindStep>,
+}
+
+/// The MAAL agent of domain `D` (see the module docs).
+pub struct DomainAgent<D: Domain> {
+    state: DomainState<D::State>,
+    domain: D,
+    spec: EnvSpec,
+    config: TrainConfig,
+    core: MaalCore,
+    obs: Observation,
+    /// The policy input and action of `t - 1`.
+    prev: Option<(Vec<F>, Taken)>,
+    /// Scratch for the policy input of `t`.
+    input: Vec<F>,
+    hindsight: Hindsight,
+}
+
+impl<D: Domain> DomainAgent<D> {
+    /// Agent `state.id` of `domain`, with its MAAL state `core` (observers and weights).
+    pub fn from_parts(
+        domain: D,
+        state: DomainState<D::State>,
+        core: MaalCore,
+        spec: &EnvSpec,
+        config: &TrainConfig,
+    ) -> Self {
+        let id = state.id;
+        DomainAgent {
+            hindsight: Hindsight { on: domain.hindsight(), ..Default::default() },
+            state,
+            domain,
+            spec: spec.clone(),
+            config: config.clone(),
+            core,
+            obs: Observation::empty(id, spec.n_agents()),
+            prev: None,
+            input: Vec::new(),
+        }
+    }
+
+    /// The same agent with its state from the checkpoint taken after `from.1` episodes (when
+    /// given), refused unless it has the fresh agent's shape.
+    pub fn resumed(mut self, from: Option<(&RunDir, u64)>) -> Result<Self, BuildError> {
+        if let Some((dir, episodes)) = from {
+            let id = self.state.id;
+            self.state =
+                load_agent_checkpoint(dir, episodes, id, self.state.shape::<D>(), |s: &DomainState<D::State>| {
+                    (s.id, s.next_episode, s.shape::<D>())
+                })?;
+        }
+        Ok(self)
+    }
+
+    pub fn domain(&self) -> &D {
+        &self.domain
+    }
+
+    pub fn state(&self) -> &DomainState<D::State> {
+        &self.state
+    }
+
+    /// A learner's step: record the transition ending at `t`, then act (unless done).
+    fn learn_and_act(
+        &mut self,
+        goal: Option<usize>,
+        r_tilde: f64,
+        estimates: (Option<Belief>, Option<Belief>),
+    ) -> Result<Option<ActionData>, AgentError> {
+        let id = self.state.id;
+        let h = self.obs.header;
+        let (done, terminated, eval) = (self.obs.done(), self.obs.terminated(), self.obs.is_eval());
+        self.domain.input(&self.core, &self.obs, goal, &mut self.input);
+        let learner = self.state.learner.as_mut().expect("an agent with a learner");
+        let rng = &mut self.state.rng;
+        let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
+        // the previous input's buffer is reused for this step's, so a step allocates nothing
+        let mut spare = Vec::new();
+        if let Some((x0, a0)) = self.prev.take().filter(|_| !eval) {
+            if self.hindsight.on {
+                let hs = &mut self.hindsight;
+                if hs.steps.is_empty() {
+                    hs.inputs.clear();
+                    hs.inputs.extend_from_slice(&x0);
+                }
+                hs.inputs.extend_from_slice(&self.input);
+                hs.steps.push(HindStep {
+                    taken: a0.clone(),
+                    reward: self.obs.reward,
+                    terminated,
+                    prev_estimate: estimates.0,
+                    estimate: estimates.1,
+                });
+            }
+            learner.record(&x0, &a0, r_tilde, &self.input, terminated, rng).map_err(failed)?;
+            spare = x0;
+        }
+        if done {
+            if !eval {
+                self.relabel_episode()?;
+            }
+            return Ok(None);
+        }
+        let taken = learner.act(&self.input, eval, h.episode, self.config.episodes, rng).map_err(failed)?;
+        let action = self.domain.action(&taken);
+        if !eval {
+            spare.clear();
+            spare.extend_from_slice(&self.input);
+            self.prev = Some((spare, taken));
+        }
+        Ok(Some(action))
+    }
+
+    /// The episode is over: store its transitions once more, relabelled with the revealed goal
+    /// (see the module docs).
+    fn relabel_episode(&mut self) -> Result<(), AgentError> {
+        let id = self.state.id;
+        let episode = self.obs.header.episode;
+        let mut hs = std::mem::take(&mut self.hindsight);
+        if let (true, Some(g), false) = (hs.on, self.domain.revealed_goal(&self.obs), hs.steps.is_empty()) {
+            let n = self.input.len();
+            for x in hs.inputs.chunks_exact_mut(n) {
+                self.domain.relabel(x, g);
+            }
+            let learner = self.state.learner.as_mut().expect("an agent with a learner");
+            let failed = |message: String| AgentError::Learner { agent: id, episode, message };
+            for (t, step) in hs.steps.iter().enumerate() {
+                let (x0, x1) = (&hs.inputs[t * n..(t + 1) * n], &hs.inputs[(t + 1) * n..(t + 2) * n]);
+                let klg = step.estimate.map_or(0.0, |b| legibility_gain(step.prev_estimate.as_ref(), &b, g));
+                let r = shaped_reward(step.reward, self.config.beta, klg);
+                learner.remember(x0, &step.taken, r, x1, step.terminated).map_err(failed)?;
+            }
+        }
+        hs.steps.clear();
+        hs.inputs.clear();
+        self.hindsight = hs;
+        Ok(())
+    }
+}
+
+impl<D: Domain> Agent for DomainAgent<D> {
+    fn id(&self) -> usize {
+        self.state.id
+    }
+
+    fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
+        self.core.check(&self.spec, obs, self.state.next_episode)?;
+        if obs.header.step == 0 {
+            self.domain.begin_episode(&self.state.domain, &mut self.core, obs);
+        } else {
+            self.domain.recognise(&self.state.domain, &mut self.core, &self.obs, obs)?;
+        }
+        if obs.done() {
+            self.domain.end_episode(&mut self.state.domain, obs, obs.is_eval(), &mut self.state.rng)?;
+        }
+        self.obs = *obs;
+        self.core.observed(obs);
+        Ok(())
+    }
+
+    fn wants_observer_beliefs(&self) -> bool {
+        self.core.wants_observer_beliefs()
+    }
+
+    fn observers(&self) -> &[usize] {
+        self.core.observers()
+    }
+
+    fn belief_about(&self, j: usize) -> Option<&Belief> {
+        self.core.belief_about(j)
+    }
+
+    fn receive_observer_beliefs(&mut self, beliefs: &[Belief]) -> Result<(), AgentError> {
+        self.core.receive_observer_beliefs(beliefs)
+    }
+
+    fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
+        if !self.core.ready_to_act() {
+            return Err(AgentError::NoObservation { agent: self.state.id });
+        }
+        let estimate = self.core.estimate(|| self.domain.estimate())?;
+        let goal = self.domain.goal(&self.core, &self.obs);
+        let (klg, r_tilde) = self.core.gain(goal, estimate.as_ref(), self.obs.reward);
+        let h = self.obs.header;
+        let done = self.obs.done();
+        if h.step == 0 {
+            self.prev = None;
+            self.hindsight.steps.clear();
+        }
+        let action = if self.state.learner.is_some() {
+            self.learn_and_act(goal, r_tilde, (self.core.prev_estimate(), estimate))?
+        } else {
+            (!done).then(|| self.domain.scripted(&self.core, &self.obs, goal, estimate.as_ref()))
+        };
+        self.core.record(h, r_tilde, klg, estimate, self.spec.n_agents());
+        if done {
+            if !self.obs.is_eval() {
+                self.state.next_episode = h.episode + 1;
+            }
+            return Ok(None);
+        }
+        Ok(action)
+    }
+
+    fn report(&self) -> &StepReport {
+        self.core.report()
+    }
+
+    fn position(&self) -> Option<(u64, u32)> {
+        self.core.position()
+    }
+
+    fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    fn settle(&mut self) {
+        if self.core.has_acted() && !self.obs.done() {
+            self.domain.settle(&self.core, &self.obs);
+        }
+    }
+
+    fn has_private_goal(&self) -> bool {
+        self.spec.has_private_goal(self.state.id)
+    }
+
+    fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError> {
+        save_checkpoint(path, &self.state)
+    }
+
+    fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
+        self.state.learner.as_ref().map(NeuralLearner::progress)
+    }
+}
+
+/// The revealed goal of agent `j` at an episode's end `obs`, if the env-server revealed one.
+pub fn revealed(obs: &Observation, j: usize) -> Option<usize> {
+    Some(obs.revealed_goals[j]).filter(|&g| g != NO_GOAL).map(|g| g as usize)
+}
