@@ -338,7 +338,9 @@ pub struct MaddpgConfig {
     /// MATD3 `--use-critic-noise` (off by default): N(0, `target_noise`) clipped at
     /// `target_noise_clip` on the target actions.
     pub target_smoothing: bool,
+    /// The target smoothing noise's standard deviation.
     pub target_noise: f64,
+    /// The target smoothing noise's clip.
     pub target_noise_clip: f64,
 }
 

@@ -36,8 +36,9 @@ pub struct DqnConfig {
     pub target_network_frequency: u64,
     /// CleanRL: 128; here 32 (PyMARL's `batch_size`).
     pub batch_size: usize,
-    /// CleanRL: 1 -> 0.05.
+    /// Exploration rate at the start (CleanRL: 1 -> 0.05).
     pub start_e: f64,
+    /// Exploration rate at the end of its decay.
     pub end_e: f64,
     /// Fraction of the run over which epsilon falls from `start_e` to `end_e`. CleanRL: 0.5 of
     /// the steps; here counted in episodes (Simple Navigation's all have the same length, so it is the
@@ -184,6 +185,7 @@ pub struct Td3Config {
     /// Target policy smoothing: noise standard deviation and clip. CleanRL TD3: 0.2 and 0.5;
     /// DDPG: none (0).
     pub policy_noise: f64,
+    /// The clip of the target policy smoothing noise.
     pub noise_clip: f64,
     /// Two critics and the smaller of their targets (TD3), or one (DDPG).
     pub twin_critics: bool,

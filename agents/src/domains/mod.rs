@@ -1,6 +1,6 @@
 //! The agents of each domain, built on [`crate::maal`], [`crate::learners`] and
-//! [`crate::recognition`]: the [`maze`]'s MAAL agent (tabular or DQN; paper §5.1), Simple
-//! [`navigation`]'s (scripted, DQN, DDPG or TD3; paper §5.2), and Gymnasium's CartPole and
+//! [`crate::recognition`]: the [`maze`]'s MAAL agent (tabular or DQN; the paper's Lead-Follow Maze), Simple
+//! [`navigation`]'s (scripted, DQN, DDPG or TD3; the paper's second domain), and Gymnasium's CartPole and
 //! Pendulum ([`control`]: one learner, no goals), which prove the learners alone.
 
 pub mod control;

@@ -1,4 +1,4 @@
-//! The single-agent learners that MAAL trains on the shaped reward (paper §4: "any
+//! The single-agent learners that MAAL trains on the shaped reward (the paper: "any
 //! single-agent learner"), one file each, each its hyperparameters and its update and nothing
 //! else: tabular Q-learning ([`q_learning`]) and SARSA ([`sarsa`]) over a [`tabular`] Q-table
 //! (with [`policy_cache`], the observer-model's softmax of it kept up to date), and the neural

@@ -1,4 +1,4 @@
-//! The MAAL step that every domain's agent shares (paper §3.3, Algorithm 1), written once:
+//! The MAAL step that every domain's agent shares, written once:
 //! where the agent stands in the lockstep, its beliefs `b^j_t` about the agents it recognises
 //! (`I^i`; the domain's recognizer updates them, [`crate::recognition`]), `b_hat^i_t` (Eq. p:
 //! the observers' actual beliefs aggregated with their weights in centralized mode, the

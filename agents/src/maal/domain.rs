@@ -1,5 +1,5 @@
 //! One MAAL agent for any domain ([`DomainAgent`]), generic over a small [`Domain`] trait: the
-//! agent sequences the lockstep step (paper §3.3, Algorithm 1) and drives the learner, the
+//! agent sequences the lockstep step (docs/design.md §3) and drives the learner, the
 //! domain says what its observations mean.
 //!
 //! At each step `t` the agent, in this order:

@@ -1,6 +1,6 @@
-//! MAAL's own parts, whatever the domain (paper §3): the [`Agent`] seam every runtime drives
+//! MAAL's own parts, whatever the domain: the [`Agent`] seam every runtime drives
 //! (one lockstep step: observe, answer and receive the observers' beliefs for centralized
-//! `P^i`, act, report; paper §3.3, Algorithm 1), the step's MAAL state and arithmetic that
+//! `P^i`, act, report; docs/design.md §3), the step's MAAL state and arithmetic that
 //! every domain's agent shares ([`MaalCore`]: `I^i`'s beliefs, `P^i`, the gain, the shaped
 //! reward, the report), the decentralized `P^i` estimator
 //! [`estimators`] (Eq. p, `action-inference`), and the [`error`]s of an agent. The belief
