@@ -24,20 +24,18 @@
 //! (EPyMARL's GRU actor without the recurrence, like the other baselines here); no reward or
 //! return standardisation; the team reward is the mean of the agents' rewards.
 
-use std::path::Path;
-
 use ndarray::Array2;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 use maal_shared::config::{Algorithm, CentralVConfig, TrainConfig};
-use maal_shared::rundir::{save_checkpoint, RunDirError};
 use maal_shared::seeding::{trainer_rng, Rng};
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, Observation};
 
-use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
-use super::{check_finite, current_inputs, JointTrainer, MarlError};
+use super::episodes::{Actions, Collector, Episode, EpisodeBuffer, Featurizer, Steps};
+use super::trainer::{episode_batch_fields, EpisodeBatch};
+use super::{current_inputs, MarlError};
 use crate::nn::{clip_grad_norm, loss, soft_update, Activation, Adam, Mlp, Parameters, F};
 
 /// PPO's passes over a batch (MAPPO, IPPO); `None` in [`CentralV::ppo`] is Central-V itself.
@@ -301,21 +299,26 @@ impl CentralV {
     }
 }
 
-impl JointTrainer for CentralV {
-    fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError> {
-        if let Some(episode) = self.collector.observe(obs, state) {
-            if self.greedy {
-                return Ok(());
-            }
-            self.batch.push(episode);
-            if self.batch.len() == self.cfg.batch_episodes {
-                let loss = self.train();
-                check_finite("central-v", self.train_steps, loss)?;
-                self.last_loss = Some(loss);
-                self.batch = EpisodeBuffer::new(self.cfg.batch_episodes);
-            }
-            return Ok(());
-        }
+impl EpisodeBatch for CentralV {
+    fn method(&self) -> &'static str {
+        "central-v"
+    }
+
+    episode_batch_fields!(batch);
+
+    /// On-policy: a batch of exactly `batch_episodes`, dropped once trained on.
+    fn store(&mut self, episode: Episode) -> bool {
+        self.batch.push(episode);
+        self.batch.len() == self.cfg.batch_episodes
+    }
+
+    fn train_batch(&mut self) -> f64 {
+        let loss = self.train();
+        self.batch = EpisodeBuffer::new(self.cfg.batch_episodes);
+        loss
+    }
+
+    fn act(&mut self, _obs: &[Observation], actions: &mut [ActionData]) {
         let x = current_inputs(&self.featurizer, &self.collector);
         let p = self.policy(&x);
         for (i, a) in actions.iter_mut().enumerate().take(self.featurizer.n_agents) {
@@ -325,19 +328,6 @@ impl JointTrainer for CentralV {
             *a = ActionData::discrete(if self.greedy { super::argmax(p) } else { sample(p, &mut self.rng) });
         }
         self.collector.record(actions);
-        Ok(())
-    }
-
-    fn evaluator(&mut self) -> Box<dyn JointTrainer> {
-        Box::new(super::evaluation_copy(self, |t| &mut t.batch, |t| t.greedy = true))
-    }
-
-    fn progress(&self) -> (u64, Option<f64>) {
-        (self.train_steps, self.last_loss)
-    }
-
-    fn save(&self, path: &Path) -> Result<(), RunDirError> {
-        save_checkpoint(path, self)
     }
 }
 

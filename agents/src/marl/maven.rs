@@ -26,7 +26,6 @@
 //! agents through their input by default, and the reference's head is one flag away.
 //! `entropy_scaling` only matters with `noise_bandit`, which is off.
 
-use std::path::Path;
 use std::sync::Arc;
 
 use ndarray::Array2;
@@ -34,17 +33,14 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 use maal_shared::config::{MarlConfig, TrainConfig};
-use maal_shared::rundir::{save_checkpoint, RunDirError};
 use maal_shared::seeding::{trainer_rng, Rng};
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, Observation};
 
-use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
+use super::episodes::{Actions, Collector, Episode, EpisodeBuffer, Featurizer, Steps};
 use super::qmix::QmixMixer;
-use super::{
-    act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, Joint, JointTrainer, MarlError,
-    Optimiser,
-};
+use super::trainer::{episode_batch_fields, EpisodeBatch};
+use super::{act_epsilon_greedy, argmax, current_inputs, greedy_rows, AgentNet, Joint, MarlError, Optimiser};
 use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, loss, Activation, Batch, Linear, Mlp, Parameters, F};
 
 /// MAVEN's agent: the shared network of the other baselines ([`AgentNet`]) conditioned on the
@@ -374,20 +370,23 @@ impl Maven {
     }
 }
 
-impl JointTrainer for Maven {
-    fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError> {
-        if let Some(episode) = self.collector.observe(obs, state) {
-            if self.greedy {
-                return Ok(());
-            }
-            self.buffer.push(episode);
-            if self.buffer.len() >= self.cfg.batch_episodes {
-                let loss = self.train();
-                check_finite("maven", self.train_steps, loss)?;
-                self.last_loss = Some(loss);
-            }
-            return Ok(());
-        }
+impl EpisodeBatch for Maven {
+    fn method(&self) -> &'static str {
+        "maven"
+    }
+
+    episode_batch_fields!(buffer);
+
+    fn store(&mut self, episode: Episode) -> bool {
+        self.buffer.push(episode);
+        self.buffer.len() >= self.cfg.batch_episodes
+    }
+
+    fn train_batch(&mut self) -> f64 {
+        self.train()
+    }
+
+    fn act(&mut self, obs: &[Observation], actions: &mut [ActionData]) {
         if obs[0].header.step == 0 {
             // the episode's latent, uniform (noise_bandit off)
             self.collector.current.z = self.rng.random_range(0..self.cfg.noise_dim);
@@ -396,19 +395,6 @@ impl JointTrainer for Maven {
         let q = self.agent.q(&x, &self.zid(&[self.collector.current.z]));
         let eps = if self.greedy { 0.0 } else { self.cfg.epsilon(self.collector.env_steps) };
         act_epsilon_greedy(&q, eps, &mut self.rng, &mut self.collector, &mut actions[..self.featurizer.n_agents]);
-        Ok(())
-    }
-
-    fn evaluator(&mut self) -> Box<dyn JointTrainer> {
-        Box::new(super::evaluation_copy(self, |t| &mut t.buffer, |t| t.greedy = true))
-    }
-
-    fn progress(&self) -> (u64, Option<f64>) {
-        (self.train_steps, self.last_loss)
-    }
-
-    fn save(&self, path: &Path) -> Result<(), RunDirError> {
-        save_checkpoint(path, self)
     }
 }
 

@@ -9,8 +9,11 @@
 //! - [`central_v`]: Central-V (EPyMARL `maa2c`), and MAPPO and IPPO on it (EPyMARL `mappo`, `ippo`);
 //! - [`maddpg`]: MADDPG and MATD3.
 //!
-//! What they share sits here and in [`episodes`]: featurizing, the episode buffer, the
-//! parameter-shared agent network, epsilon-greedy selection, and the one-file checkpoint.
+//! What they share sits here, in [`episodes`] and in [`trainer`]: featurizing, the episode
+//! buffer, the parameter-shared agent network, epsilon-greedy selection, and for the
+//! episode-batch baselines the loop around their loss ([`trainer::EpisodeBatch`]: storing
+//! episodes, training on a full batch, the greedy evaluation copy, progress, the one-file
+//! checkpoint), so each baseline's file holds its own loss and action choice.
 
 // the losses walk (transition, agent, action) grids by index, as the equations do
 #![allow(clippy::needless_range_loop)]
@@ -22,6 +25,7 @@ pub mod maven;
 pub mod q_learner;
 pub mod qmix;
 pub mod qtran;
+pub mod trainer;
 
 use std::path::Path;
 use std::sync::Arc;

@@ -33,22 +33,17 @@
 //!
 //! [`q_learner`]: super::q_learner
 
-use std::path::Path;
-
 use ndarray::Array2;
 use serde::{Deserialize, Serialize};
 
 use maal_shared::config::{Algorithm, MarlConfig, TrainConfig};
-use maal_shared::rundir::{save_checkpoint, RunDirError};
 use maal_shared::seeding::{trainer_rng, Rng};
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, Observation};
 
-use super::episodes::{Actions, Collector, EpisodeBuffer, Featurizer, Steps};
-use super::{
-    act_epsilon_greedy, argmax, check_finite, current_inputs, greedy_rows, AgentNet, Joint, JointTrainer, MarlError,
-    Optimiser,
-};
+use super::episodes::{Actions, Collector, Episode, EpisodeBuffer, Featurizer, Steps};
+use super::trainer::{episode_batch_fields, EpisodeBatch};
+use super::{act_epsilon_greedy, argmax, current_inputs, greedy_rows, AgentNet, Joint, MarlError, Optimiser};
 use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, Activation, Batch, Mlp, Parameters, F};
 
 /// QTRAN-base's joint networks.
@@ -416,37 +411,27 @@ impl Qtran {
     }
 }
 
-impl JointTrainer for Qtran {
-    fn step(&mut self, obs: &[Observation], state: &[f32], actions: &mut [ActionData]) -> Result<(), MarlError> {
-        if let Some(episode) = self.collector.observe(obs, state) {
-            if self.greedy {
-                return Ok(());
-            }
-            self.buffer.push(episode);
-            if self.buffer.len() >= self.cfg.batch_episodes {
-                let (_, loss) = self.train();
-                check_finite(self.name(), self.train_steps, loss)?;
-                self.last_loss = Some(loss);
-            }
-            return Ok(());
-        }
+impl EpisodeBatch for Qtran {
+    fn method(&self) -> &'static str {
+        self.name()
+    }
+
+    episode_batch_fields!(buffer);
+
+    fn store(&mut self, episode: Episode) -> bool {
+        self.buffer.push(episode);
+        self.buffer.len() >= self.cfg.batch_episodes
+    }
+
+    fn train_batch(&mut self) -> f64 {
+        self.train().1
+    }
+
+    fn act(&mut self, _obs: &[Observation], actions: &mut [ActionData]) {
         let x = current_inputs(&self.featurizer, &self.collector);
         let q = self.agent.q(&x);
         let eps = if self.greedy { 0.0 } else { self.cfg.epsilon(self.collector.env_steps) };
         act_epsilon_greedy(&q, eps, &mut self.rng, &mut self.collector, &mut actions[..self.featurizer.n_agents]);
-        Ok(())
-    }
-
-    fn evaluator(&mut self) -> Box<dyn JointTrainer> {
-        Box::new(super::evaluation_copy(self, |t| &mut t.buffer, |t| t.greedy = true))
-    }
-
-    fn progress(&self) -> (u64, Option<f64>) {
-        (self.train_steps, self.last_loss)
-    }
-
-    fn save(&self, path: &Path) -> Result<(), RunDirError> {
-        save_checkpoint(path, self)
     }
 }
 
