@@ -413,3 +413,172 @@ impl<D: Domain> Agent for DomainAgent<D> {
 pub fn revealed(obs: &Observation, j: usize) -> Option<usize> {
     Some(obs.revealed_goals[j]).filter(|&g| g != NO_GOAL).map(|g| g as usize)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maal_shared::config::PiMode;
+    use maal_shared::observers::ObserverWeights;
+    use maal_shared::seeding::agent_rng;
+    use maal_shared::spec::{AgentSpec, Role, Space};
+    use maal_shared::wire::{MessageHeader, FLAG_EVAL, FLAG_TERMINATED};
+
+    /// A toy domain, to hold the generic agent to its sequence: two agents, two goals, two
+    /// actions; action `a` says "goal `a`" with probability 0.9. It logs what it is asked.
+    struct Toy {
+        log: Vec<String>,
+        own: Belief,
+    }
+
+    fn says(a: usize, g: usize) -> f64 {
+        if a == g {
+            0.9
+        } else {
+            0.1
+        }
+    }
+
+    impl Domain for Toy {
+        type State = u32;
+
+        fn begin_episode(&mut self, _state: &u32, core: &mut MaalCore, obs: &Observation) {
+            self.log.push(format!("begin {}", obs.header.episode));
+            core.begin_episode(obs.header.episode, [1], 2);
+            self.own = Belief::uniform(2);
+        }
+
+        fn recognise(
+            &mut self,
+            _: &u32,
+            core: &mut MaalCore,
+            _prev: &Observation,
+            obs: &Observation,
+        ) -> Result<(), AgentError> {
+            self.log.push(format!("recognise {}", obs.header.step));
+            let (mine, theirs) = (obs.last_actions[0].discrete as usize, obs.last_actions[1].discrete as usize);
+            self.own.update(|g| says(mine, g));
+            if let Some(b) = core.beliefs[1].as_mut() {
+                b.update(|g| says(theirs, g));
+            }
+            Ok(())
+        }
+
+        fn end_episode(
+            &mut self,
+            state: &mut u32,
+            _obs: &Observation,
+            eval: bool,
+            _rng: &mut Rng,
+        ) -> Result<(), AgentError> {
+            self.log.push(format!("end eval={eval}"));
+            *state += u32::from(!eval);
+            Ok(())
+        }
+
+        fn estimate(&self) -> Belief {
+            self.own
+        }
+
+        fn goal(&self, _core: &MaalCore, obs: &Observation) -> Option<usize> {
+            obs.own_goal()
+        }
+
+        fn input(&self, _core: &MaalCore, _obs: &Observation, _goal: Option<usize>, x: &mut Vec<F>) {
+            x.clear();
+        }
+
+        fn action(&self, _taken: &Taken) -> ActionData {
+            unreachable!("the toy agent has no learner")
+        }
+
+        /// Say the goal.
+        fn scripted(&mut self, _: &MaalCore, obs: &Observation, goal: Option<usize>, _: Option<&Belief>) -> ActionData {
+            self.log.push(format!("scripted {}", obs.header.step));
+            ActionData::discrete(goal.unwrap_or(0))
+        }
+    }
+
+    fn spec() -> EnvSpec {
+        let agent = |name: &str, role| AgentSpec {
+            name: name.into(),
+            role,
+            observation: Space::Box { low: 0.0, high: 1.0, shape: 1 },
+            action: Space::Discrete { n: 2 },
+        };
+        EnvSpec {
+            domain: "toy".into(),
+            agents: vec![agent("leader", Role::Leader), agent("observer", Role::Follower)],
+            goal_names: vec!["A".into(), "B".into()],
+            recognition: vec![(1, 0), (0, 1)],
+            observes: vec![vec![1], vec![0]],
+            n_cells: 0,
+            goal_values: None,
+            max_steps: 10,
+        }
+    }
+
+    fn obs(episode: u64, step: u32, flags: u32, reward: f64, actions: [usize; 2]) -> Observation {
+        let mut o = Observation::empty(0, 2);
+        o.header = MessageHeader { episode, step, agent: 0 };
+        o.goal = 1;
+        o.n_features = 1;
+        o.flags = flags;
+        o.reward = reward;
+        if step > 0 {
+            o.last_actions = [ActionData::NONE; maal_shared::wire::MAX_AGENTS];
+            o.last_actions[0] = ActionData::discrete(actions[0]);
+            o.last_actions[1] = ActionData::discrete(actions[1]);
+        }
+        o
+    }
+
+    /// The generic agent's sequence on a domain it knows nothing of: begin at step 0, recognise
+    /// at every later step, the episode's end, the domain's own policy while the episode goes on;
+    /// the observer-model estimate, KLG and `r_tilde = r + beta * KLG` by hand; an evaluation
+    /// episode does not count towards the next training episode, and the domain's state is
+    /// checkpointed with the agent's.
+    #[test]
+    fn the_generic_agent_drives_any_domain_in_the_lockstep_order() {
+        let (spec, beta) = (spec(), 0.5);
+        let config = TrainConfig { pi: PiMode::ObserverModel, beta, ..Default::default() };
+        let core = MaalCore::new(0, vec![1], Some(ObserverWeights::uniform(1)), PiMode::ObserverModel, beta);
+        let state = DomainState { id: 0, next_episode: 0, rng: agent_rng(0, 0), learner: None, domain: 0u32 };
+        let toy = Toy { log: Vec::new(), own: Belief::uniform(2) };
+        let mut agent = DomainAgent::from_parts(toy, state, core, &spec, &config);
+        assert!(!agent.wants_observer_beliefs() && agent.observers() == [1] && agent.has_private_goal());
+
+        agent.observe(&obs(0, 0, 0, 0.0, [0, 0])).unwrap();
+        assert_eq!(agent.act().unwrap(), Some(ActionData::discrete(1)), "the scripted policy says the goal");
+        assert_eq!((agent.report().legibility_gain, agent.report().shaped_reward), (0.0, 0.0));
+        // the leader said its goal B, the observer said A: b_hat(B) = 0.9, KLG = ln(0.9 / 0.5)
+        agent.observe(&obs(0, 1, 0, -0.01, [1, 0])).unwrap();
+        assert_eq!(agent.belief_about(1).unwrap().prob(0), 0.9, "I^i: the observer's said goal");
+        agent.act().unwrap();
+        let klg = (0.9f64 / 0.5).ln();
+        assert!((agent.report().legibility_gain - klg).abs() < 1e-12);
+        assert!((agent.report().shaped_reward - (-0.01 + beta * klg)).abs() < 1e-12);
+        assert_eq!(agent.report().estimate.decode().unwrap().unwrap().prob(1), 0.9);
+        agent.observe(&obs(0, 2, FLAG_TERMINATED, 1.0, [1, 1])).unwrap();
+        assert_eq!(agent.act().unwrap(), None, "no action after the episode's end");
+        assert!(agent.act().is_err(), "one act per observation");
+        assert_eq!(agent.state().next_episode, 1);
+
+        // an evaluation episode: the same sequence, and it does not count
+        agent.observe(&obs(1, 0, FLAG_EVAL, 0.0, [0, 0])).unwrap();
+        agent.act().unwrap();
+        agent.observe(&obs(1, 1, FLAG_EVAL | FLAG_TERMINATED, 0.0, [1, 1])).unwrap();
+        agent.act().unwrap();
+        assert_eq!((agent.state().next_episode, agent.state().domain), (1, 1));
+        let log = agent.domain().log.join(", ");
+        assert_eq!(
+            log,
+            "begin 0, scripted 0, recognise 1, scripted 1, recognise 2, end eval=false, \
+             begin 1, scripted 0, recognise 1, end eval=true"
+        );
+        // out of order: the next training episode is 1 again
+        assert!(matches!(
+            agent.observe(&obs(2, 0, 0, 0.0, [0, 0])),
+            Err(AgentError::OutOfOrder { expected_episode: 1, .. })
+        ));
+    }
+}
