@@ -7,12 +7,15 @@
 //!   SARSA, DQN, DDPG, TD3), which know nothing of goals;
 //! - [`recognition`]: plan recognition `I^i` (the maze's learned counts, Simple Navigation's
 //!   Boltzmann model and LSTM);
-//! - [`maal`]: the [`maal::Agent`] seam of one lockstep step, the `P^i` estimators, the errors;
-//! - [`domains`]: the maze's and Simple Navigation's MAAL agents, and the CartPole/Pendulum
-//!   checks of the learners;
+//! - [`maal`]: the [`maal::Agent`] seam of one lockstep step, [`maal::MaalCore`] (the step's
+//!   beliefs, `P^i`, KLG, shaped reward and report), the generic [`maal::domain::DomainAgent`]
+//!   over a [`maal::domain::Domain`], the `action-inference` estimator, the errors;
+//! - [`domains`]: the maze's MAAL agent, and the `Domain`s of Simple Navigation and of the
+//!   CartPole/Pendulum checks of the learners;
+//! - [`marl`], beside `domains` (neither uses the other): the centralized MARL baselines (one
+//!   joint trainer for every agent);
 //! - [`runtime`]: making a run's agent from its config, and the iceoryx2 event loop of an agent
-//!   process;
-//! - [`marl`]: the centralized MARL baselines (one joint trainer for every agent).
+//!   process.
 //!
 //! The state machines know no transport; an agent sees only the messages of
 //! `maal_shared::wire` and the `EnvSpec` the env-server announces.
@@ -47,6 +50,36 @@ mod tests {
         }
     }
 
+    /// The first path segments after a `crate::`: one name, or each item of a `{...}` group.
+    fn used_layers(after: &str) -> Vec<String> {
+        let ident =
+            |s: &str| s.trim_start().chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect::<String>();
+        let Some(group) = after.strip_prefix('{') else { return vec![ident(after)] };
+        let (mut depth, mut items, mut start) = (0, Vec::new(), 0);
+        for (i, c) in group.char_indices() {
+            match c {
+                '{' => depth += 1,
+                '}' if depth == 0 => {
+                    items.push(ident(&group[start..i]));
+                    break;
+                }
+                '}' => depth -= 1,
+                ',' if depth == 0 => {
+                    items.push(ident(&group[start..i]));
+                    start = i + 1;
+                }
+                _ => {}
+            }
+        }
+        items.into_iter().filter(|n| !n.is_empty()).collect()
+    }
+
+    #[test]
+    fn grouped_imports_name_each_layer() {
+        assert_eq!(used_layers("maal::Agent;"), ["maal"]);
+        assert_eq!(used_layers("{\n    maal::{Agent, MaalCore},\n    nn::F,\n};"), ["maal", "nn"]);
+    }
+
     /// No folder uses a later layer or a sibling (comments aside), so there is no import circle.
     #[test]
     fn every_folder_uses_only_the_layers_before_it() {
@@ -58,20 +91,21 @@ mod tests {
                 files(&src.join(folder), &mut all);
                 assert!(!all.is_empty(), "{folder} has no files");
                 for path in all {
+                    // the code without its comments, lines kept
                     let text = std::fs::read_to_string(&path).unwrap();
-                    for (n, line) in text.lines().enumerate() {
-                        let code = line.split("//").next().unwrap_or("");
-                        for used in code.split("crate::").skip(1) {
-                            let name: String = used.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+                    let code: String =
+                        text.lines().map(|l| l.split("//").next().unwrap_or("")).collect::<Vec<_>>().join("\n");
+                    for (at, _) in code.match_indices("crate::") {
+                        let line = code[..at].matches('\n').count() + 1;
+                        for name in used_layers(&code[at + "crate::".len()..]) {
                             if name == folder || !LAYERS.iter().any(|l| l.contains(&name.as_str())) {
                                 continue;
                             }
                             checked += 1;
                             assert!(
                                 rank(&name) < rank(folder),
-                                "{}:{}: {folder} uses crate::{name}, which is not a layer before it",
-                                path.display(),
-                                n + 1
+                                "{}:{line}: {folder} uses crate::{name}, which is not a layer before it",
+                                path.display()
                             );
                         }
                     }

@@ -2,7 +2,8 @@
 //! single-agent learner"), one file each, each its hyperparameters and its update and nothing
 //! else: tabular Q-learning ([`q_learning`]) and SARSA ([`sarsa`]) over a [`tabular`] Q-table
 //! (with [`policy_cache`], the observer-model's softmax of it kept up to date), and the neural
-//! [`dqn`], [`ddpg`] and [`td3`] ([`neural`] holds whichever one an agent drives). They know no
+//! [`dqn`], [`ddpg`] and [`td3`] ([`neural`] holds whichever one the generic agent drives; the maze's
+//! DQN agent holds its [`dqn::Dqn`] itself). They know no
 //! goals, beliefs or domains; the learners are proven alone on Gymnasium's CartPole and Pendulum
 //! (`crate::domains::control`).
 

@@ -313,9 +313,11 @@ impl EpisodeBatch for CentralV {
     }
 
     fn train_batch(&mut self) -> f64 {
-        let loss = self.train();
+        self.train()
+    }
+
+    fn trained(&mut self) {
         self.batch = EpisodeBuffer::new(self.cfg.batch_episodes);
-        loss
     }
 
     fn act(&mut self, _obs: &[Observation], actions: &mut [ActionData]) {

@@ -67,6 +67,8 @@ pub trait EpisodeBatch: Clone + Serialize + Send + 'static {
     fn store(&mut self, episode: Episode) -> bool;
     /// One training step on the stored episodes; its loss (`train_steps` counted).
     fn train_batch(&mut self) -> f64;
+    /// After a training step whose loss was finite (an on-policy batch is dropped here).
+    fn trained(&mut self) {}
     /// Train steps taken and the last loss.
     fn progress(&self) -> (u64, Option<f64>);
     fn set_last_loss(&mut self, loss: f64);
@@ -84,6 +86,7 @@ impl<T: EpisodeBatch> JointTrainer for T {
                 let loss = self.train_batch();
                 check_finite(self.method(), EpisodeBatch::progress(self).0, loss)?;
                 self.set_last_loss(loss);
+                self.trained();
             }
             return Ok(());
         }
