@@ -154,6 +154,11 @@ impl Observation {
     pub fn own_goal(&self) -> Option<usize> {
         (self.goal != NO_GOAL).then_some(self.goal as usize)
     }
+
+    /// Agent `j`'s true goal, revealed in an episode's last observation (`None` elsewhere).
+    pub fn revealed_goal(&self, j: usize) -> Option<usize> {
+        Some(self.revealed_goals[j]).filter(|&g| g != NO_GOAL).map(|g| g as usize)
+    }
 }
 
 /// A belief vector on the wire. Validated on receipt: NaN or a sum other than 1 is rejected.

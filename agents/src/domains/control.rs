@@ -15,8 +15,6 @@
 //! The agent is the generic MAAL agent ([`crate::maal::domain`]) over [`Control`], a domain
 //! with no goals and no observers: the whole domain is this file's `Domain` implementation.
 
-use serde::{Deserialize, Serialize};
-
 use maal_shared::config::{Algorithm, TrainConfig};
 use maal_shared::rundir::RunDir;
 use maal_shared::seeding::agent_rng;
@@ -40,7 +38,7 @@ pub type ControlAgent = DomainAgent<Control>;
 
 /// What a control task's observations and actions mean: the observation is the learner's input
 /// as it is; an action is DQN's index or the actor's output on the action box.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy)]
 pub struct Control {
     /// The action box `[low, high]` (continuous actions).
     bounds: (F, F),

@@ -396,8 +396,8 @@ impl MaalAgent {
             let frozen = self.frozen();
             for (j, rec) in self.state.recognizers.iter_mut().enumerate() {
                 if let Some(rec) = rec {
-                    match obs.revealed_goals[j] {
-                        g if g != NO_GOAL && !frozen => rec.reveal(g as usize),
+                    match obs.revealed_goal(j) {
+                        Some(g) if !frozen => rec.reveal(g),
                         _ => rec.discard_episode(),
                     }
                 }

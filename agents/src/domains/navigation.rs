@@ -65,7 +65,7 @@ use maal_shared::wire::{ActionData, Observation, MAX_AGENTS, MAX_GOALS};
 use crate::learners::dqn::Dqn;
 use crate::learners::neural::{NeuralLearner, Taken};
 use crate::learners::td3::Td3;
-use crate::maal::domain::{revealed, Domain, DomainAgent, DomainState};
+use crate::maal::domain::{Domain, DomainAgent, DomainState};
 use crate::maal::error::{AgentError, BuildError};
 use crate::maal::MaalCore;
 use crate::nn::F;
@@ -482,13 +482,13 @@ impl Domain for Navigation {
         // the target is revealed: every LSTM recognizer keeps the episode and trains
         for (t, rec) in state.lstm.iter_mut().enumerate() {
             if let (Some(rec), Some(track)) = (rec.as_mut(), self.tracks[t].take()) {
-                if let Some(g) = revealed(obs, t) {
+                if let Some(g) = obs.revealed_goal(t) {
                     rec.reveal(track, g, rng).map_err(|e| lstm_failed(id, episode, e))?;
                 }
             }
         }
         if let (Some(rec), Some(track)) = (state.self_lstm.as_mut(), self.self_track.take()) {
-            if let Some(g) = revealed(obs, id) {
+            if let Some(g) = obs.revealed_goal(id) {
                 rec.reveal(track, g, rng).map_err(|e| lstm_failed(id, episode, e))?;
             }
         }
@@ -546,7 +546,7 @@ impl Domain for Navigation {
 
     /// The revealed target of the first agent this one recognises.
     fn revealed_goal(&self, obs: &Observation) -> Option<usize> {
-        self.targets.first().and_then(|&(t, _)| revealed(obs, t))
+        self.targets.first().and_then(|&(t, _)| obs.revealed_goal(t))
     }
 
     /// The goal part of an input: `onehot(g)` and, with the aim, landmark `g`'s position

@@ -64,10 +64,6 @@ impl MaalCore {
         }
     }
 
-    pub fn id(&self) -> usize {
-        self.id
-    }
-
     /// Whether this agent forms `b_hat^i` (it has weighted observers).
     pub fn estimates(&self) -> bool {
         self.weights.is_some()
@@ -92,11 +88,6 @@ impl MaalCore {
     /// The (episode, step) of the last observation taken, if any.
     pub fn position(&self) -> Option<(u64, u32)> {
         self.progress.observed.then_some((self.progress.episode, self.progress.step))
-    }
-
-    /// The step of the last observation taken.
-    pub fn step(&self) -> u32 {
-        self.progress.step
     }
 
     /// Whether the last observation was taken and not yet acted on.

@@ -40,7 +40,7 @@ use maal_shared::legibility::{legibility_gain, shaped_reward};
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
 use maal_shared::seeding::Rng;
 use maal_shared::spec::EnvSpec;
-use maal_shared::wire::{ActionData, Observation, StepReport, NO_GOAL};
+use maal_shared::wire::{ActionData, Observation, StepReport};
 
 use crate::learners::neural::{NeuralLearner, Taken};
 use crate::maal::agent::{load_agent_checkpoint, Agent};
@@ -407,11 +407,6 @@ impl<D: Domain> Agent for DomainAgent<D> {
     fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
         self.state.learner.as_ref().map(NeuralLearner::progress)
     }
-}
-
-/// The revealed goal of agent `j` at an episode's end `obs`, if the env-server revealed one.
-pub fn revealed(obs: &Observation, j: usize) -> Option<usize> {
-    Some(obs.revealed_goals[j]).filter(|&g| g != NO_GOAL).map(|g| g as usize)
 }
 
 #[cfg(test)]
