@@ -54,8 +54,7 @@ pub fn greedy_trajectories(dir: &Path) -> Result<(Maze, Vec<Trajectory>)> {
             .collect::<Result<Vec<_>, _>>()?;
         let mut link = InProcessLink { agents };
         link.agents.iter_mut().for_each(|a| a.set_evaluation(true));
-        let episode = link.agents[0].state().next_episode;
-        out.push(rollout(&config, &maze, &mut link, episode, goal, true)?);
+        out.push(rollout(&config, &maze, &mut link, done, goal, true)?);
     }
     Ok((maze, out))
 }

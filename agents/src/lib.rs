@@ -10,8 +10,8 @@
 //! - [`maal`]: the [`maal::Agent`] seam of one lockstep step, [`maal::MaalCore`] (the step's
 //!   beliefs, `P^i`, KLG, shaped reward and report), the generic [`maal::domain::DomainAgent`]
 //!   over a [`maal::domain::Domain`], the `action-inference` estimator, the errors;
-//! - [`domains`]: the maze's MAAL agent, and the `Domain`s of Simple Navigation and of the
-//!   CartPole/Pendulum checks of the learners;
+//! - [`domains`]: the `Domain`s of the maze, of Simple Navigation and of the CartPole/Pendulum
+//!   checks of the learners;
 //! - [`marl`], beside `domains` (neither uses the other): the centralized MARL baselines (one
 //!   joint trainer for every agent);
 //! - [`runtime`]: making a run's agent from its config, and the iceoryx2 event loop of an agent

@@ -53,7 +53,7 @@ impl Control {
     }
 }
 
-impl Domain for Control {
+impl Domain<NeuralLearner> for Control {
     type State = ();
 
     fn goal(&self, _core: &MaalCore, _obs: &Observation) -> Option<usize> {

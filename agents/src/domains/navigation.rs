@@ -389,7 +389,7 @@ impl Navigation {
     }
 }
 
-impl Domain for Navigation {
+impl Domain<NeuralLearner> for Navigation {
     type State = NavRecognizers;
 
     fn shape(state: &NavRecognizers) -> Vec<String> {
@@ -405,7 +405,7 @@ impl Domain for Navigation {
         parts
     }
 
-    fn begin_episode(&mut self, state: &NavRecognizers, core: &mut MaalCore, obs: &Observation) {
+    fn begin_episode(&mut self, state: &mut NavRecognizers, core: &mut MaalCore, obs: &Observation) {
         let ng = self.n_landmarks;
         core.begin_episode(obs.header.episode, self.targets.iter().map(|&(t, _)| t), ng);
         for &(t, _) in &self.targets {
@@ -417,8 +417,9 @@ impl Domain for Navigation {
 
     fn recognise(
         &mut self,
-        state: &NavRecognizers,
+        state: &mut NavRecognizers,
         core: &mut MaalCore,
+        _learner: Option<&mut NeuralLearner>,
         prev: &Observation,
         obs: &Observation,
     ) -> Result<(), AgentError> {
@@ -496,7 +497,7 @@ impl Domain for Navigation {
     }
 
     /// `b_hat^i_t` (Eq. p), decentralized: the agent's own run of its observers' recognizer.
-    fn estimate(&self) -> Belief {
+    fn estimate(&self, _core: &MaalCore) -> Belief {
         self.self_model
     }
 
@@ -551,7 +552,7 @@ impl Domain for Navigation {
 
     /// The goal part of an input: `onehot(g)` and, with the aim, landmark `g`'s position
     /// relative to the agent (observation values `4 + 2g`, `5 + 2g`).
-    fn relabel(&self, x: &mut [F], g: usize) {
+    fn relabel(&self, x: &mut Vec<F>, g: usize) {
         let start = self.spec.agents[self.id].observation.dim();
         let ng = self.n_landmarks;
         x[start..start + ng].fill(0.0);

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use maal_shared::seeding::Rng;
 
 use crate::learners::dqn::{argmax, Dqn};
+use crate::learners::step::{Replay, StepAt, StepLearner};
 use crate::learners::td3::Td3;
 use crate::nn::F;
 
@@ -97,5 +98,48 @@ impl NeuralLearner {
                 Taken::Continuous(if greedy { t.policy(x) } else { t.act(x, rng) }.map_err(|e| e.to_string())?)
             }
         })
+    }
+}
+
+/// Record, then act: the transition ending at `x` is stored (and learned from on the learner's
+/// schedule) before the action at `x` is chosen; hindsight's relabelled transitions are stored
+/// in the episode's order.
+impl StepLearner for NeuralLearner {
+    type Input = Vec<F>;
+    type Taken = Taken;
+
+    fn step(
+        &mut self,
+        prev: Option<(&Vec<F>, &Taken)>,
+        r: f64,
+        x: &Vec<F>,
+        at: StepAt,
+        rng: &mut Rng,
+    ) -> Result<Option<Taken>, String> {
+        if let (Some((x0, a0)), false) = (prev, at.frozen) {
+            self.record(x0, a0, r, x, at.terminated, rng)?;
+        }
+        if at.done() {
+            return Ok(None);
+        }
+        self.act(x, at.frozen, at.episode, at.episodes, rng).map(Some)
+    }
+
+    fn end_episode(&mut self, replay: Option<Replay<'_, Vec<F>, Taken>>) -> Result<(), String> {
+        if let Some(replay) = replay {
+            for t in 0..replay.steps.len() {
+                let (x0, step, x1, _) = replay.transition(t);
+                self.remember(x0, &step.taken, step.r, x1, step.terminated)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn progress(&self) -> Option<(u64, Option<f64>)> {
+        Some(NeuralLearner::progress(self))
+    }
+
+    fn shape(&self) -> String {
+        NeuralLearner::shape(self)
     }
 }

@@ -39,6 +39,8 @@ pub trait Agent: Send {
     fn config(&self) -> &TrainConfig;
     /// Whether this agent is told a private goal (the leader).
     fn has_private_goal(&self) -> bool;
+    /// Greedy actions and nothing learned, for good (`on`), or training again (`maal show`).
+    fn set_evaluation(&mut self, on: bool);
     /// Write this agent's checkpoint.
     fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError>;
     /// A neural learner's update count and last loss (for progress lines).
@@ -131,6 +133,9 @@ impl<T: Agent + ?Sized> Agent for Box<T> {
     }
     fn has_private_goal(&self) -> bool {
         (**self).has_private_goal()
+    }
+    fn set_evaluation(&mut self, on: bool) {
+        (**self).set_evaluation(on)
     }
     fn save_checkpoint(&self, path: &Path) -> Result<(), RunDirError> {
         (**self).save_checkpoint(path)

@@ -38,19 +38,19 @@ use maal_shared::belief::Belief;
 use maal_shared::config::TrainConfig;
 use maal_shared::legibility::{legibility_gain, shaped_reward};
 use maal_shared::rundir::{save_checkpoint, RunDir, RunDirError};
-use maal_shared::seeding::Rng;
+use maal_shared::seeding::{eval_rng, Rng};
 use maal_shared::spec::EnvSpec;
 use maal_shared::wire::{ActionData, Observation, StepReport};
 
-use crate::learners::neural::{NeuralLearner, Taken};
+use crate::learners::neural::NeuralLearner;
+use crate::learners::step::{Replay, ReplayStep, StepAt, StepLearner};
 use crate::maal::agent::{load_agent_checkpoint, Agent};
 use crate::maal::error::{AgentError, BuildError};
 use crate::maal::MaalCore;
-use crate::nn::F;
 
-/// What one domain tells the generic agent. `core` is the agent's [`MaalCore`]: its beliefs
-/// `b^j_t` are the domain's to update.
-pub trait Domain: Send {
+/// What one domain tells the generic agent whose learner is `L`. `core` is the agent's
+/// [`MaalCore`]: its beliefs `b^j_t` are the domain's to update.
+pub trait Domain<L: StepLearner>: Send {
     /// What of the domain survives episodes and goes into checkpoints (its learned
     /// recognizers; `()` when it has none).
     type State: Clone + Debug + PartialEq + Serialize + DeserializeOwned + Send;
@@ -63,48 +63,51 @@ pub trait Domain: Send {
 
     /// Step 0 of a new episode, observation `obs`: `b^j_0` ([`MaalCore::begin_episode`]) and the
     /// domain's per-episode state.
-    fn begin_episode(&mut self, _state: &Self::State, core: &mut MaalCore, obs: &Observation) {
+    fn begin_episode(&mut self, _state: &mut Self::State, core: &mut MaalCore, obs: &Observation) {
         core.begin_episode(obs.header.episode, [], 0);
     }
 
     /// Step `t > 0`: update `I^i` (`core.beliefs`) and the decentralized `P^i` estimate from the
-    /// actions at `t - 1`, seen from `prev`, the observation at `t - 1`.
+    /// actions at `t - 1`, seen from `prev`, the observation at `t - 1`. `learner` is there to
+    /// be read (an estimator that models the observers with the agent's own values); it may
+    /// update its caches, never what it learned.
     fn recognise(
         &mut self,
-        _state: &Self::State,
+        _state: &mut Self::State,
         _core: &mut MaalCore,
+        _learner: Option<&mut L>,
         _prev: &Observation,
         _obs: &Observation,
     ) -> Result<(), AgentError> {
         Ok(())
     }
 
-    /// `obs` ends the episode (`eval`: an evaluation episode, which teaches nothing): learned
-    /// recognizers learn from the revealed goals.
+    /// `obs` ends the episode (`frozen`: an evaluation episode, or an agent frozen for good,
+    /// which teaches nothing): learned recognizers learn from the revealed goals.
     fn end_episode(
         &mut self,
         _state: &mut Self::State,
         _obs: &Observation,
-        _eval: bool,
+        _frozen: bool,
         _rng: &mut Rng,
     ) -> Result<(), AgentError> {
         Ok(())
     }
 
     /// The decentralized `b_hat^i_t` (asked only of an agent with observers, outside
-    /// centralized mode).
-    fn estimate(&self) -> Belief {
+    /// centralized mode; `core` aggregates per-observer estimates).
+    fn estimate(&self, _core: &MaalCore) -> Belief {
         unreachable!("a domain with observers gives its decentralized estimate")
     }
 
     /// The goal the agent pursues and is legible about at `obs` (`None`: none, or undecided).
     fn goal(&self, core: &MaalCore, obs: &Observation) -> Option<usize>;
 
-    /// The learner's input at `obs` into `x` (cleared by the domain), for `goal`.
-    fn input(&self, core: &MaalCore, obs: &Observation, goal: Option<usize>, x: &mut Vec<F>);
+    /// The learner's input at `obs` into `x`, for `goal`.
+    fn input(&self, core: &MaalCore, obs: &Observation, goal: Option<usize>, x: &mut L::Input);
 
     /// The wire action of what the learner took.
-    fn action(&self, taken: &Taken) -> ActionData;
+    fn action(&self, taken: &L::Taken) -> ActionData;
 
     /// Whether training episodes are relabelled in hindsight (see the module docs).
     fn hindsight(&self) -> bool {
@@ -117,7 +120,7 @@ pub trait Domain: Send {
     }
 
     /// Rewrite the goal part of an input `x` of the episode for goal `g` (hindsight).
-    fn relabel(&self, _x: &mut [F], _g: usize) {}
+    fn relabel(&self, _x: &mut L::Input, _g: usize) {}
 
     /// The domain's own policy, for an agent without a learner.
     fn scripted(
@@ -134,76 +137,97 @@ pub trait Domain: Send {
     fn settle(&mut self, _core: &MaalCore, _obs: &Observation) {}
 }
 
-/// What survives episodes (and goes into checkpoints): the generator, the learner (networks,
-/// optimiser moments, replay buffer) and the domain's state, so that a resume continues bit for
-/// bit.
+/// What survives episodes (and goes into checkpoints): the generator, the learner (a table, or
+/// networks, optimiser moments and replay buffer) and the domain's state, so that a resume
+/// continues bit for bit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DomainState<S> {
+pub struct DomainState<S, L = NeuralLearner> {
     pub id: usize,
     pub next_episode: u64,
     pub rng: Rng,
-    pub learner: Option<NeuralLearner>,
+    pub learner: Option<L>,
     pub domain: S,
 }
 
-impl<S> DomainState<S> {
-    /// The learner's and the domain's network shapes, to refuse a checkpoint of another.
-    pub fn shape<D: Domain<State = S>>(&self) -> String {
-        let mut parts = vec![self.learner.as_ref().map_or("no learner".to_string(), NeuralLearner::shape)];
+impl<S, L: StepLearner> DomainState<S, L> {
+    /// The learner's and the domain's shapes, to refuse a checkpoint of another.
+    pub fn shape<D: Domain<L, State = S>>(&self) -> String {
+        let mut parts = vec![self.learner.as_ref().map_or("no learner".to_string(), L::shape)];
         parts.extend(D::shape(&self.domain));
         parts.join("; ")
     }
 }
 
-/// One transition of a training episode, kept for hindsight relabelling: the action, the
-/// environment reward, `terminated`, and the two estimates its legibility term compares (the
-/// inputs are [`Hindsight::inputs`]).
+/// What a training episode keeps for hindsight relabelling: the policy inputs of steps
+/// `0..=T` (the first `n` slots of `inputs`; the slots are reused, so a step allocates
+/// nothing), the `T` transitions between them, the two estimates each one's legibility term
+/// compares and its environment reward, and the action picked at `x_T`, if any.
 #[derive(Debug, Clone)]
-struct HindStep {
-    taken: Taken,
-    reward: f64,
-    terminated: bool,
-    prev_estimate: Option<Belief>,
-    estimate: Option<Belief>,
-}
-
-/// A training episode for hindsight relabelling: the policy inputs of steps `0..=T`, one after
-/// another, and the `T` transitions between them. Cleared at every episode's start; the
-/// buffers keep their capacity.
-#[derive(Debug, Clone, Default)]
-struct Hindsight {
+struct Hindsight<L: StepLearner> {
     on: bool,
-    inputs: Vec<F>,
-    steps: Vec<HindStep>,
+    inputs: Vec<L::Input>,
+    n: usize,
+    steps: Vec<ReplayStep<L::Taken>>,
+    gains: Vec<(f64, Option<Belief>, Option<Belief>)>,
+    last: Option<L::Taken>,
 }
 
-/// The MAAL agent of domain `D` (see the module docs).
-pub struct DomainAgent<D: Domain> {
-    state: DomainState<D::State>,
+impl<L: StepLearner> Hindsight<L> {
+    fn clear(&mut self) {
+        (self.n, self.last) = (0, None);
+        self.steps.clear();
+        self.gains.clear();
+    }
+
+    fn push_input(&mut self, x: &L::Input) {
+        match self.inputs.get_mut(self.n) {
+            Some(slot) => slot.clone_from(x),
+            None => self.inputs.push(x.clone()),
+        }
+        self.n += 1;
+    }
+}
+
+/// The MAAL agent of domain `D` with learner `L` (see the module docs).
+pub struct DomainAgent<D: Domain<L>, L: StepLearner = NeuralLearner> {
+    state: DomainState<D::State, L>,
     domain: D,
     spec: EnvSpec,
     config: TrainConfig,
     core: MaalCore,
     obs: Observation,
     /// The policy input and action of `t - 1`.
-    prev: Option<(Vec<F>, Taken)>,
+    prev: Option<(L::Input, L::Taken)>,
     /// Scratch for the policy input of `t`.
-    input: Vec<F>,
-    hindsight: Hindsight,
+    input: L::Input,
+    hindsight: Hindsight<L>,
+    /// Greedy and learning nothing for good (`maal show`).
+    frozen: bool,
+    /// The generator of the current evaluation block, with the training episodes done when it
+    /// began; while an evaluation episode runs it sits in `state.rng` and the training
+    /// generator here.
+    eval_rng: Option<(u64, Rng)>,
 }
 
-impl<D: Domain> DomainAgent<D> {
+impl<D: Domain<L>, L: StepLearner> DomainAgent<D, L> {
     /// Agent `state.id` of `domain`, with its MAAL state `core` (observers and weights).
     pub fn from_parts(
         domain: D,
-        state: DomainState<D::State>,
+        state: DomainState<D::State, L>,
         core: MaalCore,
         spec: &EnvSpec,
         config: &TrainConfig,
     ) -> Self {
         let id = state.id;
         DomainAgent {
-            hindsight: Hindsight { on: domain.hindsight(), ..Default::default() },
+            hindsight: Hindsight {
+                on: domain.hindsight(),
+                inputs: Vec::new(),
+                n: 0,
+                steps: Vec::new(),
+                gains: Vec::new(),
+                last: None,
+            },
             state,
             domain,
             spec: spec.clone(),
@@ -211,7 +235,9 @@ impl<D: Domain> DomainAgent<D> {
             core,
             obs: Observation::empty(id, spec.n_agents()),
             prev: None,
-            input: Vec::new(),
+            input: L::Input::default(),
+            frozen: false,
+            eval_rng: None,
         }
     }
 
@@ -221,9 +247,12 @@ impl<D: Domain> DomainAgent<D> {
         if let Some((dir, episodes)) = from {
             let id = self.state.id;
             self.state =
-                load_agent_checkpoint(dir, episodes, id, self.state.shape::<D>(), |s: &DomainState<D::State>| {
+                load_agent_checkpoint(dir, episodes, id, self.state.shape::<D>(), |s: &DomainState<D::State, L>| {
                     (s.id, s.next_episode, s.shape::<D>())
                 })?;
+            if let Some(l) = self.state.learner.as_mut() {
+                l.after_load();
+            }
         }
         Ok(self)
     }
@@ -232,11 +261,11 @@ impl<D: Domain> DomainAgent<D> {
         &self.domain
     }
 
-    pub fn state(&self) -> &DomainState<D::State> {
+    pub fn state(&self) -> &DomainState<D::State, L> {
         &self.state
     }
 
-    /// A learner's step: record the transition ending at `t`, then act (unless done).
+    /// A learner's step: learn from the transition ending at `t`, then act (unless done).
     fn learn_and_act(
         &mut self,
         goal: Option<usize>,
@@ -245,89 +274,121 @@ impl<D: Domain> DomainAgent<D> {
     ) -> Result<Option<ActionData>, AgentError> {
         let id = self.state.id;
         let h = self.obs.header;
-        let (done, terminated, eval) = (self.obs.done(), self.obs.terminated(), self.obs.is_eval());
+        let frozen = self.frozen || self.obs.is_eval();
+        let at = StepAt {
+            episode: h.episode,
+            episodes: self.config.episodes,
+            terminated: self.obs.terminated(),
+            truncated: self.obs.truncated(),
+            frozen,
+        };
         self.domain.input(&self.core, &self.obs, goal, &mut self.input);
         let learner = self.state.learner.as_mut().expect("an agent with a learner");
-        let rng = &mut self.state.rng;
         let failed = |message: String| AgentError::Learner { agent: id, episode: h.episode, message };
-        // the previous input's buffer is reused for this step's, so a step allocates nothing
-        let mut spare = Vec::new();
-        if let Some((x0, a0)) = self.prev.take().filter(|_| !eval) {
-            if self.hindsight.on {
-                let hs = &mut self.hindsight;
-                if hs.steps.is_empty() {
-                    hs.inputs.clear();
-                    hs.inputs.extend_from_slice(&x0);
-                }
-                hs.inputs.extend_from_slice(&self.input);
-                hs.steps.push(HindStep {
-                    taken: a0.clone(),
-                    reward: self.obs.reward,
-                    terminated,
-                    prev_estimate: estimates.0,
-                    estimate: estimates.1,
-                });
+        let prev = self.prev.take().filter(|_| !frozen);
+        let taken = learner.step(prev.as_ref().map(|(x, a)| (x, a)), r_tilde, &self.input, at, &mut self.state.rng);
+        if let (Some((x0, a0)), true) = (prev.as_ref(), self.hindsight.on) {
+            let hs = &mut self.hindsight;
+            if hs.n == 0 {
+                hs.push_input(x0);
             }
-            learner.record(&x0, &a0, r_tilde, &self.input, terminated, rng).map_err(failed)?;
-            spare = x0;
+            hs.push_input(&self.input);
+            hs.steps.push(ReplayStep { taken: a0.clone(), r: r_tilde, terminated: at.terminated });
+            hs.gains.push((self.obs.reward, estimates.0, estimates.1));
         }
-        if done {
-            if !eval {
-                self.relabel_episode()?;
+        let taken = taken.map_err(failed)?;
+        if at.done() {
+            if !frozen {
+                self.hindsight.last = taken;
+                self.end_episode().map_err(failed)?;
             }
             return Ok(None);
         }
-        let taken = learner.act(&self.input, eval, h.episode, self.config.episodes, rng).map_err(failed)?;
+        let taken = taken.ok_or_else(|| failed("no action picked while the episode goes on".into()))?;
         let action = self.domain.action(&taken);
-        if !eval {
-            spare.clear();
-            spare.extend_from_slice(&self.input);
-            self.prev = Some((spare, taken));
+        if !frozen {
+            // the previous input's slot is reused for this step's, so a step allocates nothing
+            let mut x = prev.map_or_else(L::Input::default, |(x, _)| x);
+            x.clone_from(&self.input);
+            self.prev = Some((x, taken));
         }
         Ok(Some(action))
     }
 
-    /// The episode is over: store its transitions once more, relabelled with the revealed goal
-    /// (see the module docs).
-    fn relabel_episode(&mut self) -> Result<(), AgentError> {
-        let id = self.state.id;
-        let episode = self.obs.header.episode;
-        let mut hs = std::mem::take(&mut self.hindsight);
-        if let (true, Some(g), false) = (hs.on, self.domain.revealed_goal(&self.obs), hs.steps.is_empty()) {
-            let n = self.input.len();
-            for x in hs.inputs.chunks_exact_mut(n) {
-                self.domain.relabel(x, g);
+    /// A training episode is over: the learner takes it, with its transitions relabelled with
+    /// the revealed goal when the domain relabels (see the module docs).
+    fn end_episode(&mut self) -> Result<(), String> {
+        let mut hs = std::mem::replace(
+            &mut self.hindsight,
+            Hindsight { on: false, inputs: Vec::new(), n: 0, steps: Vec::new(), gains: Vec::new(), last: None },
+        );
+        let learner = self.state.learner.as_mut().expect("an agent with a learner");
+        let revealed = self.domain.revealed_goal(&self.obs).filter(|_| hs.on && !hs.steps.is_empty());
+        let result = match revealed {
+            Some(g) => {
+                for x in &mut hs.inputs[..hs.n] {
+                    self.domain.relabel(x, g);
+                }
+                for (step, &(reward, prev, estimate)) in hs.steps.iter_mut().zip(&hs.gains) {
+                    let klg = estimate.map_or(0.0, |b| legibility_gain(prev.as_ref(), &b, g));
+                    step.r = shaped_reward(reward, self.config.beta, klg);
+                }
+                learner.end_episode(Some(Replay {
+                    inputs: &hs.inputs[..hs.n],
+                    steps: &hs.steps,
+                    last: hs.last.as_ref(),
+                }))
             }
-            let learner = self.state.learner.as_mut().expect("an agent with a learner");
-            let failed = |message: String| AgentError::Learner { agent: id, episode, message };
-            for (t, step) in hs.steps.iter().enumerate() {
-                let (x0, x1) = (&hs.inputs[t * n..(t + 1) * n], &hs.inputs[(t + 1) * n..(t + 2) * n]);
-                let klg = step.estimate.map_or(0.0, |b| legibility_gain(step.prev_estimate.as_ref(), &b, g));
-                let r = shaped_reward(step.reward, self.config.beta, klg);
-                learner.remember(x0, &step.taken, r, x1, step.terminated).map_err(failed)?;
-            }
-        }
-        hs.steps.clear();
-        hs.inputs.clear();
+            None => learner.end_episode(None),
+        };
+        hs.clear();
         self.hindsight = hs;
-        Ok(())
+        result
+    }
+
+    /// At step 0 of an evaluation episode the block's own generator stands in for the
+    /// training one until the episode ends, so that evaluation draws nothing from training's.
+    fn swap_in_eval_rng(&mut self, obs: &Observation) {
+        let after = obs.header.episode;
+        let mut rng = match self.eval_rng.take() {
+            Some((a, rng)) if a == after => rng,
+            _ => eval_rng(self.config.seed, after, Some(self.state.id)),
+        };
+        std::mem::swap(&mut rng, &mut self.state.rng);
+        self.eval_rng = Some((after, rng));
+    }
+
+    fn settle_learner(&mut self) {
+        if let Some(l) = self.state.learner.as_mut() {
+            l.settle();
+        }
     }
 }
 
-impl<D: Domain> Agent for DomainAgent<D> {
+impl<D: Domain<L>, L: StepLearner> Agent for DomainAgent<D, L> {
     fn id(&self) -> usize {
         self.state.id
     }
 
     fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
+        self.settle_learner();
         self.core.check(&self.spec, obs, self.state.next_episode)?;
         if obs.header.step == 0 {
-            self.domain.begin_episode(&self.state.domain, &mut self.core, obs);
+            if obs.is_eval() {
+                self.swap_in_eval_rng(obs);
+            }
+            self.domain.begin_episode(&mut self.state.domain, &mut self.core, obs);
+            if let Some(l) = self.state.learner.as_mut() {
+                l.begin_episode(obs.header.episode, &self.config);
+            }
+            self.hindsight.clear();
         } else {
-            self.domain.recognise(&self.state.domain, &mut self.core, &self.obs, obs)?;
+            let learner = self.state.learner.as_mut();
+            self.domain.recognise(&mut self.state.domain, &mut self.core, learner, &self.obs, obs)?;
         }
         if obs.done() {
-            self.domain.end_episode(&mut self.state.domain, obs, obs.is_eval(), &mut self.state.rng)?;
+            let frozen = self.frozen || obs.is_eval();
+            self.domain.end_episode(&mut self.state.domain, obs, frozen, &mut self.state.rng)?;
         }
         self.obs = *obs;
         self.core.observed(obs);
@@ -351,17 +412,17 @@ impl<D: Domain> Agent for DomainAgent<D> {
     }
 
     fn act(&mut self) -> Result<Option<ActionData>, AgentError> {
+        self.settle_learner();
         if !self.core.ready_to_act() {
             return Err(AgentError::NoObservation { agent: self.state.id });
         }
-        let estimate = self.core.estimate(|| self.domain.estimate())?;
+        let estimate = self.core.estimate(|| self.domain.estimate(&self.core))?;
         let goal = self.domain.goal(&self.core, &self.obs);
         let (klg, r_tilde) = self.core.gain(goal, estimate.as_ref(), self.obs.reward);
         let h = self.obs.header;
         let done = self.obs.done();
         if h.step == 0 {
             self.prev = None;
-            self.hindsight.steps.clear();
         }
         let action = if self.state.learner.is_some() {
             self.learn_and_act(goal, r_tilde, (self.core.prev_estimate(), estimate))?
@@ -370,7 +431,11 @@ impl<D: Domain> Agent for DomainAgent<D> {
         };
         self.core.record(h, r_tilde, klg, estimate, self.spec.n_agents());
         if done {
-            if !self.obs.is_eval() {
+            if self.obs.is_eval() {
+                // the training generator comes back; the episode does not count
+                let (_, rng) = self.eval_rng.as_mut().expect("set at the episode's start");
+                std::mem::swap(rng, &mut self.state.rng);
+            } else {
                 self.state.next_episode = h.episode + 1;
             }
             return Ok(None);
@@ -391,9 +456,14 @@ impl<D: Domain> Agent for DomainAgent<D> {
     }
 
     fn settle(&mut self) {
+        self.settle_learner();
         if self.core.has_acted() && !self.obs.done() {
             self.domain.settle(&self.core, &self.obs);
         }
+    }
+
+    fn set_evaluation(&mut self, on: bool) {
+        self.frozen = on;
     }
 
     fn has_private_goal(&self) -> bool {
@@ -405,13 +475,23 @@ impl<D: Domain> Agent for DomainAgent<D> {
     }
 
     fn learner_progress(&self) -> Option<(u64, Option<f64>)> {
-        self.state.learner.as_ref().map(NeuralLearner::progress)
+        self.state.learner.as_ref().and_then(L::progress)
+    }
+
+    fn tabular_state(&self) -> Option<usize> {
+        self.core.position()?;
+        self.state.learner.as_ref()?;
+        let mut x = L::Input::default();
+        self.domain.input(&self.core, &self.obs, self.domain.goal(&self.core, &self.obs), &mut x);
+        L::tabular_state(&x)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learners::neural::Taken;
+    use crate::nn::F;
     use maal_shared::config::PiMode;
     use maal_shared::observers::ObserverWeights;
     use maal_shared::seeding::agent_rng;
@@ -433,10 +513,10 @@ mod tests {
         }
     }
 
-    impl Domain for Toy {
+    impl Domain<NeuralLearner> for Toy {
         type State = u32;
 
-        fn begin_episode(&mut self, _state: &u32, core: &mut MaalCore, obs: &Observation) {
+        fn begin_episode(&mut self, _state: &mut u32, core: &mut MaalCore, obs: &Observation) {
             self.log.push(format!("begin {}", obs.header.episode));
             core.begin_episode(obs.header.episode, [1], 2);
             self.own = Belief::uniform(2);
@@ -444,8 +524,9 @@ mod tests {
 
         fn recognise(
             &mut self,
-            _: &u32,
+            _: &mut u32,
             core: &mut MaalCore,
+            _learner: Option<&mut NeuralLearner>,
             _prev: &Observation,
             obs: &Observation,
         ) -> Result<(), AgentError> {
@@ -470,7 +551,7 @@ mod tests {
             Ok(())
         }
 
-        fn estimate(&self) -> Belief {
+        fn estimate(&self, _core: &MaalCore) -> Belief {
             self.own
         }
 

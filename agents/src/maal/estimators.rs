@@ -4,7 +4,8 @@
 //! - `observer-model`: `i` runs the Bayesian update an observer would run (Eq. update_belief) on
 //!   its own actions, with its own current softmax policy `softmax(Q_i(s, g, .) / tau)` as the
 //!   observer's `pi_hat`. Every observer sees the same actions, so one estimate serves all. It
-//!   needs the agent's Q-table, so it lives in `crate::domains::maze` (with a per-state policy cache).
+//!   needs the agent's own values, so the maze asks its learner (`crate::domains::maze::MazeLearner::own_policy`:
+//!   the table's softmax with a per-state policy cache, or the network's).
 //! - `action-inference`: `i` infers what `j` believes from `j`'s moves. It models `j` as
 //!   goal-directed and Boltzmann-rational toward the goal `j` believes in,
 //!   `P(a^j | s^j, g) = softmax(V(s^j, a^j, g) / tau)` with `V` the domain's goal model (minus the
