@@ -31,10 +31,14 @@ pub struct MarlConfig {
     pub optimizer: String,
     /// `grad_norm_clip` 10 (global L2 norm).
     pub grad_norm_clip: f64,
-    /// Agent network hidden width (`hidden_dim`/`rnn_hidden_dim` 64). The agent is EPyMARL's
-    /// `use_rnn: false` network (Linear-ReLU-Linear-ReLU-Linear), not the GRU: our observations
-    /// carry the full position state of the maze and of each agent's neighbourhood.
+    /// Agent network hidden width (`hidden_dim`/`rnn_hidden_dim` 64).
     pub hidden: usize,
+    /// EPyMARL's `use_rnn` (IQL, VDN, QMIX): the agent network is its GRU agent,
+    /// Linear-ReLU-GRUCell-Linear, its hidden state carried through each episode and the
+    /// sampled episodes unrolled in training. False (the default): its `use_rnn: false`
+    /// network, Linear-ReLU-Linear-ReLU-Linear (our observations carry the full position state
+    /// of the maze and of each agent's neighbourhood).
+    pub use_rnn: bool,
     /// `double_q` true.
     pub double_q: bool,
     /// QMIX `mixing_embed_dim` 32.
@@ -86,6 +90,7 @@ impl Default for MarlConfig {
             optimizer: "adam".into(),
             grad_norm_clip: 10.0,
             hidden: 64,
+            use_rnn: false,
             double_q: true,
             mixing_embed_dim: 32,
             hypernet_embed: 64,

@@ -15,8 +15,9 @@ use crate::metrics::{Arrival, EpisodeMetrics, MetricsLayout, PairOutcome};
 /// Version of the checkpoint encoding; bump it when a checkpointed type changes
 /// (2: Q-tables are dense or sparse; 4: a tabular follower's goal-blind table, issue 31; 5: the
 /// CartPole/Pendulum agent's state is the generic agent's, its learner optional, issue 28; 6: so
-/// is the maze agent's, its table or network the learner's, issue 28).
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 6;
+/// is the maze agent's, its table or network the learner's, issue 28; 7: IQL, VDN and QMIX hold a
+/// feed-forward or a recurrent agent network, issue 27).
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 7;
 const CHECKPOINT_MAGIC: &[u8; 8] = b"MAALCKPT";
 
 #[derive(Debug, thiserror::Error)]

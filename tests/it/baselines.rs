@@ -90,6 +90,35 @@ fn every_baseline_runs_on_every_domain_and_resumes_to_the_same_episodes() {
     }
 }
 
+/// `[marl] use_rnn`: IQL, VDN and QMIX with the GRU agent train on both domains (VDN and QMIX on the
+/// maze, whose `iql` is tabular), resume to the
+/// same episodes (the hidden state starts at zero at every episode, so a checkpoint between
+/// episodes holds all of it), and play otherwise than the feed-forward agent.
+#[test]
+fn the_gru_agents_run_and_resume_to_the_same_episodes() {
+    for env in [EnvKind::Maze, EnvKind::SimpleSpread] {
+        for method in [Method::Iql, Method::Vdn, Method::Qmix] {
+            if (env, method) == (EnvKind::Maze, Method::Iql) {
+                continue; // the maze's iql is the tabular learner
+            }
+            let mut c = small(method, env, 16);
+            let ff = c.clone();
+            c.marl.use_rnn = true;
+            c.validate().unwrap();
+            let tmp = tempfile::tempdir().unwrap();
+            let (whole, part, plain) = (tmp.path().join("whole"), tmp.path().join("part"), tmp.path().join("ff"));
+            train_in_process(&c, &whole, &quiet()).unwrap();
+            train_in_process(&c, &part, &SessionOptions { stop_after: Some(8), ..quiet() }).unwrap();
+            train_in_process(&c, &part, &SessionOptions { resume: true, ..quiet() }).unwrap();
+            train_in_process(&ff, &plain, &quiet()).unwrap();
+            let what = format!("{} on {} with the GRU", method.name(), env.name());
+            let m = read(&whole.join("metrics.csv"));
+            assert_eq!(m, read(&part.join("metrics.csv")), "{what}: resume");
+            assert_ne!(m, read(&plain.join("metrics.csv")), "{what}: the same episodes as the feed-forward agent");
+        }
+    }
+}
+
 #[test]
 fn another_seed_gives_other_episodes() {
     let run = |seed: u64| {

@@ -397,6 +397,8 @@ pub struct Steps {
     pub own: Vec<F>,
     /// Per step row: the episode's latent (MAVEN).
     pub z: Vec<usize>,
+    /// Per episode: its first step row and its length (a recurrent agent unrolls them).
+    pub episodes: Vec<(usize, usize)>,
 }
 
 impl Steps {
@@ -423,8 +425,10 @@ impl Steps {
             Vec::with_capacity(m),
         );
         let mut at = 0;
+        let mut episodes = Vec::with_capacity(which.len());
         for &k in which {
             let e = buffer.get(k);
+            episodes.push((at, e.len));
             for t in 0..=e.len {
                 for i in 0..n {
                     let raw = &e.obs[(t * n + i) * f.raw_obs..(t * n + i + 1) * f.raw_obs];
@@ -450,7 +454,7 @@ impl Steps {
             }
             at += e.len + 1;
         }
-        Steps { n, m, x: Arc::new(x), s, row, u, r, terminal, own, z }
+        Steps { n, m, x: Arc::new(x), s, row, u, r, terminal, own, z, episodes }
     }
 
     /// Transitions.

@@ -25,6 +25,7 @@ pub mod maven;
 pub mod q_learner;
 pub mod qmix;
 pub mod qtran;
+pub mod rnn;
 pub mod trainer;
 
 use std::path::Path;

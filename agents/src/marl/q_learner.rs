@@ -13,9 +13,9 @@
 //! transitions (PyMARL's masked mean: padding is never built here). `Q_tot` is `Q_i` itself
 //! for IQL (the mean then runs over agents too), `sum_i Q_i` for VDN, the mixer's for QMIX.
 //!
-//! Departures, said once: the agent is EPyMARL's non-recurrent network (`use_rnn: false`, as
-//! the EPyMARL paper's MLP runs), so a batch is a set of transitions rather than padded
-//! sequences; the team reward is the mean of the agents' rewards (the paper's score);
+//! The agent network is EPyMARL's non-recurrent one (`use_rnn: false`, a batch is then a set
+//! of transitions), or with `[marl] use_rnn` its GRU agent, unrolled over the sampled episodes
+//! ([`super::rnn`]). Departures, said once: the team reward is the mean of the agents' rewards (the paper's score);
 //! `standardise_rewards` is off unless set ([`RunningMeanStd`]); with `common_reward = false`
 //! IQL's agent `i` learns from its own reward instead of the team's.
 
@@ -31,8 +31,9 @@ use maal_shared::wire::{ActionData, Observation};
 
 use super::episodes::{Actions, Collector, Episode, EpisodeBuffer, Featurizer, RunningMeanStd, Steps};
 use super::qmix::QmixMixer;
+use super::rnn::{RnnAgent, RnnCache};
 use super::trainer::{episode_batch_fields, EpisodeBatch};
-use super::{act_epsilon_greedy, argmax, current_inputs, greedy_rows, AgentNet, MarlError, Optimiser};
+use super::{act_epsilon_greedy, argmax, current_inputs, greedy_rows, AgentCache, AgentNet, MarlError, Optimiser};
 use crate::nn::{clip_grad_norm, gather_rows, hard_update, Batch, Parameters, F};
 
 /// How the agents' values are combined.
@@ -56,6 +57,76 @@ impl Mixing {
     }
 }
 
+/// The agent network: feed-forward, or recurrent (`use_rnn`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum QAgent {
+    Feedforward(Box<AgentNet>),
+    Recurrent(Box<RnnAgent>),
+}
+
+/// What a train step's backward pass needs of the agent network's forward one.
+enum QCache {
+    Feedforward(AgentCache),
+    Recurrent(RnnCache),
+}
+
+impl QCache {
+    fn q(&self) -> &Array2<F> {
+        match self {
+            QCache::Feedforward(c) => &c.q,
+            QCache::Recurrent(c) => &c.q,
+        }
+    }
+}
+
+impl QAgent {
+    /// The Q-values of inputs `x` `(rows, agent_dim)`: the recurrent network's from a zero
+    /// hidden state (an episode's first step).
+    pub fn q(&self, x: &Array2<F>) -> Array2<F> {
+        match self {
+            QAgent::Feedforward(a) => a.q(x),
+            QAgent::Recurrent(r) => r.step(x, &mut r.initial(x.nrows())),
+        }
+    }
+
+    fn forward_cached(&self, xb: &Batch, b: &Steps) -> QCache {
+        match self {
+            QAgent::Feedforward(a) => QCache::Feedforward(a.forward_cached_batch(xb)),
+            QAgent::Recurrent(r) => QCache::Recurrent(r.forward_cached(b)),
+        }
+    }
+
+    fn q_steps(&self, xb: &Batch, b: &Steps) -> Array2<F> {
+        match self {
+            QAgent::Feedforward(a) => a.q_batch(xb),
+            QAgent::Recurrent(r) => r.q_steps(b),
+        }
+    }
+
+    fn backward(&mut self, c: &QCache, gq: &Array2<F>) {
+        match (self, c) {
+            (QAgent::Feedforward(a), QCache::Feedforward(c)) => a.backward(c, gq, None),
+            (QAgent::Recurrent(r), QCache::Recurrent(c)) => r.backward(c, gq),
+            _ => unreachable!("a cache of the same network"),
+        }
+    }
+}
+
+impl Parameters for QAgent {
+    fn visit(&mut self, f: &mut dyn FnMut(&mut [F], &mut [F])) {
+        match self {
+            QAgent::Feedforward(a) => a.visit(f),
+            QAgent::Recurrent(r) => r.visit(f),
+        }
+    }
+    fn values(&self, f: &mut dyn FnMut(&[F])) {
+        match self {
+            QAgent::Feedforward(a) => a.values(f),
+            QAgent::Recurrent(r) => r.values(f),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QLearner {
     pub mixing: Mixing,
@@ -63,8 +134,8 @@ pub struct QLearner {
     pub featurizer: Featurizer,
     pub collector: Collector,
     pub buffer: EpisodeBuffer,
-    pub agent: AgentNet,
-    pub target_agent: AgentNet,
+    pub agent: QAgent,
+    pub target_agent: QAgent,
     pub mixer: Option<QmixMixer>,
     pub target_mixer: Option<QmixMixer>,
     opt: Optimiser,
@@ -77,6 +148,9 @@ pub struct QLearner {
     /// exploration, keeps no episode, learns nothing.
     #[serde(skip)]
     pub greedy: bool,
+    /// The recurrent agents' hidden states in the current episode `(n, H)`.
+    #[serde(skip)]
+    hidden: Array2<F>,
 }
 
 impl QLearner {
@@ -94,7 +168,11 @@ impl QLearner {
         let cfg = config.marl.clone();
         let featurizer = Featurizer::new(spec, state_dim, true);
         let mut rng = trainer_rng(config.seed);
-        let agent = AgentNet::new(featurizer.agent_dim(), cfg.hidden, actions.n, &mut rng);
+        let agent = if cfg.use_rnn {
+            QAgent::Recurrent(Box::new(RnnAgent::new(featurizer.agent_dim(), cfg.hidden, actions.n, &mut rng)))
+        } else {
+            QAgent::Feedforward(Box::new(AgentNet::new(featurizer.agent_dim(), cfg.hidden, actions.n, &mut rng)))
+        };
         let mixer = (mixing == Mixing::Qmix).then(|| {
             QmixMixer::new(
                 featurizer.state_dim(),
@@ -121,6 +199,7 @@ impl QLearner {
             last_loss: None,
             reward_stats: RunningMeanStd::default(),
             greedy: false,
+            hidden: Array2::zeros((0, 0)),
         })
     }
 
@@ -142,16 +221,17 @@ impl QLearner {
         let (n, k) = (b.n, b.k());
         // one batch for both networks: its nonzeros are found once
         let xb = Batch::new(b.x.clone());
-        let cache = self.agent.forward_cached_batch(&xb);
-        let qt = self.target_agent.q_batch(&xb);
+        let cache = self.agent.forward_cached(&xb, &b);
+        let qt = self.target_agent.q_steps(&xb, &b);
+        let q = cache.q();
         let mut chosen = Array2::zeros((k, n));
         let mut next = Array2::zeros((k, n));
         for j in 0..k {
             let s = b.row[j];
             for i in 0..n {
-                chosen[[j, i]] = cache.q[[s * n + i, b.u[j * n + i]]];
+                chosen[[j, i]] = q[[s * n + i, b.u[j * n + i]]];
                 let r1 = (s + 1) * n + i;
-                let pick = if self.cfg.double_q { cache.q.row(r1) } else { qt.row(r1) };
+                let pick = if self.cfg.double_q { q.row(r1) } else { qt.row(r1) };
                 next[[j, i]] = qt[[r1, argmax(pick.as_slice().expect("standard layout"))]];
             }
         }
@@ -204,13 +284,13 @@ impl QLearner {
                 sum / k as f64
             }
         };
-        let mut gq = Array2::zeros(cache.q.raw_dim());
+        let mut gq = Array2::zeros(q.raw_dim());
         for j in 0..k {
             for i in 0..n {
                 gq[[b.row[j] * n + i, b.u[j * n + i]]] += g_chosen[[j, i]];
             }
         }
-        self.agent.backward(&cache, &gq, None);
+        self.agent.backward(&cache, &gq);
         let mut params: Vec<&mut dyn Parameters> = vec![&mut self.agent];
         if let Some(m) = self.mixer.as_mut() {
             params.push(m);
@@ -247,7 +327,16 @@ impl EpisodeBatch for QLearner {
 
     fn act(&mut self, _obs: &[Observation], actions: &mut [ActionData]) {
         let x = current_inputs(&self.featurizer, &self.collector);
-        let q = self.agent.q(&x);
+        let q = match &self.agent {
+            QAgent::Feedforward(a) => a.q(&x),
+            QAgent::Recurrent(r) => {
+                if self.collector.current.len == 0 || self.hidden.nrows() != x.nrows() {
+                    // an episode's first step: every agent's hidden state from zero
+                    self.hidden = r.initial(x.nrows());
+                }
+                r.step(&x, &mut self.hidden)
+            }
+        };
         let eps = if self.greedy { 0.0 } else { self.cfg.epsilon(self.collector.env_steps) };
         act_epsilon_greedy(&q, eps, &mut self.rng, &mut self.collector, &mut actions[..self.featurizer.n_agents]);
     }
@@ -398,5 +487,51 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Memory: a cue (0 or 1) seen only at the first step, then the same observation for both
+    /// cues at the second, whose action pays 1 to each agent that takes the cue's action.
+    /// IQL with the GRU agent carries the cue in its hidden state and takes it; the
+    /// feed-forward agent cannot tell the cues apart at the second step (at best half its
+    /// actions pay). `greedy` plays without exploring or learning.
+    #[test]
+    fn the_recurrent_agent_remembers_what_the_feedforward_one_cannot() {
+        use super::super::testing::obs;
+        use rand::Rng as _;
+        let mut score = [0.0; 2];
+        for (k, use_rnn) in [false, true].into_iter().enumerate() {
+            let mut c = matrix_config(Algorithm::Iql, 0);
+            c.marl.use_rnn = use_rnn;
+            c.marl.buffer_episodes = 500;
+            c.marl.epsilon_anneal_steps = 4000;
+            c.marl.lr = 2e-3;
+            c.marl.target_update_interval = 50;
+            let mut spec = matrix_spec();
+            spec.max_steps = 2;
+            let mut l = QLearner::new(&spec, &c, 1).unwrap();
+            let mut cues = maal_shared::seeding::agent_rng(7, 0);
+            let mut actions = [ActionData::NONE; 2];
+            let mut paid = 0.0;
+            for e in 0..3200u64 {
+                if e == 3000 {
+                    l.greedy = true;
+                }
+                let cue = cues.random_range(0..2usize);
+                let mut o0 = [obs(e, 0, 0, 0.0, false), obs(e, 0, 1, 0.0, false)];
+                o0.iter_mut().for_each(|o| o.features[0] = cue as f32);
+                l.step(&o0, &[0.0], &mut actions).unwrap();
+                let mut o1 = [obs(e, 1, 0, 0.0, false), obs(e, 1, 1, 0.0, false)];
+                o1.iter_mut().for_each(|o| o.features[0] = 0.5);
+                l.step(&o1, &[0.5], &mut actions).unwrap();
+                let r: Vec<f64> = actions.iter().map(|a| (a.discrete as usize == cue) as u8 as f64).collect();
+                if e >= 3000 {
+                    paid += (r[0] + r[1]) / 2.0;
+                }
+                l.step(&[obs(e, 2, 0, r[0], true), obs(e, 2, 1, r[1], true)], &[1.0], &mut actions).unwrap();
+            }
+            score[k] = paid / 200.0;
+        }
+        assert!(score[1] > 0.95, "the GRU agent's greedy actions paid {:.3} of the time", score[1]);
+        assert!(score[0] < 0.75, "the feed-forward agent paid {:.3}: it saw the cue", score[0]);
     }
 }

@@ -152,7 +152,9 @@ impl TrainConfig {
             cfg.fit_action_space();
         }
         cfg.fit_discount(Some(&table));
-        cfg.validate().map_err(|e| match e {
+        let names_learner = given("method") || parts_given[0];
+        let checked = if names_learner { cfg.validate() } else { cfg.validate_without_learner_keys() };
+        checked.map_err(|e| match e {
             ConfigError::Field { key, message } => match key_line(&text, &key) {
                 Some(line) => ConfigError::FieldAt { path: path.into(), line, key, message },
                 None => ConfigError::Parse { path: path.into(), message: format!("{key}: {message}") },
@@ -350,6 +352,12 @@ impl TrainConfig {
 
     /// Check value ranges; the message names the offending key.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_without_learner_keys()?;
+        self.validate_learner_keys()
+    }
+
+    /// [`TrainConfig::validate`] but for [`TrainConfig::validate_learner_keys`].
+    fn validate_without_learner_keys(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError::Invalid(m));
         if !(self.beta.is_finite() && self.beta >= 0.0) {
             return bad(format!("beta must be a non-negative number, got {}", self.beta));
@@ -512,6 +520,19 @@ impl TrainConfig {
         ] {
             check.map_err(|(key, message)| ConfigError::Field { key, message })?;
         }
+        if let Some(k) = self.followers {
+            if k == 0 || k + 1 > crate::wire::MAX_AGENTS {
+                return bad(format!("followers must be between 1 and {}, got {k}", crate::wire::MAX_AGENTS - 1));
+            }
+        }
+        Ok(())
+    }
+
+    /// The keys that only some learners read, against the learner chosen (part of
+    /// [`TrainConfig::validate`]; a file that names no learner leaves them to the command line's
+    /// choice, checked once the flags are applied).
+    pub fn validate_learner_keys(&self) -> Result<(), ConfigError> {
+        let field = |key: &str, message: String| Err(ConfigError::Field { key: key.into(), message });
         if !self.marl.common_reward && self.algorithm != Algorithm::Iql {
             return field(
                 "marl.common_reward",
@@ -521,10 +542,15 @@ impl TrainConfig {
                 ),
             );
         }
-        if let Some(k) = self.followers {
-            if k == 0 || k + 1 > crate::wire::MAX_AGENTS {
-                return bad(format!("followers must be between 1 and {}, got {k}", crate::wire::MAX_AGENTS - 1));
-            }
+        if self.marl.use_rnn && !matches!(self.algorithm, Algorithm::Iql | Algorithm::Vdn | Algorithm::Qmix) {
+            return field(
+                "marl.use_rnn",
+                format!(
+                    "the GRU agent is for iql, vdn and qmix; {} has no recurrent agent{}",
+                    self.algorithm.name(),
+                    if self.algorithm == Algorithm::QLearning { " (on the maze, iql is tabular)" } else { "" }
+                ),
+            );
         }
         Ok(())
     }
@@ -738,6 +764,14 @@ mod tests {
             e.contains("marl.common_reward: false is for iql only") && e.contains("vdn learns one team value"),
             "{e}"
         );
+        assert!(read("method = \"qmix\"\n[marl]\nuse_rnn = true\n").unwrap().marl.use_rnn);
+        let e = read("method = \"qtran-base\"\n[marl]\nuse_rnn = true\n").unwrap_err();
+        assert!(e.contains("marl.use_rnn: the GRU agent is for iql, vdn and qmix; qtran-base"), "{e}");
+        // a file that names no learner leaves the check to the command line's choice
+        let c = read("[marl]\nuse_rnn = true\n").unwrap();
+        assert!(c.validate().unwrap_err().to_string().contains("marl.use_rnn"));
+        let e = read("method = \"iql\"\n[marl]\nuse_rnn = true\n").unwrap_err();
+        assert!(e.contains("q-learning has no recurrent agent (on the maze, iql is tabular)"), "{e}");
         let c = read("[env]\nkind = \"simple-spread\"\ntime_limit = \"termination\"\n").unwrap();
         assert_eq!(c.env.time_limit, TimeLimit::Termination);
         let e = read("[env]\nkind = \"simple-navigation\"\ntime_limit = \"termination\"\n").unwrap_err();
