@@ -89,16 +89,17 @@ impl QAgent {
         }
     }
 
-    fn forward_cached(&self, xb: &Batch, b: &Steps) -> QCache {
+    /// `xb`: `b.x` as a [`Batch`], which only the feed-forward network reads.
+    fn forward_cached(&self, xb: Option<&Batch>, b: &Steps) -> QCache {
         match self {
-            QAgent::Feedforward(a) => QCache::Feedforward(a.forward_cached_batch(xb)),
+            QAgent::Feedforward(a) => QCache::Feedforward(a.forward_cached_batch(xb.expect("a feed-forward batch"))),
             QAgent::Recurrent(r) => QCache::Recurrent(r.forward_cached(b)),
         }
     }
 
-    fn q_steps(&self, xb: &Batch, b: &Steps) -> Array2<F> {
+    fn q_steps(&self, xb: Option<&Batch>, b: &Steps) -> Array2<F> {
         match self {
-            QAgent::Feedforward(a) => a.q_batch(xb),
+            QAgent::Feedforward(a) => a.q_batch(xb.expect("a feed-forward batch")),
             QAgent::Recurrent(r) => r.q_steps(b),
         }
     }
@@ -219,10 +220,11 @@ impl QLearner {
             self.reward_stats.standardise(r);
         }
         let (n, k) = (b.n, b.k());
-        // one batch for both networks: its nonzeros are found once
-        let xb = Batch::new(b.x.clone());
-        let cache = self.agent.forward_cached(&xb, &b);
-        let qt = self.target_agent.q_steps(&xb, &b);
+        // one batch for both feed-forward networks: its nonzeros are found once (the recurrent
+        // network reads the inputs step by step instead)
+        let xb = matches!(self.agent, QAgent::Feedforward(_)).then(|| Batch::new(b.x.clone()));
+        let cache = self.agent.forward_cached(xb.as_ref(), &b);
+        let qt = self.target_agent.q_steps(xb.as_ref(), &b);
         let q = cache.q();
         let mut chosen = Array2::zeros((k, n));
         let mut next = Array2::zeros((k, n));
