@@ -251,6 +251,34 @@ enum MazeCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// How often a team that only explores succeeds by chance: every agent takes a uniform
+    /// action with probability epsilon and stands still otherwise (1: the random team of a
+    /// learner's first episodes; 0.05: a learner settled on standing still, at its floor)
+    Chance {
+        /// The maze file (default: the embedded default maze)
+        #[arg(long)]
+        maze: Option<PathBuf>,
+        /// Exploration probabilities, comma-separated, each in [0, 1]
+        #[arg(long, value_delimiter = ',', default_value = "1,0.05", value_parser = parse_unit)]
+        epsilon: Vec<f64>,
+        /// Episode limits, comma-separated (default: the rules' 50)
+        #[arg(long, value_delimiter = ',', default_value = "50", value_parser = clap::value_parser!(u32).range(1..=100_000))]
+        max_steps: Vec<u32>,
+        /// Episodes per goal and setting (default 100000)
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
+        episodes: Option<u64>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+/// A probability flag: a number in [0, 1].
+fn parse_unit(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{v} is not in [0, 1]")),
+        Err(e) => Err(format!("{s:?} is not a number: {e}")),
+    }
 }
 
 #[derive(Subcommand)]
@@ -445,6 +473,11 @@ fn run() -> Result<()> {
         }
         Command::BenchRawAgent { run_id, id, agents, wait, step_len, query, work_ns } => {
             maal::bench_raw::run_agent(&run_id, id, agents, wait, step_len, query, work_ns)?
+        }
+        Command::Maze { command: MazeCommand::Chance { maze, epsilon, max_steps, episodes, seed } } => {
+            // the README check's smoke form caps the default (MAAL_SMOKE_EPISODES)
+            let episodes = episodes.unwrap_or(maal_shared::config::smoke_cap().map_or(100_000, |k| k.min(100_000)));
+            print!("{}", maal::show::chance_table(maze.as_deref(), &epsilon, &max_steps, episodes, seed)?)
         }
         Command::Show { maze, run } => print!("{}", maal::show::show_text(maze.as_deref(), run.as_deref())?),
         Command::Bench { target, episodes, updates, rows, repeat, raw_work_ns } => {

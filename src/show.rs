@@ -189,6 +189,51 @@ fn training_success_per_goal(dir: &Path) -> Vec<maal_shared::metrics::GoalSucces
         .unwrap_or_default()
 }
 
+/// `maal maze chance`: per goal, the share of episodes an exploring team ends in success, on
+/// a wrong exit and at the limit, for each epsilon and limit
+/// ([`maal_env_server::domains::chance`]), and what that share makes of the paper's 250,000
+/// training episodes (a quarter of them per goal on a four-exit maze).
+pub fn chance_table(
+    maze_file: Option<&Path>,
+    epsilons: &[f64],
+    limits: &[u32],
+    episodes: u64,
+    seed: u64,
+) -> Result<String> {
+    use maal_env_server::domains::chance::explore;
+    let maze = match maze_file {
+        Some(p) => Maze::from_file(p)?,
+        None => Maze::default_maze(),
+    };
+    let mut out = format!(
+        "{}: {} exits; each agent explores with probability epsilon (a uniform action), else stands still; {episodes} episodes per goal and row, seed {seed}\n\n",
+        maze_file.map_or("the default maze".to_string(), |p| p.display().to_string()),
+        maze.n_exits()
+    );
+    out += "| epsilon | limit | goal | oracle steps | success | wrong exit | at the limit | successes in 250k episodes played so |\n";
+    out += "|---|---|---|---|---|---|---|---|\n";
+    for &epsilon in epsilons {
+        for &limit in limits {
+            let rules = maal_shared::config::MazeRules { max_steps: limit, ..Default::default() };
+            let mut rng = maal_shared::seeding::maze_rng(seed);
+            let goals = explore(&maze, &rules, epsilon, episodes, &mut rng);
+            let share = |k: u64| k as f64 / episodes as f64;
+            for g in &goals {
+                let expected = share(g.successes) * 250_000.0 / goals.len() as f64;
+                out += &format!(
+                    "| {epsilon} | {limit} | {} | {} | {:.6} | {:.4} | {:.4} | {expected:.1} |\n",
+                    g.letter,
+                    g.oracle_steps,
+                    share(g.successes),
+                    share(g.wrong_exits),
+                    share(g.timeouts)
+                );
+            }
+        }
+    }
+    Ok(out)
+}
+
 pub fn show_text(maze_file: Option<&Path>, run: Option<&Path>) -> Result<String> {
     let mut s = String::new();
     match run {

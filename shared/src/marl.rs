@@ -23,6 +23,11 @@ pub struct MarlConfig {
     /// `target_update_interval` 200: a hard target copy every 200 train steps (EPyMARL's
     /// `target_update_interval_or_tau` 200).
     pub target_update_interval: u64,
+    /// EPyMARL's `target_update_interval_or_tau` at or below 1: with `target_tau` above 0 the
+    /// target networks follow the online ones softly after every train step,
+    /// `target = tau * online + (1 - tau) * target`, and `target_update_interval` is not used.
+    /// 0 (the default): hard copies every `target_update_interval` train steps.
+    pub target_tau: f64,
     /// `gamma` 0.99.
     pub gamma: f64,
     /// `lr` 5e-4 (EPyMARL's `q_learner` uses Adam; PyMARL RMSprop, see `optimizer`).
@@ -85,6 +90,7 @@ impl Default for MarlConfig {
             buffer_episodes: 5000,
             batch_episodes: 32,
             target_update_interval: 200,
+            target_tau: 0.0,
             gamma: 0.99,
             lr: 5e-4,
             optimizer: "adam".into(),
@@ -148,6 +154,7 @@ impl MarlConfig {
         unit(table, "epsilon_start", self.epsilon_start)?;
         unit(table, "epsilon_finish", self.epsilon_finish)?;
         unit(table, "gamma", self.gamma)?;
+        unit(table, "target_tau", self.target_tau)?;
         positive(table, "lr", self.lr)?;
         non_negative(table, "grad_norm_clip", self.grad_norm_clip)?;
         for (k, v) in [("opt_loss", self.opt_loss), ("nopt_min_loss", self.nopt_min_loss)] {
@@ -186,6 +193,34 @@ impl MarlConfig {
     pub fn epsilon(&self, steps: u64) -> f64 {
         let delta = (self.epsilon_start - self.epsilon_finish) / self.epsilon_anneal_steps.max(1) as f64;
         (self.epsilon_start - delta * steps as f64).max(self.epsilon_finish)
+    }
+}
+
+/// `[explore]`: an exploration setting common to every centralized baseline (the `[marl]`
+/// methods, Central-V, MAPPO/IPPO, MADDPG/MATD3), none of the references': issue 27's answer to
+/// a maze whose success a random team almost never meets (`maal maze chance`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExploreConfig {
+    /// A count-based exploration bonus (Strehl and Littman 2008; Tang et al. 2017's
+    /// #Exploration with exact counts): every agent's training reward for a step gains
+    /// `count_bonus / sqrt(n(s'))`, `n(s')` the training steps so far that reached the
+    /// environment state `s'` (the maze's agent cells and goal), this one included. The
+    /// neural counterpart of the tabular learners' optimistic initial values. Evaluation
+    /// episodes get none and count nothing; results report the environment's reward. 0 (the
+    /// default) is off. The maze only: a continuous state is never seen twice.
+    pub count_bonus: f64,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        ExploreConfig { count_bonus: 0.0 }
+    }
+}
+
+impl ExploreConfig {
+    pub fn validate(&self, table: &str) -> Check {
+        non_negative(table, "count_bonus", self.count_bonus)
     }
 }
 

@@ -119,6 +119,43 @@ fn the_gru_agents_run_and_resume_to_the_same_episodes() {
     }
 }
 
+/// `[explore] count_bonus` around every baseline on the maze: it trains otherwise than without
+/// it, resumes to the same episodes (the visit counts are in the checkpoint), and what the run
+/// reports is the environment's reward (a return above the success reward would be the bonus
+/// leaking in: 1 a step here). QMIX with soft targets (`[marl] target_tau`) rides along.
+#[test]
+fn the_count_bonus_runs_resumes_and_stays_out_of_the_results() {
+    for method in
+        [Method::Vdn, Method::Qmix, Method::QtranBase, Method::Maven, Method::CentralV, Method::Mappo, Method::Maddpg]
+    {
+        let mut c = small(method, EnvKind::Maze, 24);
+        c.marl.epsilon_anneal_steps = 10; // greedy soon, so that values that differ act otherwise
+        (c.central_v.lr, c.ppo.lr) = (0.05, 0.05); // policies that move within a few updates
+        let plain = c.clone();
+        c.explore.count_bonus = 1.0;
+        if method == Method::Qmix {
+            c.marl.target_tau = 0.05;
+        }
+        c.validate().unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let (whole, part, none) = (tmp.path().join("whole"), tmp.path().join("part"), tmp.path().join("none"));
+        train_in_process(&c, &whole, &quiet()).unwrap();
+        train_in_process(&c, &part, &SessionOptions { stop_after: Some(12), ..quiet() }).unwrap();
+        train_in_process(&c, &part, &SessionOptions { resume: true, ..quiet() }).unwrap();
+        train_in_process(&plain, &none, &quiet()).unwrap();
+        let what = format!("{} with the count bonus", method.name());
+        let m = read(&whole.join("metrics.csv"));
+        assert_eq!(m, read(&part.join("metrics.csv")), "{what}: resume");
+        assert_ne!(m, read(&none.join("metrics.csv")), "{what}: the same episodes as without it");
+        let header: Vec<&str> = m.lines().next().unwrap().split(',').collect();
+        let col = header.iter().position(|h| *h == "return_leader").unwrap();
+        for line in m.lines().skip(1) {
+            let r: f64 = line.split(',').nth(col).unwrap().parse().unwrap();
+            assert!(r <= 1.0 + 1e-9, "{what}: a reported return of {r}: {line}");
+        }
+    }
+}
+
 #[test]
 fn another_seed_gives_other_episodes() {
     let run = |seed: u64| {

@@ -41,7 +41,7 @@ use super::episodes::{Actions, Collector, Episode, EpisodeBuffer, Featurizer, St
 use super::qmix::QmixMixer;
 use super::trainer::{episode_batch_fields, EpisodeBatch};
 use super::{act_epsilon_greedy, argmax, current_inputs, greedy_rows, AgentNet, Joint, MarlError, Optimiser};
-use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, loss, Activation, Batch, Linear, Mlp, Parameters, F};
+use crate::nn::{clip_grad_norm, gather_rows, hcat, loss, Activation, Batch, Linear, Mlp, Parameters, F};
 
 /// MAVEN's agent: the shared network of the other baselines ([`AgentNet`]) conditioned on the
 /// episode's latent, through its input (`Q_i = AgentNet([x_i, onehot z])`, the default) or
@@ -361,10 +361,8 @@ impl Maven {
         clip_grad_norm(&mut joint, self.cfg.grad_norm_clip as F);
         self.opt.step(&mut joint);
         self.train_steps += 1;
-        if self.train_steps.is_multiple_of(self.cfg.target_update_interval) {
-            hard_update(&mut self.target_agent, &self.agent);
-            hard_update(&mut self.target_mixer, &self.mixer);
-        }
+        super::update_target(&self.cfg, self.train_steps, &mut self.target_agent, &self.agent);
+        super::update_target(&self.cfg, self.train_steps, &mut self.target_mixer, &self.mixer);
         self.last_mi_loss = Some(ce);
         td / k as f64 + self.cfg.mi_loss * ce
     }

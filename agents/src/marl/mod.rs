@@ -20,6 +20,7 @@
 
 pub mod central_v;
 pub mod episodes;
+pub mod explore;
 pub mod maddpg;
 pub mod maven;
 pub mod q_learner;
@@ -94,28 +95,43 @@ pub fn build(
     state_dim: usize,
     from: Option<&Path>,
 ) -> Result<Box<dyn JointTrainer>, MarlError> {
-    fn load<T: JointTrainer + serde::de::DeserializeOwned + 'static>(
+    use serde::de::DeserializeOwned;
+    // `[explore] count_bonus`: the trainer inside the bonus's wrapper (its checkpoint too)
+    let bonus = config.explore.count_bonus;
+    fn load<T: JointTrainer + Serialize + DeserializeOwned + 'static>(
         p: &Path,
+        bonus: f64,
     ) -> Result<Box<dyn JointTrainer>, MarlError> {
-        Ok(Box::new(load_checkpoint::<T>(p)?))
+        Ok(if bonus > 0.0 {
+            Box::new(load_checkpoint::<explore::CountBonus<T>>(p)?)
+        } else {
+            Box::new(load_checkpoint::<T>(p)?)
+        })
+    }
+    fn wrap<T: JointTrainer + Serialize + DeserializeOwned + 'static>(t: T, bonus: f64) -> Box<dyn JointTrainer> {
+        if bonus > 0.0 {
+            Box::new(explore::CountBonus::new(t, bonus))
+        } else {
+            Box::new(t)
+        }
     }
     use Algorithm as A;
     if let Some(p) = from {
         return match config.algorithm {
-            A::Iql | A::Vdn | A::Qmix => load::<q_learner::QLearner>(p),
-            A::QtranBase | A::QtranAlt => load::<qtran::Qtran>(p),
-            A::Maven => load::<maven::Maven>(p),
-            A::CentralV | A::Mappo | A::Ippo => load::<central_v::CentralV>(p),
-            A::Maddpg | A::Matd3 => load::<maddpg::Maddpg>(p),
+            A::Iql | A::Vdn | A::Qmix => load::<q_learner::QLearner>(p, bonus),
+            A::QtranBase | A::QtranAlt => load::<qtran::Qtran>(p, bonus),
+            A::Maven => load::<maven::Maven>(p, bonus),
+            A::CentralV | A::Mappo | A::Ippo => load::<central_v::CentralV>(p, bonus),
+            A::Maddpg | A::Matd3 => load::<maddpg::Maddpg>(p, bonus),
             a => Err(MarlError::Spec(format!("{} is not a centralized baseline", a.name()))),
         };
     }
     Ok(match config.algorithm {
-        A::Iql | A::Vdn | A::Qmix => Box::new(q_learner::QLearner::new(spec, config, state_dim)?),
-        A::QtranBase | A::QtranAlt => Box::new(qtran::Qtran::new(spec, config, state_dim)?),
-        A::Maven => Box::new(maven::Maven::new(spec, config, state_dim)?),
-        A::CentralV | A::Mappo | A::Ippo => Box::new(central_v::CentralV::new(spec, config, state_dim)?),
-        A::Maddpg | A::Matd3 => Box::new(maddpg::Maddpg::new(spec, config)?),
+        A::Iql | A::Vdn | A::Qmix => wrap(q_learner::QLearner::new(spec, config, state_dim)?, bonus),
+        A::QtranBase | A::QtranAlt => wrap(qtran::Qtran::new(spec, config, state_dim)?, bonus),
+        A::Maven => wrap(maven::Maven::new(spec, config, state_dim)?, bonus),
+        A::CentralV | A::Mappo | A::Ippo => wrap(central_v::CentralV::new(spec, config, state_dim)?, bonus),
+        A::Maddpg | A::Matd3 => wrap(maddpg::Maddpg::new(spec, config)?, bonus),
         a => return Err(MarlError::Spec(format!("{} is not a centralized baseline", a.name()))),
     })
 }
@@ -199,6 +215,22 @@ impl Parameters for AgentNet {
 
 /// Several networks as one parameter list (one optimiser and one global clip over all, as
 /// PyMARL's `self.params = mac.parameters() + mixer.parameters()`). The order is fixed.
+/// The target update of the value baselines after their `steps`-th train step: a hard copy
+/// every `target_update_interval` steps, or, with `target_tau` above 0, a soft update after
+/// every step (EPyMARL's `target_update_interval_or_tau`).
+pub(crate) fn update_target(
+    cfg: &maal_shared::marl::MarlConfig,
+    steps: u64,
+    target: &mut dyn Parameters,
+    online: &dyn Parameters,
+) {
+    if cfg.target_tau > 0.0 {
+        crate::nn::soft_update(target, online, cfg.target_tau as F);
+    } else if steps.is_multiple_of(cfg.target_update_interval) {
+        crate::nn::hard_update(target, online);
+    }
+}
+
 pub struct Joint<'a>(pub Vec<&'a mut dyn Parameters>);
 
 impl Parameters for Joint<'_> {

@@ -34,7 +34,7 @@ use super::qmix::QmixMixer;
 use super::rnn::{RnnAgent, RnnCache};
 use super::trainer::{episode_batch_fields, EpisodeBatch};
 use super::{act_epsilon_greedy, argmax, current_inputs, greedy_rows, AgentCache, AgentNet, MarlError, Optimiser};
-use crate::nn::{clip_grad_norm, gather_rows, hard_update, Batch, Parameters, F};
+use crate::nn::{clip_grad_norm, gather_rows, Batch, Parameters, F};
 
 /// How the agents' values are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -301,11 +301,9 @@ impl QLearner {
         clip_grad_norm(&mut joint, self.cfg.grad_norm_clip as F);
         self.opt.step(&mut joint);
         self.train_steps += 1;
-        if self.train_steps.is_multiple_of(self.cfg.target_update_interval) {
-            hard_update(&mut self.target_agent, &self.agent);
-            if let (Some(t), Some(m)) = (self.target_mixer.as_mut(), self.mixer.as_ref()) {
-                hard_update(t, m);
-            }
+        super::update_target(&self.cfg, self.train_steps, &mut self.target_agent, &self.agent);
+        if let (Some(t), Some(m)) = (self.target_mixer.as_mut(), self.mixer.as_ref()) {
+            super::update_target(&self.cfg, self.train_steps, t, m);
         }
         loss
     }
@@ -535,5 +533,43 @@ mod tests {
         }
         assert!(score[1] > 0.95, "the GRU agent's greedy actions paid {:.3} of the time", score[1]);
         assert!(score[0] < 0.75, "the feed-forward agent paid {:.3}: it saw the cue", score[0]);
+    }
+
+    /// `target_tau`: the targets follow the online networks softly after every train step,
+    /// `target = tau * online + (1 - tau) * target`, the agent's and QMIX's mixer's alike; with
+    /// 0 (the default) they change only at the hard copies.
+    #[test]
+    fn soft_targets_follow_every_train_step() {
+        fn values(p: &dyn Parameters) -> Vec<F> {
+            let mut v = Vec::new();
+            p.values(&mut |x| v.extend_from_slice(x));
+            v
+        }
+        for (tau, algorithm) in [(0.25, Algorithm::Qmix), (0.0, Algorithm::Qmix), (0.25, Algorithm::Vdn)] {
+            let mut c = matrix_config(algorithm, 3);
+            c.marl.target_tau = tau;
+            c.marl.target_update_interval = 1000;
+            let mut l = QLearner::new(&matrix_spec(), &c, 1).unwrap();
+            play(&mut l, 40);
+            let steps = l.train_steps;
+            assert!(steps > 2, "{steps} train steps");
+            let before = (values(&l.target_agent), l.target_mixer.as_ref().map(|m| values(m)));
+            play(&mut l, 1);
+            assert_eq!(l.train_steps, steps + 1);
+            let mut pairs = vec![(before.0, values(&l.agent), values(&l.target_agent))];
+            if let (Some(b), Some(m), Some(t)) = (before.1, l.mixer.as_ref(), l.target_mixer.as_ref()) {
+                pairs.push((b, values(m), values(t)));
+            }
+            assert_eq!(pairs.len(), if algorithm == Algorithm::Qmix { 2 } else { 1 });
+            for (old, online, new) in pairs {
+                let mut moved = 0;
+                for ((o, w), n) in old.iter().zip(&online).zip(&new) {
+                    let want = if tau > 0.0 { tau as F * w + (1.0 - tau as F) * o } else { *o };
+                    assert!((n - want).abs() < 1e-6, "tau {tau}: target {n}, want {want}");
+                    moved += (n != o) as usize;
+                }
+                assert_eq!(moved > 0, tau > 0.0, "tau {tau}: {moved} target values moved");
+            }
+        }
     }
 }

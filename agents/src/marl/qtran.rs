@@ -44,7 +44,7 @@ use maal_shared::wire::{ActionData, Observation};
 use super::episodes::{Actions, Collector, Episode, EpisodeBuffer, Featurizer, Steps};
 use super::trainer::{episode_batch_fields, EpisodeBatch};
 use super::{act_epsilon_greedy, argmax, current_inputs, greedy_rows, AgentNet, Joint, MarlError, Optimiser};
-use crate::nn::{clip_grad_norm, gather_rows, hard_update, hcat, Activation, Batch, Mlp, Parameters, F};
+use crate::nn::{clip_grad_norm, gather_rows, hcat, Activation, Batch, Mlp, Parameters, F};
 
 /// QTRAN-base's joint networks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -207,10 +207,8 @@ impl Qtran {
         clip_grad_norm(&mut joint, self.cfg.grad_norm_clip as F);
         self.opt.step(&mut joint);
         self.train_steps += 1;
-        if self.train_steps.is_multiple_of(self.cfg.target_update_interval) {
-            hard_update(&mut self.target_agent, &self.agent);
-            hard_update(&mut self.target_nets, &self.nets);
-        }
+        super::update_target(&self.cfg, self.train_steps, &mut self.target_agent, &self.agent);
+        super::update_target(&self.cfg, self.train_steps, &mut self.target_nets, &self.nets);
         (losses, total)
     }
 

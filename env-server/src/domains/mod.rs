@@ -1,6 +1,7 @@
 //! Every domain the env-server can run, one module each:
 //! - [`maze`] and [`lfm`]: the maze format and the paper's Lead-Follow Maze; [`maze_gen`]:
-//!   generated mazes (`maal maze generate`);
+//!   generated mazes (`maal maze generate`); [`chance`]: how often an exploring team succeeds
+//!   by chance (`maal maze chance`);
 //! - [`particle`]: the particle world of PettingZoo's MPE (its physics, `simple_spread`, and
 //!   the replay of PettingZoo traces that checks them);
 //! - [`navigation`]: Simple Navigation, the paper's particle domain;
@@ -10,6 +11,7 @@
 //!
 //! [`build`] is the one place a run's domain is made from its config.
 
+pub mod chance;
 pub mod control;
 pub mod lfm;
 pub mod maze;

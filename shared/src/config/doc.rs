@@ -8,7 +8,7 @@ use std::path::Path;
 use super::TrainConfig;
 
 /// (table, struct, the file that defines it, what the table configures).
-const TABLES: [(&str, &str, &str, &str); 12] = [
+const TABLES: [(&str, &str, &str, &str); 13] = [
     (
         "",
         "TrainConfig",
@@ -31,6 +31,7 @@ const TABLES: [(&str, &str, &str, &str); 12] = [
     ("central_v", "CentralVConfig", "marl.rs", "COMA-style Central-V"),
     ("ppo", "PpoConfig", "marl.rs", "MAPPO and IPPO"),
     ("maddpg", "MaddpgConfig", "marl.rs", "MADDPG and MATD3"),
+    ("explore", "ExploreConfig", "marl.rs", "every centralized baseline's common exploration setting (the maze)"),
 ];
 
 /// The `pub` fields of `struct name` in `text`, each with its doc comment joined into one line.

@@ -294,7 +294,8 @@ pub fn key_domains(key: &str) -> Option<&'static [EnvKind]> {
         | "recognizer_prior"
         | "recognizer_decay"
         | "observer_model_temperature"
-        | "action_inference_temperature" => Some(&[EnvKind::Maze]),
+        | "action_inference_temperature"
+        | "explore" => Some(&[EnvKind::Maze]),
         "policy_input" | "lstm" => Some(&[EnvKind::SimpleNavigation]),
         _ => None,
     }

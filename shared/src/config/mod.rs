@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-pub use crate::marl::{CentralVConfig, MaddpgConfig, MarlConfig, PpoConfig};
+pub use crate::marl::{CentralVConfig, ExploreConfig, MaddpgConfig, MarlConfig, PpoConfig};
 
 pub use crate::neural::{DqnConfig, LstmConfig, PolicyInput, Td3Config};
 
@@ -291,6 +291,7 @@ impl TrainConfig {
             "beta" => !kind.is_control(),
             "lstm" => self.recognizer == RecognizerKind::Lstm,
             "dqn" | "ddpg" | "td3" | "marl" | "central_v" | "ppo" | "maddpg" => a.section() == Some(key),
+            "explore" => a.is_joint(),
             _ => true,
         }
     }
@@ -517,6 +518,7 @@ impl TrainConfig {
             self.central_v.validate("central_v"),
             self.ppo.validate("ppo"),
             self.maddpg.validate("maddpg"),
+            self.explore.validate("explore"),
         ] {
             check.map_err(|(key, message)| ConfigError::Field { key, message })?;
         }
@@ -550,6 +552,26 @@ impl TrainConfig {
                     self.algorithm.name(),
                     if self.algorithm == Algorithm::QLearning { " (on the maze, iql is tabular)" } else { "" }
                 ),
+            );
+        }
+        if self.explore.count_bonus > 0.0 && !self.algorithm.is_joint() {
+            return field(
+                "explore.count_bonus",
+                format!(
+                    "the count bonus is for the centralized baselines; {} explores by its own rule{}",
+                    self.algorithm.name(),
+                    if self.algorithm == Algorithm::QLearning {
+                        " (optimistic initial values; on the maze, iql is tabular)"
+                    } else {
+                        ""
+                    }
+                ),
+            );
+        }
+        if self.explore.count_bonus > 0.0 && self.env.kind != EnvKind::Maze {
+            return field(
+                "explore.count_bonus",
+                format!("counts exact states, which the maze has; {}'s state is continuous", self.env.kind.name()),
             );
         }
         Ok(())
@@ -772,6 +794,18 @@ mod tests {
         assert!(c.validate().unwrap_err().to_string().contains("marl.use_rnn"));
         let e = read("method = \"iql\"\n[marl]\nuse_rnn = true\n").unwrap_err();
         assert!(e.contains("q-learning has no recurrent agent (on the maze, iql is tabular)"), "{e}");
+        // the count bonus: the maze's centralized baselines; the soft target: a fraction
+        let c = read("method = \"vdn\"\n[explore]\ncount_bonus = 0.1\n[marl]\ntarget_tau = 0.002\n").unwrap();
+        assert_eq!((c.explore.count_bonus, c.marl.target_tau), (0.1, 0.002));
+        assert!(c.to_toml().contains("count_bonus = 0.1"));
+        let e = read("method = \"iql\"\n[explore]\ncount_bonus = 0.1\n").unwrap_err();
+        assert!(e.contains("explore.count_bonus: the count bonus is for the centralized baselines; q-learning"), "{e}");
+        let e = read("method = \"vdn\"\n[env]\nkind = \"simple-spread\"\n[explore]\ncount_bonus = 0.1\n").unwrap_err();
+        assert!(e.contains("explore") && e.contains("maze"), "{e}");
+        let e = read("method = \"vdn\"\n[explore]\ncount_bonus = -1\n").unwrap_err();
+        assert!(e.contains("explore.count_bonus: must be 0 or more"), "{e}");
+        let e = read("method = \"qmix\"\n[marl]\ntarget_tau = 2\n").unwrap_err();
+        assert!(e.contains("marl.target_tau: must be in [0, 1]"), "{e}");
         let c = read("[env]\nkind = \"simple-spread\"\ntime_limit = \"termination\"\n").unwrap();
         assert_eq!(c.env.time_limit, TimeLimit::Termination);
         let e = read("[env]\nkind = \"simple-navigation\"\ntime_limit = \"termination\"\n").unwrap_err();

@@ -98,6 +98,8 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     /// MADDPG's and MATD3's.
     pub maddpg: MaddpgConfig,
+    /// The centralized baselines' common exploration setting.
+    pub explore: ExploreConfig,
 }
 
 impl Default for TrainConfig {
@@ -140,6 +142,7 @@ impl Default for TrainConfig {
             central_v: CentralVConfig::default(),
             ppo: PpoConfig::default(),
             maddpg: MaddpgConfig::default(),
+            explore: ExploreConfig::default(),
         }
     }
 }
