@@ -12,6 +12,7 @@ pub mod bench_raw;
 pub mod bench_scale;
 pub mod cli;
 pub mod eval;
+pub mod inspect;
 pub mod joint;
 pub mod launch;
 pub mod particle;

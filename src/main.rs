@@ -160,6 +160,9 @@ enum Command {
     },
     /// Tables and pictures from the run directories under DIR (writes DIR/report/)
     Report { dir: PathBuf },
+    /// What an iql, vdn or qmix checkpoint (RUN/checkpoints/ep-N/agent-0.bin) has learned:
+    /// each agent's greedy actions and value spread on its replay buffer, and QMIX's mixer gain
+    Inspect { checkpoint: PathBuf },
     /// Print the maze; with --run, the trained agents' greedy trajectory for each goal
     Show {
         #[arg(long)]
@@ -435,6 +438,7 @@ fn run() -> Result<()> {
             }
             (None, None) => bail!("give --goal (maze) or --episode (simple-navigation)"),
         },
+        Command::Inspect { checkpoint } => print!("{}", maal::inspect::inspect(&checkpoint)?),
         Command::Report { dir } => {
             let out = maal::report::report(&dir)?;
             print!("{}", std::fs::read_to_string(out.join("summary.md"))?);

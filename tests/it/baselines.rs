@@ -156,6 +156,42 @@ fn the_count_bonus_runs_resumes_and_stays_out_of_the_results() {
     }
 }
 
+/// `maal inspect`: a QMIX checkpoint shows each agent's greedy actions over the buffer's steps
+/// and the mixer's gain (positive: QMIX is monotone); VDN's has no mixer to show; another
+/// baseline's checkpoint is refused by name.
+#[test]
+fn inspect_reads_value_checkpoints_and_refuses_others() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = |d: &Path| d.join("checkpoints/ep-0000000016/agent-0.bin");
+    for method in [Method::Qmix, Method::Vdn, Method::Maddpg] {
+        let dir = tmp.path().join(method.name());
+        train_in_process(&small(method, EnvKind::SimpleSpread, 16), &dir, &quiet()).unwrap();
+        let r = maal::inspect::inspect(&ck(&dir));
+        if method == Method::Maddpg {
+            let e = format!("{:#}", r.unwrap_err());
+            assert!(e.contains("not an iql, vdn or qmix checkpoint"), "{e}");
+            continue;
+        }
+        let text = r.unwrap();
+        let steps: usize =
+            text.lines().next().unwrap().rsplit(", ").next().unwrap().trim_end_matches(" steps").parse().unwrap();
+        assert_eq!(steps, 16 * 25, "{text}");
+        for i in 0..2 {
+            let line = text.lines().find(|l| l.starts_with(&format!("agent {i}: greedy action counts ["))).unwrap();
+            let counts = &line[line.find('[').unwrap() + 1..line.find(']').unwrap()];
+            let total: usize = counts.split(", ").map(|c| c.parse::<usize>().unwrap()).sum();
+            assert_eq!(total, steps, "{line}");
+        }
+        let gains: Vec<f64> = text
+            .lines()
+            .filter(|l| l.starts_with("mixer gain"))
+            .map(|l| l.split("mean ").nth(1).unwrap().split(',').next().unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(gains.len(), if method == Method::Qmix { 2 } else { 0 }, "{text}");
+        assert!(gains.iter().all(|&g| g > 0.0), "{text}");
+    }
+}
+
 #[test]
 fn another_seed_gives_other_episodes() {
     let run = |seed: u64| {

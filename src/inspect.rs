@@ -1,0 +1,77 @@
+//! `maal inspect CHECKPOINT`: what an IQL, VDN or QMIX checkpoint has learned, on the last
+//! 200 episodes of its replay buffer: per agent, how often each action is greedy and the
+//! spread of its values (max - min); for QMIX, the mixer's gain `dQ_tot/dQ_i` over the
+//! buffer's states. Issue 27's diagnosis of QMIX's collapse on Spread (experiments/RESULTS.md)
+//! is read off it: the gain grows without bound while the agents' values flatten.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use maal_agents::marl::q_learner::QLearner;
+use ndarray::Array2;
+
+pub fn inspect(path: &Path) -> Result<String> {
+    let mut out = String::new();
+    let l: QLearner = maal_shared::rundir::load_checkpoint(&path)
+        .with_context(|| format!("{}: not an iql, vdn or qmix checkpoint of this build", path.display()))?;
+    let f = &l.featurizer;
+    let (n, d, raw) = (f.n_agents, f.agent_dim(), f.raw_obs);
+    let take = l.buffer.len().min(200);
+    if take == 0 {
+        bail!("{}: the replay buffer is empty", path.display());
+    }
+    let (mut xs, mut states) = (Vec::new(), Vec::new());
+    for k in l.buffer.len() - take..l.buffer.len() {
+        let e = l.buffer.get(k);
+        let sd = e.state.len() / (e.len + 1);
+        for t in 0..e.len {
+            for i in 0..n {
+                let mut row = vec![0.0; d];
+                f.agent_input(&e.obs[(t * n + i) * raw..(t * n + i + 1) * raw], e.goals[i], i, &mut row);
+                xs.extend(row);
+            }
+            states.extend_from_slice(&e.state[t * sd..(t + 1) * sd]);
+        }
+    }
+    let rows = xs.len() / d;
+    let x = Array2::from_shape_vec((rows, d), xs)?;
+    let q = l.agent.q(&x);
+    writeln!(
+        out,
+        "{}: {} train steps, the last {take} of {} stored episodes, {} steps",
+        path.display(),
+        l.train_steps,
+        l.buffer.len(),
+        rows / n
+    )?;
+    for i in 0..n {
+        let mut greedy = vec![0usize; q.ncols()];
+        let (mut spread, mut mean) = (0.0, 0.0);
+        for r in (i..rows).step_by(n) {
+            let row = q.row(r);
+            greedy[maal_agents::marl::argmax(row.as_slice().expect("a contiguous row"))] += 1;
+            let (lo, hi) = row.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            spread += (hi - lo) as f64;
+            mean += row.mean().unwrap_or(0.0) as f64;
+        }
+        let k = (rows / n) as f64;
+        writeln!(
+            out,
+            "agent {i}: greedy action counts {greedy:?}, mean value {:.3}, mean spread {:.3}",
+            mean / k,
+            spread / k
+        )?;
+    }
+    if let Some(m) = &l.mixer {
+        let s = Array2::from_shape_vec((rows / n, states.len() / (rows / n)), states)?;
+        let qq = Array2::from_shape_fn((rows / n, n), |(r, i)| q[[r * n + i, 0]]);
+        let g = m.input_gradient(&qq, &s);
+        for i in 0..n {
+            let c = g.column(i);
+            let (lo, hi) = c.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            writeln!(out, "mixer gain dQ_tot/dQ_{i}: mean {:.3}, min {lo:.3}, max {hi:.3}", c.mean().unwrap_or(0.0))?;
+        }
+    }
+    Ok(out)
+}
