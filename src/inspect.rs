@@ -13,7 +13,7 @@ use ndarray::Array2;
 
 pub fn inspect(path: &Path) -> Result<String> {
     let mut out = String::new();
-    let l: QLearner = maal_shared::rundir::load_checkpoint(&path)
+    let l: QLearner = maal_shared::rundir::load_checkpoint(path)
         .with_context(|| format!("{}: not an iql, vdn or qmix checkpoint of this build", path.display()))?;
     let f = &l.featurizer;
     let (n, d, raw) = (f.n_agents, f.agent_dim(), f.raw_obs);
