@@ -30,6 +30,11 @@ pub struct MarlConfig {
     pub target_tau: f64,
     /// `gamma` 0.99.
     pub gamma: f64,
+    /// L2 weight decay on the agent network's and QMIX's mixer's parameters (IQL, VDN,
+    /// QMIX), added to the gradients before clipping as PyTorch's `Adam(weight_decay=...)`
+    /// does. None in the references (0, the default): a departure to try against QMIX's
+    /// runaway mixer gain on Spread (experiments/RESULTS.md, issue 27).
+    pub weight_decay: f64,
     /// `lr` 5e-4 (EPyMARL's `q_learner` uses Adam; PyMARL RMSprop, see `optimizer`).
     pub lr: f64,
     /// `adam` (EPyMARL) or `rmsprop` (PyMARL: alpha 0.99, eps 1e-5).
@@ -92,6 +97,7 @@ impl Default for MarlConfig {
             target_update_interval: 200,
             target_tau: 0.0,
             gamma: 0.99,
+            weight_decay: 0.0,
             lr: 5e-4,
             optimizer: "adam".into(),
             grad_norm_clip: 10.0,
@@ -155,6 +161,7 @@ impl MarlConfig {
         unit(table, "epsilon_finish", self.epsilon_finish)?;
         unit(table, "gamma", self.gamma)?;
         unit(table, "target_tau", self.target_tau)?;
+        non_negative(table, "weight_decay", self.weight_decay)?;
         positive(table, "lr", self.lr)?;
         non_negative(table, "grad_norm_clip", self.grad_norm_clip)?;
         for (k, v) in [("opt_loss", self.opt_loss), ("nopt_min_loss", self.nopt_min_loss)] {

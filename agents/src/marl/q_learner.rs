@@ -298,6 +298,11 @@ impl QLearner {
             params.push(m);
         }
         let mut joint = super::Joint(params);
+        if self.cfg.weight_decay > 0.0 {
+            // L2 on every weight, as PyTorch's `Adam(weight_decay)`: `g += lambda * theta`
+            let wd = self.cfg.weight_decay as F;
+            joint.visit(&mut |p, g| g.iter_mut().zip(p.iter()).for_each(|(g, p)| *g += wd * p));
+        }
         clip_grad_norm(&mut joint, self.cfg.grad_norm_clip as F);
         self.opt.step(&mut joint);
         self.train_steps += 1;
@@ -571,5 +576,25 @@ mod tests {
                 assert_eq!(moved > 0, tau > 0.0, "tau {tau}: {moved} target values moved");
             }
         }
+    }
+
+    /// `weight_decay`: the same episodes leave smaller weights, the agent's and QMIX's mixer's
+    /// alike, with it than without.
+    #[test]
+    fn weight_decay_shrinks_the_agent_and_the_mixer() {
+        fn norm(p: &dyn Parameters) -> f64 {
+            let mut s = 0.0;
+            p.values(&mut |x| s += x.iter().map(|v| (*v as f64).powi(2)).sum::<f64>());
+            s.sqrt()
+        }
+        let run = |wd: f64| {
+            let mut c = matrix_config(Algorithm::Qmix, 5);
+            c.marl.weight_decay = wd;
+            let mut l = QLearner::new(&matrix_spec(), &c, 1).unwrap();
+            play(&mut l, 300);
+            (norm(&l.agent), norm(l.mixer.as_ref().unwrap()))
+        };
+        let ((a0, m0), (a1, m1)) = (run(0.0), run(0.5));
+        assert!(a1 < 0.9 * a0 && m1 < 0.9 * m0, "agent {a0} -> {a1}, mixer {m0} -> {m1}");
     }
 }

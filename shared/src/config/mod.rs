@@ -554,6 +554,13 @@ impl TrainConfig {
                 ),
             );
         }
+        if self.marl.weight_decay > 0.0 && !matches!(self.algorithm, Algorithm::Iql | Algorithm::Vdn | Algorithm::Qmix)
+        {
+            return field(
+                "marl.weight_decay",
+                format!("is read by iql, vdn and qmix; {} does not apply it", self.algorithm.name()),
+            );
+        }
         if self.explore.count_bonus > 0.0 && !self.algorithm.is_joint() {
             return field(
                 "explore.count_bonus",
@@ -804,6 +811,9 @@ mod tests {
         assert!(e.contains("explore") && e.contains("maze"), "{e}");
         let e = read("method = \"vdn\"\n[explore]\ncount_bonus = -1\n").unwrap_err();
         assert!(e.contains("explore.count_bonus: must be 0 or more"), "{e}");
+        let e = read("method = \"qtran-base\"\n[marl]\nweight_decay = 0.001\n").unwrap_err();
+        assert!(e.contains("marl.weight_decay: is read by iql, vdn and qmix; qtran-base"), "{e}");
+        assert_eq!(read("method = \"qmix\"\n[marl]\nweight_decay = 0.001\n").unwrap().marl.weight_decay, 0.001);
         let e = read("method = \"qmix\"\n[marl]\ntarget_tau = 2\n").unwrap_err();
         assert!(e.contains("marl.target_tau: must be in [0, 1]"), "{e}");
         let c = read("[env]\nkind = \"simple-spread\"\ntime_limit = \"termination\"\n").unwrap();
