@@ -15,6 +15,12 @@ pub fn inspect(path: &Path) -> Result<String> {
     let mut out = String::new();
     let l: QLearner = maal_shared::rundir::load_checkpoint(path)
         .with_context(|| format!("{}: not an iql, vdn or qmix checkpoint of this build", path.display()))?;
+    if l.cfg.use_rnn {
+        bail!(
+            "{}: a GRU agent's values depend on each episode's history, which inspect does not replay; it reads feed-forward agents",
+            path.display()
+        );
+    }
     let f = &l.featurizer;
     let (n, d, raw) = (f.n_agents, f.agent_dim(), f.raw_obs);
     let take = l.buffer.len().min(200);

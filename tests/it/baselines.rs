@@ -167,6 +167,14 @@ fn inspect_reads_value_checkpoints_and_refuses_others() {
         let dir = tmp.path().join(method.name());
         train_in_process(&small(method, EnvKind::SimpleSpread, 16), &dir, &quiet()).unwrap();
         let r = maal::inspect::inspect(&ck(&dir));
+        if method == Method::Qmix {
+            let gru = tmp.path().join("qmix-gru");
+            let mut c = small(method, EnvKind::SimpleSpread, 16);
+            c.marl.use_rnn = true;
+            train_in_process(&c, &gru, &quiet()).unwrap();
+            let e = format!("{:#}", maal::inspect::inspect(&ck(&gru)).unwrap_err());
+            assert!(e.contains("a GRU agent's values depend on each episode's history"), "{e}");
+        }
         if method == Method::Maddpg {
             let e = format!("{:#}", r.unwrap_err());
             assert!(e.contains("not an iql, vdn or qmix checkpoint"), "{e}");
