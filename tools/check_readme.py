@@ -43,6 +43,8 @@ SKIP = [
     ("maal show --run DIR", "a synopsis; `show --run runs/tiny` runs below"),
     ("maal launch [train flags]", "a synopsis"),
     ("maal maze generate --width W", "a synopsis; `maal maze generate --width 11 ...` runs in the README and docs/maze.md"),
+    ("maal maze chance [--maze FILE]", "a synopsis; `maal maze chance ...` runs in docs/maze.md and docs/baselines-usage.md"),
+    ("maal inspect CHECKPOINT", "a synopsis; `maal inspect runs/qmix-spread/...` runs in docs/baselines-usage.md"),
     ("maal config [train flags]", "a synopsis; `maal config --method ...` runs above"),
     ("maal eval --run DIR", "a synopsis; `maal eval --run runs/eval-nav ...` runs above"),
     ("maal sweep FILE.toml", "a synopsis"),
