@@ -1,7 +1,7 @@
 //! `maal inspect CHECKPOINT`: what an IQL, VDN or QMIX checkpoint has learned, on the last
 //! 200 episodes of its replay buffer: per agent, how often each action is greedy and the
 //! spread of its values (max - min); for QMIX, the mixer's gain `dQ_tot/dQ_i` over the
-//! buffer's states. Issue 27's diagnosis of QMIX's collapse on Spread (experiments/RESULTS.md)
+//! buffer's states, taken at the agents' greedy values. Issue 27's diagnosis of QMIX's collapse on Spread (experiments/RESULTS.md)
 //! is read off it: the gain grows without bound while the agents' values flatten.
 
 use std::fmt::Write as _;
@@ -9,6 +9,7 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use maal_agents::marl::q_learner::QLearner;
+use maal_agents::nn::F;
 use ndarray::Array2;
 
 pub fn inspect(path: &Path) -> Result<String> {
@@ -28,8 +29,8 @@ pub fn inspect(path: &Path) -> Result<String> {
         bail!("{}: the replay buffer is empty", path.display());
     }
     let (mut xs, mut states) = (Vec::new(), Vec::new());
-    for k in l.buffer.len() - take..l.buffer.len() {
-        let e = l.buffer.get(k);
+    for j in (0..take).rev() {
+        let e = l.buffer.newest(j);
         let sd = e.state.len() / (e.len + 1);
         for t in 0..e.len {
             for i in 0..n {
@@ -37,7 +38,10 @@ pub fn inspect(path: &Path) -> Result<String> {
                 f.agent_input(&e.obs[(t * n + i) * raw..(t * n + i + 1) * raw], e.goals[i], i, &mut row);
                 xs.extend(row);
             }
-            states.extend_from_slice(&e.state[t * sd..(t + 1) * sd]);
+            // the mixer's input: the featurized state, as in training
+            let mut row = vec![0.0; f.state_dim()];
+            f.state(&e.state[t * sd..(t + 1) * sd], &mut row);
+            states.extend(row);
         }
     }
     let rows = xs.len() / d;
@@ -71,7 +75,8 @@ pub fn inspect(path: &Path) -> Result<String> {
     }
     if let Some(m) = &l.mixer {
         let s = Array2::from_shape_vec((rows / n, states.len() / (rows / n)), states)?;
-        let qq = Array2::from_shape_fn((rows / n, n), |(r, i)| q[[r * n + i, 0]]);
+        // the gain at the agents' greedy values, the point the TD target mixes
+        let qq = Array2::from_shape_fn((rows / n, n), |(r, i)| q.row(r * n + i).fold(F::MIN, |a, &b| a.max(b)));
         let g = m.input_gradient(&qq, &s);
         for i in 0..n {
             let c = g.column(i);

@@ -31,8 +31,8 @@ pub struct MarlConfig {
     /// `gamma` 0.99.
     pub gamma: f64,
     /// L2 weight decay on the agent network's and QMIX's mixer's parameters (IQL, VDN,
-    /// QMIX), added to the gradients before clipping as PyTorch's `Adam(weight_decay=...)`
-    /// does. None in the references (0, the default): a departure to try against QMIX's
+    /// QMIX), added to the gradients after clipping, as PyTorch's `Adam(weight_decay=...)`
+    /// adds it inside its step (commit 648a6e5 added it before the clip). None in the references (0, the default): a departure to try against QMIX's
     /// runaway mixer gain on Spread (experiments/RESULTS.md, issue 27).
     pub weight_decay: f64,
     /// `lr` 5e-4 (EPyMARL's `q_learner` uses Adam; PyMARL RMSprop, see `optimizer`).

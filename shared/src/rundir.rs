@@ -16,8 +16,9 @@ use crate::metrics::{Arrival, EpisodeMetrics, MetricsLayout, PairOutcome};
 /// (2: Q-tables are dense or sparse; 4: a tabular follower's goal-blind table, issue 31; 5: the
 /// CartPole/Pendulum agent's state is the generic agent's, its learner optional, issue 28; 6: so
 /// is the maze agent's, its table or network the learner's, issue 28; 7: IQL, VDN and QMIX hold a
-/// feed-forward or a recurrent agent network, issue 27).
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 7;
+/// feed-forward or a recurrent agent network, issue 27; 8: `[marl]` gained `target_tau` and
+/// `weight_decay`, and a trainer may sit inside the count bonus's wrapper, issue 27).
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 8;
 const CHECKPOINT_MAGIC: &[u8; 8] = b"MAALCKPT";
 
 #[derive(Debug, thiserror::Error)]

@@ -163,6 +163,11 @@ fn the_count_bonus_runs_resumes_and_stays_out_of_the_results() {
 fn inspect_reads_value_checkpoints_and_refuses_others() {
     let tmp = tempfile::tempdir().unwrap();
     let ck = |d: &Path| d.join("checkpoints/ep-0000000016/agent-0.bin");
+    // the maze's QMIX: its mixer reads the featurized (one-hot) state
+    let maze = tmp.path().join("qmix-maze");
+    train_in_process(&small(Method::Qmix, EnvKind::Maze, 16), &maze, &quiet()).unwrap();
+    let text = maal::inspect::inspect(&ck(&maze)).unwrap();
+    assert_eq!(text.lines().filter(|l| l.starts_with("mixer gain")).count(), 2, "{text}");
     for method in [Method::Qmix, Method::Vdn, Method::Maddpg] {
         let dir = tmp.path().join(method.name());
         train_in_process(&small(method, EnvKind::SimpleSpread, 16), &dir, &quiet()).unwrap();

@@ -306,6 +306,18 @@ impl EpisodeBuffer {
         &self.episodes[k]
     }
 
+    /// The `j`-th newest stored episode (0: the last one stored; `j < len()`), whatever the
+    /// ring's slots.
+    pub fn newest(&self, j: usize) -> &Episode {
+        let n = self.episodes.len();
+        assert!(j < n, "episode {j} back of {n} stored");
+        if n < self.capacity {
+            &self.episodes[n - 1 - j]
+        } else {
+            &self.episodes[(self.next + self.capacity - 1 - j) % self.capacity]
+        }
+    }
+
     /// `n` distinct episodes drawn uniformly (PyMARL's `sample`: `np.random.choice(...,
     /// replace=False)`).
     pub fn sample(&self, n: usize, rng: &mut Rng) -> Vec<usize> {
@@ -552,5 +564,13 @@ mod tests {
         }
         assert_eq!(b.len(), 2);
         assert_eq!(b.transitions(), 3 + 2);
+        // newest first, before and after the ring wraps
+        let mut b = EpisodeBuffer::new(3);
+        for len in 1..=5 {
+            b.push(Episode { len, ..Default::default() });
+            let newest: Vec<usize> = (0..b.len()).map(|j| b.newest(j).len).collect();
+            let want: Vec<usize> = (1..=len).rev().take(3).collect();
+            assert_eq!(newest, want, "after {len} pushes");
+        }
     }
 }

@@ -213,8 +213,6 @@ impl Parameters for AgentNet {
     }
 }
 
-/// Several networks as one parameter list (one optimiser and one global clip over all, as
-/// PyMARL's `self.params = mac.parameters() + mixer.parameters()`). The order is fixed.
 /// The target update of the value baselines after their `steps`-th train step: a hard copy
 /// every `target_update_interval` steps, or, with `target_tau` above 0, a soft update after
 /// every step (EPyMARL's `target_update_interval_or_tau`).
@@ -231,6 +229,8 @@ pub(crate) fn update_target(
     }
 }
 
+/// Several networks as one parameter list (one optimiser and one global clip over all, as
+/// PyMARL's `self.params = mac.parameters() + mixer.parameters()`). The order is fixed.
 pub struct Joint<'a>(pub Vec<&'a mut dyn Parameters>);
 
 impl Parameters for Joint<'_> {

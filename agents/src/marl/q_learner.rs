@@ -298,12 +298,13 @@ impl QLearner {
             params.push(m);
         }
         let mut joint = super::Joint(params);
+        clip_grad_norm(&mut joint, self.cfg.grad_norm_clip as F);
         if self.cfg.weight_decay > 0.0 {
-            // L2 on every weight, as PyTorch's `Adam(weight_decay)`: `g += lambda * theta`
+            // L2 on every weight after the clip, as PyTorch's `Adam(weight_decay)` adds it
+            // inside `step()`: `g += lambda * theta`
             let wd = self.cfg.weight_decay as F;
             joint.visit(&mut |p, g| g.iter_mut().zip(p.iter()).for_each(|(g, p)| *g += wd * p));
         }
-        clip_grad_norm(&mut joint, self.cfg.grad_norm_clip as F);
         self.opt.step(&mut joint);
         self.train_steps += 1;
         super::update_target(&self.cfg, self.train_steps, &mut self.target_agent, &self.agent);
