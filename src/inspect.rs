@@ -8,6 +8,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
+use maal_agents::marl::episodes::Steps;
 use maal_agents::marl::q_learner::QLearner;
 use maal_agents::nn::F;
 use ndarray::Array2;
@@ -23,29 +24,18 @@ pub fn inspect(path: &Path) -> Result<String> {
         );
     }
     let f = &l.featurizer;
-    let (n, d, raw) = (f.n_agents, f.agent_dim(), f.raw_obs);
+    let (n, d) = (f.n_agents, f.agent_dim());
     let take = l.buffer.len().min(200);
     if take == 0 {
         bail!("{}: the replay buffer is empty", path.display());
     }
-    let (mut xs, mut states) = (Vec::new(), Vec::new());
-    for j in (0..take).rev() {
-        let e = l.buffer.newest(j);
-        let sd = e.state.len() / (e.len + 1);
-        for t in 0..e.len {
-            for i in 0..n {
-                let mut row = vec![0.0; d];
-                f.agent_input(&e.obs[(t * n + i) * raw..(t * n + i + 1) * raw], e.goals[i], i, &mut row);
-                xs.extend(row);
-            }
-            // the mixer's input: the featurized state, as in training
-            let mut row = vec![0.0; f.state_dim()];
-            f.state(&e.state[t * sd..(t + 1) * sd], &mut row);
-            states.extend(row);
-        }
-    }
-    let rows = xs.len() / d;
-    let x = Array2::from_shape_vec((rows, d), xs)?;
+    // oldest first; the featurized inputs and states of training (`Steps::gather`), read at
+    // the steps that begin a transition
+    let slots: Vec<usize> = (0..take).rev().map(|j| l.buffer.newest_slot(j)).collect();
+    let b = Steps::gather(f, &l.buffer, &slots);
+    let steps = b.row.len();
+    let x = Array2::from_shape_fn((steps * n, d), |(r, c)| b.x[[b.row[r / n] * n + r % n, c]]);
+    let rows = steps * n;
     let q = l.agent.q(&x);
     writeln!(
         out,
@@ -53,7 +43,7 @@ pub fn inspect(path: &Path) -> Result<String> {
         path.display(),
         l.train_steps,
         l.buffer.len(),
-        rows / n
+        steps
     )?;
     for i in 0..n {
         let mut greedy = vec![0usize; q.ncols()];
@@ -65,7 +55,7 @@ pub fn inspect(path: &Path) -> Result<String> {
             spread += (hi - lo) as f64;
             mean += row.mean().unwrap_or(0.0) as f64;
         }
-        let k = (rows / n) as f64;
+        let k = steps as f64;
         writeln!(
             out,
             "agent {i}: greedy action counts {greedy:?}, mean value {:.3}, mean spread {:.3}",
@@ -74,9 +64,9 @@ pub fn inspect(path: &Path) -> Result<String> {
         )?;
     }
     if let Some(m) = &l.mixer {
-        let s = Array2::from_shape_vec((rows / n, states.len() / (rows / n)), states)?;
+        let s = b.s.select(ndarray::Axis(0), &b.row);
         // the gain at the agents' greedy values, the point the TD target mixes
-        let qq = Array2::from_shape_fn((rows / n, n), |(r, i)| q.row(r * n + i).fold(F::MIN, |a, &b| a.max(b)));
+        let qq = Array2::from_shape_fn((steps, n), |(r, i)| q.row(r * n + i).fold(F::MIN, |a, &b| a.max(b)));
         let g = m.input_gradient(&qq, &s);
         for i in 0..n {
             let c = g.column(i);

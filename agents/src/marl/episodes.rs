@@ -306,15 +306,15 @@ impl EpisodeBuffer {
         &self.episodes[k]
     }
 
-    /// The `j`-th newest stored episode (0: the last one stored; `j < len()`), whatever the
-    /// ring's slots.
-    pub fn newest(&self, j: usize) -> &Episode {
+    /// The slot (for [`EpisodeBuffer::get`] and [`Steps::gather`]) of the `j`-th newest stored
+    /// episode (0: the last one stored; `j < len()`), whatever the ring's order.
+    pub fn newest_slot(&self, j: usize) -> usize {
         let n = self.episodes.len();
         assert!(j < n, "episode {j} back of {n} stored");
         if n < self.capacity {
-            &self.episodes[n - 1 - j]
+            n - 1 - j
         } else {
-            &self.episodes[(self.next + self.capacity - 1 - j) % self.capacity]
+            (self.next + self.capacity - 1 - j) % self.capacity
         }
     }
 
@@ -568,7 +568,7 @@ mod tests {
         let mut b = EpisodeBuffer::new(3);
         for len in 1..=5 {
             b.push(Episode { len, ..Default::default() });
-            let newest: Vec<usize> = (0..b.len()).map(|j| b.newest(j).len).collect();
+            let newest: Vec<usize> = (0..b.len()).map(|j| b.get(b.newest_slot(j)).len).collect();
             let want: Vec<usize> = (1..=len).rev().take(3).collect();
             assert_eq!(newest, want, "after {len} pushes");
         }

@@ -58,14 +58,8 @@ impl<T: JointTrainer + Serialize + DeserializeOwned> JointTrainer for CountBonus
         // an episode's first observation ends no step: nothing reached, nothing to reward
         let bonus = if obs.first().is_some_and(|o| o.header.step > 0) { self.visit(state) } else { 0.0 };
         self.shaped.clear();
-        self.shaped.extend_from_slice(obs);
-        for o in &mut self.shaped {
-            o.reward += bonus;
-        }
-        let shaped = std::mem::take(&mut self.shaped);
-        let r = self.inner.step(&shaped, state, actions);
-        self.shaped = shaped;
-        r
+        self.shaped.extend(obs.iter().map(|o| Observation { reward: o.reward + bonus, ..*o }));
+        self.inner.step(&self.shaped, state, actions)
     }
 
     fn progress(&self) -> (u64, Option<f64>) {
